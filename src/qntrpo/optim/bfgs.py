@@ -1,0 +1,150 @@
+"""BFGS quadratic models in compact (limited-memory) form.
+
+The BFGS update of the paper, eq. (BFGS_update),
+
+    B_{k+1} = B_k − (B_k s_k s_kᵀ B_k) / (s_kᵀ B_k s_k) + (y_k y_kᵀ) / (y_kᵀ s_k),
+
+applied to an initial matrix B₀ with the pairs (s_0, y_0), …, (s_{m−1}, y_{m−1}), equals the *compact
+representation* of Byrd, Nocedal & Schnabel (1994), Nocedal & Wright eq. (7.24):
+
+    B_m = B₀ − [B₀S  Y] ⎡SᵀB₀S   L ⎤⁻¹ ⎡SᵀB₀⎤
+                        ⎣ Lᵀ    −D ⎦   ⎣ Yᵀ ⎦
+
+with S = [s_0 … s_{m−1}], Y = [y_0 … y_{m−1}], D = diag(s_iᵀ y_i) and L the strictly lower triangle of SᵀY
+(L_ij = s_iᵀ y_j for i > j). B is never formed: storing S, Y and B₀S costs O(n·m) memory and a product
+B·v costs O(n·m) plus one product with B₀. For a scaled identity B₀ = σI the inverse has the closed
+form (Nocedal & Wright eq. (7.16))
+
+    H_m = H₀ + [S  H₀Y] ⎡R⁻ᵀ(D + YᵀH₀Y)R⁻¹   −R⁻ᵀ⎤ ⎡ Sᵀ  ⎤,   H₀ = σ⁻¹ I,
+                        ⎣      −R⁻¹           0  ⎦ ⎣YᵀH₀ ⎦
+
+with R the upper triangle of SᵀY (R_ij = s_iᵀ y_j for i ≤ j); for any other B₀, B⁻¹v is found by
+conjugate gradients on B.
+
+With at most ``max_pairs`` pairs kept (the oldest dropped first) this is L-BFGS; with ``max_pairs`` at
+least the number of updates (QNTRM's K) it is exactly the paper's dense BFGS.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import torch
+
+from .cg import conjugate_gradient
+
+MatVec = Callable[[torch.Tensor], torch.Tensor]
+
+
+@dataclass
+class ScaledIdentity:
+    """B₀ = σ I (σ > 0): products and solves in closed form."""
+
+    sigma: float = 1.0
+
+    def matvec(self, v: torch.Tensor) -> torch.Tensor:
+        return self.sigma * v
+
+    def solve(self, v: torch.Tensor) -> torch.Tensor:
+        return v / self.sigma
+
+
+@dataclass
+class OperatorHessian:
+    """B₀ given by a symmetric positive definite matrix-vector product (e.g. the damped Fisher)."""
+
+    matvec: MatVec
+
+
+@dataclass
+class CompactBFGS:
+    """BFGS approximation B of a Hessian, stored as B₀ plus the secant pairs.
+
+    Args:
+        initial: B₀, a :class:`ScaledIdentity` or an :class:`OperatorHessian`.
+        max_pairs: how many (s, y) pairs to keep; ``None`` keeps all (exact BFGS).
+        cg_max_iter, cg_tol: conjugate-gradient settings for B⁻¹v when B₀ is an operator.
+
+    Counters ``initial_products`` and ``cg_iterations`` record the work done with B₀.
+    """
+
+    initial: ScaledIdentity | OperatorHessian
+    max_pairs: int | None = None
+    cg_max_iter: int = 50
+    cg_tol: float = 1e-10
+    s: list[torch.Tensor] = field(default_factory=list)
+    y: list[torch.Tensor] = field(default_factory=list)
+    b0s: list[torch.Tensor] = field(default_factory=list)
+    initial_products: int = 0
+    cg_iterations: int = 0
+
+    @property
+    def num_pairs(self) -> int:
+        return len(self.s)
+
+    def _b0(self, v: torch.Tensor) -> torch.Tensor:
+        self.initial_products += isinstance(self.initial, OperatorHessian)
+        return self.initial.matvec(v)
+
+    def update(self, s: torch.Tensor, y: torch.Tensor, min_curvature: float) -> bool:
+        """Add the pair (s, y) if sᵀy ≥ ``min_curvature`` (> 0 keeps B positive definite).
+
+        Returns whether the update was made; a skipped update leaves B unchanged (B_{k+1} = B_k).
+        """
+        curvature = float(torch.dot(s, y))
+        if not (curvature >= min_curvature and curvature > 0.0):
+            return False
+        self.s.append(s.clone())
+        self.y.append(y.clone())
+        self.b0s.append(self._b0(s))
+        if self.max_pairs is not None and len(self.s) > self.max_pairs:
+            del self.s[0], self.y[0], self.b0s[0]
+        return True
+
+    def _stacked(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        return torch.stack(self.s, 1), torch.stack(self.y, 1), torch.stack(self.b0s, 1)
+
+    def matvec(self, v: torch.Tensor) -> torch.Tensor:
+        """B·v via the compact representation."""
+        b0v = self._b0(v)
+        if not self.s:
+            return b0v
+        S, Y, B0S = self._stacked()
+        sty = S.T @ Y
+        lower = torch.tril(sty, diagonal=-1)
+        middle = torch.cat(
+            [torch.cat([S.T @ B0S, lower], 1), torch.cat([lower.T, -torch.diag(torch.diagonal(sty))], 1)], 0
+        )
+        w_v = torch.cat([B0S.T @ v, Y.T @ v])
+        coef = torch.linalg.solve(middle, w_v)
+        m = S.shape[1]
+        return b0v - B0S @ coef[:m] - Y @ coef[m:]
+
+    def solve(self, v: torch.Tensor) -> torch.Tensor:
+        """B⁻¹·v: closed form for a scaled-identity B₀, conjugate gradients on B otherwise."""
+        if isinstance(self.initial, ScaledIdentity):
+            return self._inverse_matvec(v)
+        result = conjugate_gradient(self.matvec, v, max_iter=self.cg_max_iter, tol=self.cg_tol)
+        self.cg_iterations += result.iterations
+        return result.x
+
+    def _inverse_matvec(self, v: torch.Tensor) -> torch.Tensor:
+        assert isinstance(self.initial, ScaledIdentity)
+        h0v = self.initial.solve(v)
+        if not self.s:
+            return h0v
+        S, Y, _ = self._stacked()
+        sty = S.T @ Y
+        upper = torch.triu(sty)
+        d = torch.diag(torch.diagonal(sty))
+        h0y = Y / self.initial.sigma
+        t = torch.linalg.solve_triangular(upper, (S.T @ v).unsqueeze(1), upper=True).squeeze(1)
+        inner = (d + Y.T @ h0y) @ t - Y.T @ h0v
+        u = torch.linalg.solve_triangular(upper.T, inner.unsqueeze(1), upper=False).squeeze(1)
+        return h0v + S @ u - h0y @ t
+
+    def dense(self, n: int, dtype: torch.dtype = torch.float64) -> torch.Tensor:
+        """The n×n matrix B (for tests and small problems only)."""
+        eye = torch.eye(n, dtype=dtype)
+        return torch.stack([self.matvec(eye[:, j]) for j in range(n)], 1)

@@ -1,0 +1,309 @@
+"""The Quasi-Newton Trust Region Method (QNTRM), the paper's Algorithm 2.
+
+QNTRM minimises a smooth f over flat vectors x. At the iterate x_k it builds the quadratic model
+q_k(Δ) = f_k + ∇f_kᵀΔ + ½ΔᵀB_kΔ with a BFGS matrix B_k (:mod:`qntrpo.optim.bfgs`), takes the dogleg step
+Δ_k within the trust region ΔᵀF_kΔ ≤ r(δ_k) (:mod:`qntrpo.optim.dogleg`), where F_k = F(x_k) + λI is a
+damped positive definite metric evaluated at the current accepted iterate, and compares the actual with
+the predicted change,
+
+    ν_k = (f(x_k + Δ_k) − f(x_k)) / (q_k(Δ_k) − q_k(0)).
+
+* ν_k ≥ ν_ (``accept_ratio``): the step is accepted, x_{k+1} = x_k + Δ_k; if also ν_k ≥ ν̄ (``expand_ratio``)
+  and the step lies on the boundary, δ_{k+1} = min(δ̄, ω̄·δ_k).
+* ν_k < ν_: the step is rejected, x_{k+1} = x_k, δ_{k+1} = ω_·δ_k. A rejected step is never applied.
+* With s_k = Δ_k and y_k = ∇f(x_k + Δ_k) − ∇f(x_k) — the trial gradient always from a fresh evaluation at
+  the trial point — B is updated when s_kᵀy_k ≥ κ (accepted or not, as in the paper), else kept.
+
+The loop runs while ‖∇f_k‖ > ε and k < K and returns the last accepted iterate. A trial point where f or
+∇f is not finite counts as a rejection (ν = −∞) and is logged.
+
+Choices the paper leaves open (see ``docs/qntrm.md``):
+
+* ``constraint`` — what the radius δ bounds: ``"quadratic"`` ΔᵀFΔ ≤ δ (the appendix read literally),
+  ``"kl"`` ½ΔᵀFΔ ≤ δ (δ is then the second-order KL of each inner step, TRPO's unit; the default), or
+  ``"norm"`` √(ΔᵀFΔ) ≤ δ (the authors' released code).
+* ``initial_hessian`` — B₀: ``"metric"`` (F at x₀, damped; then β = 1, Δ_QN = Δ_GD and the first step is
+  TRPO's natural-gradient step; the default) or a positive float σ for B₀ = σI (the authors' code, σ = 1).
+* ``initial_radius`` δ₀ (default 0.01, TRPO's KL step in the ``"kl"`` form).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Callable, Literal
+
+import torch
+
+from .bfgs import CompactBFGS, OperatorHessian, ScaledIdentity
+from .dogleg import DoglegSubproblem
+
+MatVec = Callable[[torch.Tensor], torch.Tensor]
+FunAndGrad = Callable[[torch.Tensor], tuple[float, torch.Tensor]]
+MetricAt = Callable[[torch.Tensor], MatVec]
+Constraint = Literal["quadratic", "kl", "norm"]
+CONSTRAINTS: tuple[str, ...] = ("quadratic", "kl", "norm")
+
+
+@dataclass(frozen=True)
+class QNTRMOptions:
+    """Parameters of QNTRM; the paper's values are the defaults (its section 5).
+
+    Attributes:
+        max_iter: K, the limit on inner iterations (10).
+        accept_ratio: ν_, accept a step if ν ≥ ν_ (0.1).
+        expand_ratio: ν̄, enlarge δ if ν ≥ ν̄ and the step is on the boundary (0.75).
+        shrink_factor: ω_ ∈ (0, 1), δ ← ω_·δ on rejection (0.3).
+        expand_factor: ω̄ > 1, δ ← min(δ̄, ω̄·δ) on expansion (2.0).
+        min_curvature: κ, update BFGS only if sᵀy ≥ κ (1e-3).
+        max_radius: δ̄ (0.1).
+        initial_radius: δ₀ ∈ (0, δ̄] (0.01).
+        gtol: ε, stop when ‖∇f‖ ≤ ε (1e-8).
+        constraint: ``"kl"`` (½ΔᵀFΔ ≤ δ), ``"quadratic"`` (ΔᵀFΔ ≤ δ) or ``"norm"`` (√ΔᵀFΔ ≤ δ).
+        initial_hessian: ``"metric"`` for B₀ = F(x₀) + λI, or σ > 0 for B₀ = σI.
+        damping: λ ≥ 0 added to the metric, F + λI (0.1).
+        cg_max_iter, cg_tol: CG for F⁻¹g (10, 1e-10).
+        bfgs_cg_max_iter: CG iterations for B⁻¹g when B₀ is the metric (50).
+        memory: BFGS pairs kept; ``None`` keeps all K (exact BFGS).
+    """
+
+    max_iter: int = 10
+    accept_ratio: float = 0.1
+    expand_ratio: float = 0.75
+    shrink_factor: float = 0.3
+    expand_factor: float = 2.0
+    min_curvature: float = 1e-3
+    max_radius: float = 0.1
+    initial_radius: float = 0.01
+    gtol: float = 1e-8
+    constraint: Constraint = "kl"
+    initial_hessian: Literal["metric"] | float = "metric"
+    damping: float = 0.1
+    cg_max_iter: int = 10
+    cg_tol: float = 1e-10
+    bfgs_cg_max_iter: int = 50
+    memory: int | None = None
+
+    def __post_init__(self) -> None:
+        for problem in self.problems():
+            raise ValueError(problem)
+
+    def problems(self) -> list[str]:
+        """Every violated constraint on the parameters, each naming the field and the fix."""
+        out = []
+
+        def need(ok: bool, message: str) -> None:
+            if not ok:
+                out.append(message)
+
+        def finite(name: str) -> bool:
+            value = getattr(self, name)
+            ok = isinstance(value, (int, float)) and math.isfinite(value)
+            need(ok, f"{name} must be a finite number, got {value!r}")
+            return ok
+
+        need(isinstance(self.max_iter, int) and self.max_iter >= 1, f"max_iter (K) must be an integer ≥ 1, got {self.max_iter!r}")
+        if finite("accept_ratio") and finite("expand_ratio"):
+            need(0 < self.accept_ratio < self.expand_ratio < 1,
+                 f"need 0 < accept_ratio < expand_ratio < 1, got accept_ratio={self.accept_ratio}, expand_ratio={self.expand_ratio}")
+        if finite("shrink_factor"):
+            need(0 < self.shrink_factor < 1, f"shrink_factor must lie in (0, 1), got {self.shrink_factor}")
+        if finite("expand_factor"):
+            need(self.expand_factor > 1, f"expand_factor must be > 1, got {self.expand_factor}")
+        if finite("min_curvature"):
+            need(self.min_curvature > 0, f"min_curvature (kappa) must be > 0, got {self.min_curvature}")
+        if finite("max_radius"):
+            need(self.max_radius > 0, f"max_radius must be > 0, got {self.max_radius}")
+            if finite("initial_radius"):
+                need(0 < self.initial_radius <= self.max_radius,
+                     f"initial_radius must lie in (0, max_radius={self.max_radius}], got {self.initial_radius}")
+        if finite("gtol"):
+            need(self.gtol >= 0, f"gtol must be ≥ 0, got {self.gtol}")
+        need(self.constraint in CONSTRAINTS, f"constraint must be one of {', '.join(CONSTRAINTS)}, got {self.constraint!r}")
+        if self.initial_hessian != "metric":
+            ok = isinstance(self.initial_hessian, (int, float)) and math.isfinite(self.initial_hessian) and self.initial_hessian > 0
+            need(ok, f"initial_hessian must be 'metric' or a positive number, got {self.initial_hessian!r}")
+        if finite("damping"):
+            need(self.damping >= 0, f"damping must be ≥ 0, got {self.damping}")
+        need(isinstance(self.cg_max_iter, int) and self.cg_max_iter >= 1, f"cg_max_iter must be an integer ≥ 1, got {self.cg_max_iter!r}")
+        need(isinstance(self.bfgs_cg_max_iter, int) and self.bfgs_cg_max_iter >= 1,
+             f"bfgs_cg_max_iter must be an integer ≥ 1, got {self.bfgs_cg_max_iter!r}")
+        if finite("cg_tol"):
+            need(self.cg_tol >= 0, f"cg_tol must be ≥ 0, got {self.cg_tol}")
+        need(self.memory is None or (isinstance(self.memory, int) and self.memory >= 1),
+             f"memory must be None or an integer ≥ 1, got {self.memory!r}")
+        return out
+
+    def bound(self, radius: float) -> float:
+        """The bound r on ΔᵀFΔ that the radius δ stands for in the chosen ``constraint``."""
+        return {"quadratic": radius, "kl": 2.0 * radius, "norm": radius * radius}[self.constraint]
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    """One inner iteration of QNTRM.
+
+    ``f`` and ``grad_norm`` are at x_k (before the step); ``radius`` is δ_k (the radius used);
+    ``nu`` the ratio ν_k; ``kind`` the dogleg branch; ``bfgs_updated`` whether (s_k, y_k) entered B;
+    ``reason`` is empty or says why a step was rejected without a ratio (non-finite trial values).
+    """
+
+    k: int
+    f: float
+    grad_norm: float
+    radius: float
+    nu: float
+    kind: str
+    accepted: bool
+    bfgs_updated: bool
+    step_metric_norm_sq: float
+    on_boundary: bool
+    predicted_change: float
+    actual_change: float
+    reason: str = ""
+
+
+@dataclass
+class QNTRMResult:
+    """Outcome of :func:`minimize_qntrm`.
+
+    Attributes:
+        x: the last accepted iterate (x₀ if no step was accepted).
+        fun, grad: f and ∇f at ``x``.
+        nit: inner iterations performed.
+        status: ``"max_iter"``, ``"gtol"`` or ``"nonfinite_start"`` (f or ∇f at x₀ not finite; x = x₀).
+        radius: the radius δ after the last iteration.
+        history: one :class:`IterationRecord` per iteration.
+        n_fun: evaluations of f and ∇f (including the one at x₀).
+        n_metric_products: products with F (including B₀ products when B₀ is the metric).
+        n_cg_iterations: CG iterations (F-solves and, for a metric B₀, B-solves).
+        model: the final BFGS model (its secant pairs are inspectable).
+    """
+
+    x: torch.Tensor
+    fun: float
+    grad: torch.Tensor
+    nit: int
+    status: str
+    radius: float
+    history: list[IterationRecord] = field(default_factory=list)
+    n_fun: int = 0
+    n_metric_products: int = 0
+    n_cg_iterations: int = 0
+    model: CompactBFGS | None = None
+
+    @property
+    def n_accepted(self) -> int:
+        return sum(r.accepted for r in self.history)
+
+    @property
+    def n_bfgs_updates(self) -> int:
+        return sum(r.bfgs_updated for r in self.history)
+
+    def kind_counts(self) -> dict[str, int]:
+        counts = {"QN": 0, "GD": 0, "DOGLEG": 0}
+        for r in self.history:
+            counts[r.kind] = counts.get(r.kind, 0) + 1
+        return counts
+
+    def history_dicts(self) -> list[dict]:
+        return [asdict(r) for r in self.history]
+
+
+class _CountingMetric:
+    """M = F + λI with a product counter shared by everything that uses F."""
+
+    def __init__(self, product: MatVec, damping: float, counter: list[int]):
+        self.product, self.damping, self.counter = product, damping, counter
+
+    def __call__(self, v: torch.Tensor) -> torch.Tensor:
+        self.counter[0] += 1
+        return self.product(v) + self.damping * v
+
+
+def minimize_qntrm(
+    fun_and_grad: FunAndGrad,
+    x0: torch.Tensor,
+    metric_at: MetricAt,
+    options: QNTRMOptions | None = None,
+) -> QNTRMResult:
+    """Minimise f from ``x0`` with QNTRM.
+
+    Args:
+        fun_and_grad: x ↦ (f(x), ∇f(x)), evaluated afresh at each x it is given.
+        x0: the starting point (1-D tensor; float64 recommended). It is not modified.
+        metric_at: x ↦ (v ↦ F(x)·v), the undamped metric at x; damping is added here.
+        options: :class:`QNTRMOptions`; the paper's values by default.
+    """
+    opts = options or QNTRMOptions()
+    products = [0]
+    dogleg = DoglegSubproblem(cg_max_iter=opts.cg_max_iter, cg_tol=opts.cg_tol)
+
+    x = x0.detach().clone()
+    f, g = fun_and_grad(x)
+    n_fun = 1
+    metric = _CountingMetric(metric_at(x), opts.damping, products)
+    if opts.initial_hessian == "metric":
+        model = CompactBFGS(OperatorHessian(metric), max_pairs=opts.memory,
+                            cg_max_iter=opts.bfgs_cg_max_iter, cg_tol=opts.cg_tol)
+    else:
+        model = CompactBFGS(ScaledIdentity(float(opts.initial_hessian)), max_pairs=opts.memory)
+
+    result = QNTRMResult(x=x, fun=f, grad=g, nit=0, status="max_iter", radius=opts.initial_radius)
+    if not (math.isfinite(f) and bool(torch.isfinite(g).all())):
+        result.status = "nonfinite_start"
+        result.n_fun = n_fun
+        return result
+
+    radius = opts.initial_radius
+    warm_start = None
+    cg_iterations = 0
+    for k in range(opts.max_iter):
+        grad_norm = float(torch.linalg.vector_norm(g))
+        if grad_norm <= opts.gtol:
+            result.status = "gtol"
+            break
+        step, u = dogleg.solve(g, model, metric, opts.bound(radius), warm_start=warm_start)
+        cg_iterations += step.cg_iterations
+        warm_start = u if u is not None else warm_start
+        x_trial = x + step.step
+        f_trial, g_trial = fun_and_grad(x_trial)
+        n_fun += 1
+
+        reason = ""
+        actual = f_trial - f
+        if not (math.isfinite(f_trial) and bool(torch.isfinite(g_trial).all())):
+            nu, reason = -math.inf, "non-finite f or gradient at the trial point"
+        elif not step.predicted_change < 0.0:
+            nu, reason = -math.inf, "model predicts no decrease"
+        else:
+            nu = actual / step.predicted_change
+
+        accepted = nu >= opts.accept_ratio
+        radius_used = radius
+        if accepted:
+            if nu >= opts.expand_ratio and step.on_boundary:
+                radius = min(opts.max_radius, opts.expand_factor * radius)
+        else:
+            radius = opts.shrink_factor * radius
+
+        updated = False
+        if bool(torch.isfinite(g_trial).all()):
+            updated = model.update(step.step, g_trial - g, opts.min_curvature)
+
+        result.history.append(IterationRecord(
+            k=k, f=f, grad_norm=grad_norm, radius=radius_used, nu=nu, kind=step.kind, accepted=accepted,
+            bfgs_updated=updated, step_metric_norm_sq=step.metric_norm_sq, on_boundary=step.on_boundary,
+            predicted_change=step.predicted_change, actual_change=actual, reason=reason,
+        ))
+        if accepted:
+            x, f, g = x_trial, f_trial, g_trial
+            metric = _CountingMetric(metric_at(x), opts.damping, products)
+        result.nit = k + 1
+
+    result.x, result.fun, result.grad, result.radius = x, f, g, radius
+    result.n_fun = n_fun
+    result.model = model
+    result.n_metric_products = products[0]
+    result.n_cg_iterations = cg_iterations + model.cg_iterations
+    return result

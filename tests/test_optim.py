@@ -1,0 +1,322 @@
+"""The QNTRM solver on plain vectors: CG, compact BFGS, the dogleg branches and the trust-region loop."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from qntrpo.optim import (
+    CompactBFGS, DoglegSubproblem, OperatorHessian, QNTRMOptions, ScaledIdentity, conjugate_gradient,
+    minimize_qntrm,
+)
+
+torch.set_default_dtype(torch.float64)
+
+
+def spd(n, cond=10.0, seed=0):
+    rng = np.random.default_rng(seed)
+    q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    eig = np.geomspace(1.0, cond, n)
+    return torch.tensor(q @ np.diag(eig) @ q.T)
+
+
+def dense_bfgs(b0, pairs):
+    """The paper's eq. (BFGS_update), applied literally to dense matrices."""
+    b = b0.clone()
+    for s, y in pairs:
+        bs = b @ s
+        b = b - torch.outer(bs, bs) / (s @ bs) + torch.outer(y, y) / (y @ s)
+    return b
+
+
+def random_pairs(n, m, hessian, seed=1):
+    gen = torch.Generator().manual_seed(seed)
+    pairs = []
+    for _ in range(m):
+        s = torch.randn(n, generator=gen)
+        pairs.append((s, hessian @ s + 0.01 * torch.randn(n, generator=gen)))
+    return pairs
+
+
+def test_cg_solves_spd_system_and_warm_start_costs_nothing_at_the_answer():
+    a = spd(20, cond=50.0)
+    b = torch.arange(20.0)
+    res = conjugate_gradient(lambda v: a @ v, b, max_iter=100, tol=1e-12)
+    assert res.converged
+    torch.testing.assert_close(a @ res.x, b, rtol=0, atol=1e-8)
+    again = conjugate_gradient(lambda v: a @ v, b, max_iter=100, tol=1e-8, x0=res.x)
+    assert again.iterations == 0 and again.converged
+
+
+@pytest.mark.parametrize("initial", ["identity", "operator"])
+def test_compact_bfgs_equals_dense_recursion_and_keeps_secant_and_positive_definiteness(initial):
+    n, m = 8, 5
+    hessian = spd(n, cond=30.0, seed=2)
+    b0_dense = 2.0 * torch.eye(n) if initial == "identity" else spd(n, cond=5.0, seed=3)
+    b0 = ScaledIdentity(2.0) if initial == "identity" else OperatorHessian(lambda v: b0_dense @ v)
+    model = CompactBFGS(b0, cg_max_iter=200, cg_tol=1e-13)
+    pairs = random_pairs(n, m, hessian)
+    for s, y in pairs:
+        assert model.update(s, y, min_curvature=1e-3)
+        b = model.dense(n)
+        torch.testing.assert_close(b @ s, y, rtol=1e-9, atol=1e-9)  # secant condition B_{k+1}s_k = y_k
+        assert torch.linalg.eigvalsh(0.5 * (b + b.T)).min() > 0
+    torch.testing.assert_close(model.dense(n), dense_bfgs(b0_dense, pairs), rtol=1e-9, atol=1e-9)
+    v = torch.linspace(-1, 1, n)
+    torch.testing.assert_close(model.matvec(model.solve(v)), v, rtol=1e-7, atol=1e-7)
+
+
+def test_bfgs_skips_pairs_below_curvature_threshold_and_limited_memory_keeps_the_newest():
+    n = 6
+    model = CompactBFGS(ScaledIdentity(1.0))
+    s = torch.ones(n)
+    assert not model.update(s, -s, min_curvature=1e-3)
+    assert not model.update(s, 1e-5 * s, min_curvature=1e-3)
+    assert model.num_pairs == 0
+    torch.testing.assert_close(model.dense(n), torch.eye(n))
+
+    hessian = spd(n, seed=4)
+    pairs = random_pairs(n, 5, hessian, seed=5)
+    limited = CompactBFGS(ScaledIdentity(1.0), max_pairs=2)
+    for p in pairs:
+        limited.update(*p, min_curvature=1e-3)
+    torch.testing.assert_close(limited.dense(n), dense_bfgs(torch.eye(n), pairs[-2:]), rtol=1e-9, atol=1e-9)
+
+
+def model_with(b_dense):
+    return CompactBFGS(OperatorHessian(lambda v: b_dense @ v), cg_max_iter=200, cg_tol=1e-14)
+
+
+def test_dogleg_qn_branch_returns_the_newton_step_inside_the_region():
+    n = 5
+    b, f = spd(n, 20.0, seed=6), spd(n, 8.0, seed=7)
+    g = torch.linspace(0.5, -1.0, n)
+    p_qn = -torch.linalg.solve(b, g)
+    bound = 2.0 * float(p_qn @ f @ p_qn)
+    step, _ = DoglegSubproblem(cg_max_iter=100).solve(g, model_with(b), lambda v: f @ v, bound)
+    assert step.kind == "QN" and not step.on_boundary
+    torch.testing.assert_close(step.step, p_qn, rtol=1e-8, atol=1e-10)
+    assert step.predicted_change == pytest.approx(float(g @ p_qn + 0.5 * p_qn @ b @ p_qn), rel=1e-9)
+
+
+def test_dogleg_gradient_branch_scales_the_optimal_gradient_step_back_to_the_boundary():
+    n = 5
+    b, f = spd(n, 20.0, seed=8), spd(n, 8.0, seed=9)
+    g = torch.linspace(0.5, -1.0, n)
+    u = torch.linalg.solve(f, g)
+    beta = float(g @ u) / float(u @ b @ u)  # eq. (defbetak)
+    p_gd = -beta * u
+    bound = 0.25 * float(p_gd @ f @ p_gd)
+    step, _ = DoglegSubproblem(cg_max_iter=100).solve(g, model_with(b), lambda v: f @ v, bound)
+    assert step.kind == "GD" and step.on_boundary
+    assert step.beta == pytest.approx(beta, rel=1e-9)
+    torch.testing.assert_close(step.step, math.sqrt(bound / float(p_gd @ f @ p_gd)) * p_gd, rtol=1e-8, atol=1e-10)
+    assert float(step.step @ f @ step.step) == pytest.approx(bound, rel=1e-9)
+
+
+def test_dogleg_segment_branch_takes_the_largest_root_on_the_boundary():
+    n = 6
+    b, f = spd(n, 50.0, seed=10), spd(n, 4.0, seed=11)
+    g = torch.linspace(1.0, -0.3, n)
+    u = torch.linalg.solve(f, g)
+    p_gd = -(float(g @ u) / float(u @ b @ u)) * u
+    p_qn = -torch.linalg.solve(b, g)
+    c_gd, c_qn = float(p_gd @ f @ p_gd), float(p_qn @ f @ p_qn)
+    assert c_gd < c_qn
+    bound = 0.5 * (c_gd + c_qn)
+    d = p_qn - p_gd
+    roots = np.roots([float(d @ f @ d), 2 * float(p_gd @ f @ d), c_gd - bound]).real
+    tau = max(r for r in roots if 0 <= r <= 1)
+    step, _ = DoglegSubproblem(cg_max_iter=100).solve(g, model_with(b), lambda v: f @ v, bound)
+    assert step.kind == "DOGLEG" and step.on_boundary
+    assert step.tau == pytest.approx(tau, rel=1e-8)
+    torch.testing.assert_close(step.step, p_gd + tau * d, rtol=1e-8, atol=1e-10)
+    assert float(step.step @ f @ step.step) == pytest.approx(bound, rel=1e-10)
+
+
+def quadratic(a, b):
+    def fun(x):
+        return float(0.5 * x @ a @ x + b @ x), a @ x + b
+    return fun
+
+
+def test_qntrm_converges_on_a_convex_quadratic_in_few_iterations():
+    n = 10
+    a = spd(n, cond=100.0, seed=12)
+    b = torch.linspace(-1, 1, n)
+    x_star = -torch.linalg.solve(a, b)
+    opts = QNTRMOptions(max_iter=100, max_radius=100.0, initial_radius=1.0, constraint="norm",
+                        initial_hessian=1.0, damping=0.0, min_curvature=1e-12, gtol=1e-6)
+    res = minimize_qntrm(quadratic(a, b), torch.zeros(n), lambda x: (lambda v: v), opts)
+    assert res.status == "gtol"
+    assert res.nit <= 3 * n  # condition number 100 from B₀ = I: a handful of sweeps, not hundreds
+    torch.testing.assert_close(res.x, x_star, rtol=0, atol=1e-6)
+    # With the exact Hessian as B₀ the first (full Newton) step solves it.
+    exact = minimize_qntrm(quadratic(a, b), torch.zeros(n), lambda x: (lambda v: a @ v),
+                           QNTRMOptions(max_iter=5, max_radius=100.0, initial_radius=100.0, damping=0.0, gtol=1e-9))
+    assert exact.history[0].kind == "QN" and exact.history[0].nu == pytest.approx(1.0)
+    torch.testing.assert_close(exact.x, x_star, rtol=0, atol=1e-8)
+
+
+def rosenbrock(x):
+    x = x.detach().requires_grad_(True)
+    f = (1 - x[0]) ** 2 + 100 * (x[1] - x[0] ** 2) ** 2
+    (g,) = torch.autograd.grad(f, x)
+    return float(f.detach()), g
+
+
+def test_qntrm_reaches_the_rosenbrock_minimum_with_euclidean_metric():
+    opts = QNTRMOptions(max_iter=300, max_radius=1.0, initial_radius=0.1, constraint="norm",
+                        initial_hessian=1.0, damping=0.0, min_curvature=1e-12, gtol=1e-8)
+    res = minimize_qntrm(rosenbrock, torch.tensor([-1.2, 1.0]), lambda x: (lambda v: v), opts)
+    torch.testing.assert_close(res.x, torch.tensor([1.0, 1.0]), rtol=0, atol=1e-5)
+    assert res.fun < 1e-10
+    assert res.kind_counts()["QN"] > 0 and res.n_accepted < res.nit  # both branches and rejections occurred
+
+
+class Recorder:
+    """Wraps a problem and records where f and the metric were evaluated."""
+
+    def __init__(self, fun, metric_matrix):
+        self.fun, self.metric_matrix = fun, metric_matrix
+        self.fun_points, self.metric_points = [], []
+
+    def fun_and_grad(self, x):
+        self.fun_points.append(x.clone())
+        return self.fun(x)
+
+    def metric_at(self, x):
+        self.metric_points.append(x.clone())
+        return lambda v: self.metric_matrix @ v
+
+
+@pytest.mark.parametrize("constraint", ["kl", "quadratic", "norm"])
+def test_every_step_respects_an_ill_conditioned_metric(constraint):
+    n = 8
+    metric = spd(n, cond=1e4, seed=13)
+    a, b = spd(n, cond=30.0, seed=14), torch.linspace(-2, 2, n)
+    rec = Recorder(quadratic(a, b), metric)
+    opts = QNTRMOptions(max_iter=15, constraint=constraint, damping=0.0, initial_radius=0.01, max_radius=0.1)
+    res = minimize_qntrm(rec.fun_and_grad, torch.zeros(n), rec.metric_at, opts)
+    accepted_points = [torch.zeros(n)]
+    for record, trial in zip(res.history, rec.fun_points[1:]):
+        step = trial - accepted_points[-1]
+        quad = float(step @ metric @ step)
+        assert quad <= opts.bound(record.radius) * (1 + 1e-8)
+        if record.on_boundary:
+            assert quad == pytest.approx(opts.bound(record.radius), rel=1e-6)
+        if record.accepted:
+            accepted_points.append(trial)
+    # F_k is evaluated at x₀ and at each accepted iterate, nowhere else.
+    assert len(rec.metric_points) == len(accepted_points)
+    for p, q in zip(rec.metric_points, accepted_points):
+        torch.testing.assert_close(p, q)
+    torch.testing.assert_close(res.x, accepted_points[-1])
+    assert res.fun < quadratic(a, b)(torch.zeros(n))[0]
+
+
+def test_secant_pairs_use_fresh_gradients_at_the_trial_points():
+    n = 6
+    a, b = spd(n, cond=20.0, seed=15), torch.ones(n)
+    res = minimize_qntrm(quadratic(a, b), torch.zeros(n), lambda x: (lambda v: v),
+                         QNTRMOptions(damping=0.0, min_curvature=1e-12))
+    assert res.model.num_pairs >= 3
+    for s, y in zip(res.model.s, res.model.y):  # y = ∇f(x+s) − ∇f(x) = A s for a quadratic
+        torch.testing.assert_close(y, a @ s, rtol=1e-10, atol=1e-12)
+
+
+def test_a_rejected_step_is_never_applied_and_the_last_accepted_iterate_is_returned():
+    n = 4
+    a, b = torch.eye(n), -torch.ones(n)
+    base = quadratic(a, b)
+    calls = []
+
+    def fun(x):  # every trial after the second returns a worse value: all later steps are rejected
+        calls.append(x.clone())
+        f, g = base(x)
+        return (f + 1e3, g) if len(calls) > 2 else (f, g)
+
+    res = minimize_qntrm(fun, torch.zeros(n), lambda x: (lambda v: v), QNTRMOptions(max_iter=6, damping=0.0))
+    assert [r.accepted for r in res.history] == [True] + [False] * 5
+    torch.testing.assert_close(res.x, calls[1])
+    assert res.fun == pytest.approx(base(calls[1])[0])
+    radii = [r.radius for r in res.history]
+    for before, after in zip(radii[1:], radii[2:]):
+        assert after == pytest.approx(0.3 * before)
+
+
+def test_radius_grows_only_on_a_good_boundary_step_and_is_capped():
+    n = 3
+    res = minimize_qntrm(quadratic(torch.eye(n), -10 * torch.ones(n)), torch.zeros(n),
+                         lambda x: (lambda v: v), QNTRMOptions(max_iter=6, damping=0.0, initial_radius=0.01))
+    radii = [r.radius for r in res.history]
+    assert radii[:4] == pytest.approx([0.01, 0.02, 0.04, 0.08])
+    assert radii[4] == pytest.approx(0.1)  # min(δ̄, ω̄·δ)
+    assert all(r.on_boundary and r.nu >= 0.75 for r in res.history[:4])
+
+
+def test_non_finite_trial_values_are_rejected_logged_and_the_solver_goes_on():
+    n = 3
+    base = quadratic(torch.eye(n), -torch.ones(n))
+    calls = [0]
+
+    def fun(x):
+        calls[0] += 1
+        f, g = base(x)
+        if calls[0] == 2:
+            return float("nan"), g * float("nan")
+        return f, g
+
+    res = minimize_qntrm(fun, torch.zeros(n), lambda x: (lambda v: v), QNTRMOptions(max_iter=5, damping=0.0))
+    first = res.history[0]
+    assert not first.accepted and not first.bfgs_updated and "non-finite" in first.reason
+    assert res.n_accepted >= 1 and bool(torch.isfinite(res.x).all())
+    assert res.fun < 0
+
+
+def test_zero_gradient_and_non_finite_start_leave_x0_untouched():
+    x0 = torch.ones(3)
+    res = minimize_qntrm(lambda x: (0.0, torch.zeros(3)), x0, lambda x: (lambda v: v))
+    assert res.status == "gtol" and res.nit == 0
+    torch.testing.assert_close(res.x, x0)
+    res = minimize_qntrm(lambda x: (float("inf"), torch.zeros(3)), x0, lambda x: (lambda v: v))
+    assert res.status == "nonfinite_start"
+    torch.testing.assert_close(res.x, x0)
+
+
+def test_without_curvature_updates_the_solver_still_descends():
+    n = 5
+    a = spd(n, cond=10.0, seed=16)
+    res = minimize_qntrm(quadratic(a, torch.ones(n)), torch.zeros(n), lambda x: (lambda v: a @ v),
+                         QNTRMOptions(min_curvature=1e9, max_iter=10))
+    assert res.n_bfgs_updates == 0
+    assert res.n_accepted >= 1 and res.fun < 0
+
+
+def test_metric_initial_hessian_makes_the_first_step_the_natural_gradient_step():
+    n = 6
+    f = spd(n, cond=50.0, seed=17)
+    a = spd(n, cond=5.0, seed=18)
+    g0 = torch.linspace(-1, 1, n)
+    opts = QNTRMOptions(max_iter=1, damping=0.1, initial_radius=0.01, cg_max_iter=100)
+    rec = Recorder(quadratic(a, g0), f)
+    minimize_qntrm(rec.fun_and_grad, torch.zeros(n), rec.metric_at, opts)
+    damped = f + 0.1 * torch.eye(n)
+    natural = torch.linalg.solve(damped, g0)
+    expected = -math.sqrt(2 * 0.01 / float(natural @ damped @ natural)) * natural  # TRPO's full step
+    torch.testing.assert_close(rec.fun_points[1], expected, rtol=1e-7, atol=1e-10)
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    ({"accept_ratio": 0.8, "expand_ratio": 0.75}, "accept_ratio"),
+    ({"expand_factor": 1.0}, "expand_factor"),
+    ({"max_radius": 0.0}, "max_radius"),
+    ({"max_iter": 0}, "max_iter"),
+    ({"initial_radius": 0.5}, "initial_radius"),
+    ({"constraint": "box"}, "constraint"),
+    ({"shrink_factor": float("nan")}, "shrink_factor"),
+])
+def test_invalid_options_are_refused_with_the_field_named(kwargs, field):
+    with pytest.raises(ValueError, match=field):
+        QNTRMOptions(**kwargs)
