@@ -1,0 +1,198 @@
+"""The ``qntrpo`` command: train, evaluate, plot.
+
+Every problem with the user's input is reported as one line on stderr with exit status 2, before any
+environment is built or anything is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import fields
+from typing import Any, NoReturn, Sequence
+
+from .rl.config import CONFIGS, CommonConfig, ConfigError, QNTRPOConfig, TRPOConfig, flag
+
+
+class UsageError(Exception):
+    pass
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (``qntrpo train: error: ... (see --help)``) and exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(f"{self.prog}: error: {message} (see {self.prog} --help)")
+
+
+def _hyperparameter_fields() -> list:
+    seen: dict[str, Any] = {}
+    for cls in (CommonConfig, TRPOConfig, QNTRPOConfig):
+        for f in fields(cls):
+            seen.setdefault(f.name, (f, cls))
+    return list(seen.values())
+
+
+def build_parser() -> Parser:
+    parser = Parser(prog="qntrpo", description="Quasi-Newton Trust Region Policy Optimization (and TRPO) for Gymnasium.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+
+    train = sub.add_parser("train", help="train a policy and write a run directory",
+                           description="Train with QNTRPO or TRPO; writes config.json, progress.csv, checkpoints/ and model.pt to --out.")
+    train.add_argument("--env", required=True, help="Gymnasium environment id, e.g. Hopper-v5")
+    train.add_argument("--algo", required=True, choices=sorted(CONFIGS), help="policy-step solver")
+    train.add_argument("--total-steps", required=True, help="environment steps to train for (whole iterations)")
+    train.add_argument("--seed", default="0", help="random seed (default 0)")
+    train.add_argument("--out", required=True, help="run directory to create")
+    train.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    train.add_argument("--resume", action="store_true", help="continue the run in --out from its newest checkpoint")
+    train.add_argument("--no-progress", action="store_true", help="no progress bar; one log line per iteration")
+    groups = {CommonConfig: train.add_argument_group("hyperparameters (both algorithms)"),
+              TRPOConfig: train.add_argument_group("TRPO step (--algo trpo)"),
+              QNTRPOConfig: train.add_argument_group("QNTRM step (--algo qntrpo)")}
+    for f, cls in _hyperparameter_fields():
+        default = ",".join(map(str, f.default)) if isinstance(f.default, tuple) else f.default
+        groups[cls].add_argument(flag(f.name), dest=f"hp_{f.name}", default=None, metavar="X",
+                                 help=f"{f.metadata['help']} (default {default})")
+
+    evaluate = sub.add_parser("evaluate", help="deterministic evaluation of a trained run",
+                              description="Run the deterministic policy (mean action / most likely action) of a run directory.")
+    evaluate.add_argument("run_dir", help="a run directory (uses model.pt, else the newest checkpoint) or a .pt file")
+    evaluate.add_argument("--episodes", default="10", help="number of episodes (default 10)")
+    evaluate.add_argument("--seed", default=None, help="seed of the evaluation episodes (default: the run's seed + 1000003)")
+    evaluate.add_argument("--json", action="store_true", help="print one JSON object")
+
+    plot = sub.add_parser("plot", help="learning curves of one or more runs",
+                          description="Return vs environment steps; runs grouped by algorithm (mean ± std across seeds), one panel per env.")
+    plot.add_argument("run_dirs", nargs="+", help="run directories")
+    plot.add_argument("--out", required=True, help="output PNG file")
+    plot.add_argument("--title", default=None, help="figure title")
+    return parser
+
+
+def _int(name: str, raw: str, minimum: int) -> int:
+    try:
+        value = float(raw)
+        if not value.is_integer():
+            raise ValueError
+        value = int(value)
+    except (TypeError, ValueError, OverflowError):
+        raise ConfigError(f"{name} must be an integer, got {raw!r}") from None
+    if value < minimum:
+        raise ConfigError(f"{name} must be ≥ {minimum}, got {value}")
+    return value
+
+
+def _train(args: argparse.Namespace) -> int:
+    from .rl.envs import check_env_id
+    from .run import execute_run, prepare_run
+
+    total_steps = _int("--total-steps", args.total_steps, 1)
+    seed = _int("--seed", args.seed, 0)
+    given = {k[3:]: v for k, v in vars(args).items() if k.startswith("hp_") and v is not None}
+    config_class = CONFIGS[args.algo]
+    for name in given:
+        if name not in config_class.field_names():
+            other = next(a for a, c in CONFIGS.items() if name in c.field_names())
+            raise ConfigError(f"{flag(name)} applies to --algo {other} only: remove it or use --algo {other}")
+    config_class.from_dict(given)  # every hyperparameter checked before the env id and the output directory
+    check_env_id(args.env)
+    agent, run, rows = prepare_run(args.out, args.algo, args.env, seed, total_steps, given,
+                                   overwrite=args.overwrite, resume=args.resume, command=sys.argv)
+    with _Reporter(total_steps, agent.env_steps, args.algo, args.no_progress) as report:
+        rows = execute_run(agent, run, rows, total_steps, callback=report)
+    last = rows[-1] if rows else {}
+    print(f"trained {args.algo} on {args.env} for {agent.env_steps} steps ({agent.iteration} iterations); "
+          f"last batch return {last.get('return_mean', math.nan):.1f}; run directory {run.path}")
+    return 0
+
+
+class _Reporter:
+    """A rich progress bar (steps, return, KL, δ), or one plain line per iteration."""
+
+    def __init__(self, total: int, done: int, algo: str, plain: bool):
+        self.total, self.done, self.algo = total, done, algo
+        self.plain = plain or not sys.stderr.isatty()
+        self.progress = None
+
+    def __enter__(self) -> "_Reporter":
+        if not self.plain:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self.progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                                     TextColumn("{task.fields[stats]}"), TimeRemainingColumn(), transient=False)
+            self.progress.start()
+            self.task = self.progress.add_task(self.algo, total=self.total, completed=self.done, stats="")
+        return self
+
+    def __call__(self, row: dict[str, Any]) -> None:
+        stats = f"return {row['return_mean']:8.1f}  KL {row['kl']:.4f}"
+        if "final_radius" in row:
+            stats += f"  δ {row['final_radius']:.3g}"
+        if self.progress is not None:
+            self.progress.update(self.task, completed=min(row["env_steps"], self.total), stats=stats)
+        else:
+            print(f"iter {row['iteration']:4d}  steps {row['env_steps']:8d}  {stats}  "
+                  f"time {row['time_total']:.2f}s", file=sys.stderr, flush=True)
+
+    def __exit__(self, *exc: object) -> None:
+        if self.progress is not None:
+            self.progress.stop()
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import numpy as np
+
+    from .rl.agent import PolicyOptimizer
+    from .run import RunDirectory
+
+    episodes = _int("--episodes", args.episodes, 1)
+    seed = None if args.seed is None else _int("--seed", args.seed, 0)
+    path = Path(args.run_dir)
+    if path.is_dir():
+        path = RunDirectory(path).latest_model_path()
+    agent = PolicyOptimizer.load(path)
+    returns = agent.evaluate(episodes, seed=seed)
+    result = {"mean_return": float(np.mean(returns)), "std_return": float(np.std(returns)), "episodes": episodes,
+              "returns": returns, "env_id": agent.env_id, "algo": agent.algo, "env_steps": agent.env_steps,
+              "model": str(path)}
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(f"{agent.algo} on {agent.env_id} after {agent.env_steps} steps: "
+              f"return {result['mean_return']:.1f} ± {result['std_return']:.1f} over {episodes} episodes")
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from .experiments.plot import plot_runs
+
+    plot_runs(args.run_dirs, args.out, title=args.title)
+    print(f"wrote {args.out}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from .io import CheckpointError
+
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return {"train": _train, "evaluate": _evaluate, "plot": _plot}[args.command](args)
+    except UsageError as exc:
+        print(str(exc), file=sys.stderr)
+    except (ConfigError, CheckpointError) as exc:
+        print(f"qntrpo: error: {exc}", file=sys.stderr)
+    except KeyboardInterrupt:
+        print("qntrpo: interrupted; the run directory holds everything up to the last checkpoint "
+              "(continue with --resume)", file=sys.stderr)
+        return 130
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,71 @@
+"""Learning curves in the style of the paper's Figure 2: return vs environment steps, mean ± std over seeds."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import pandas as pd
+
+from ..rl.config import ConfigError
+from ..run import RunDirectory
+
+COLORS = {"qntrpo": "tab:red", "trpo": "tab:blue", "sb3-trpo": "tab:green"}
+
+
+def load_curves(run_dirs: Sequence[str | Path]) -> dict[str, dict[str, list[pd.DataFrame]]]:
+    """{env_id: {algo: [progress frames]}} for the given run directories."""
+    curves: dict[str, dict[str, list[pd.DataFrame]]] = defaultdict(lambda: defaultdict(list))
+    for d in run_dirs:
+        run = RunDirectory(d)
+        config = run.read_config()
+        progress = run.read_progress()
+        if progress.empty or "return_mean" not in progress:
+            raise ConfigError(f"{run.progress_path} has no iterations yet: train the run before plotting it")
+        curves[config["env_id"]][config["algo"]].append(progress[["env_steps", "return_mean"]].dropna())
+    return curves
+
+
+def mean_std_curve(frames: list[pd.DataFrame], points: int = 200) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Interpolate each run's return onto a common step grid (up to the shortest run) and average."""
+    end = min(f["env_steps"].max() for f in frames)
+    start = max(f["env_steps"].min() for f in frames)
+    grid = np.linspace(start, end, points) if end > start else np.array([end])
+    values = np.stack([np.interp(grid, f["env_steps"], f["return_mean"]) for f in frames])
+    return grid, values.mean(0), values.std(0)
+
+
+def plot_runs(run_dirs: Sequence[str | Path], out: str | Path, title: str | None = None) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    curves = load_curves(run_dirs)
+    envs = sorted(curves)
+    fig, axes = plt.subplots(1, len(envs), figsize=(5.5 * len(envs), 4), squeeze=False)
+    for ax, env in zip(axes[0], envs):
+        for algo in sorted(curves[env]):
+            frames = curves[env][algo]
+            steps, mean, std = mean_std_curve(frames)
+            color = COLORS.get(algo)
+            ax.plot(steps, mean, label=f"{algo} ({len(frames)} seed{'s' if len(frames) > 1 else ''})", color=color)
+            if len(frames) > 1:
+                ax.fill_between(steps, mean - std, mean + std, alpha=0.2, color=color)
+        ax.set_title(env)
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel("average batch return")
+        ax.grid(alpha=0.3)
+        ax.legend()
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp.png")
+    fig.savefig(tmp, dpi=120)
+    plt.close(fig)
+    tmp.replace(out)
+    return out

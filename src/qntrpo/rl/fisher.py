@@ -1,0 +1,83 @@
+"""Analytic Fisher-vector products for the MLP policies, without automatic differentiation.
+
+The Fisher of a policy whose distribution parameters φ(s; θ) are an MLP output is the Gauss-Newton form
+F = mean_s J(s)ᵀ M(s) J(s), J = ∂φ/∂θ. For a tanh MLP with layers z_l = h_{l−1}W_lᵀ + b_l,
+h_l = tanh(z_l) (the last layer linear), and activations h_l cached at θ:
+
+* forward (J v), tangents (dW_l, db_l):  dz_l = dh_{l−1}W_lᵀ + h_{l−1}dW_lᵀ + db_l,  dh_l = (1 − h_l²)⊙dz_l;
+* backward (Jᵀ w), cotangent w on the output:  ∂W_l = g_lᵀh_{l−1},  ∂b_l = Σ g_l,
+  g_{l−1} = (g_l W_l)⊙(1 − h_{l−1}²).
+
+A product costs four matrix products per layer, with none of autograd's bookkeeping; it equals the
+``torch.func`` product of :meth:`qntrpo.rl.objective.SurrogateProblem.fisher_at` (tested).
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import torch
+from torch import nn
+
+from .policies import CategoricalPolicy, GaussianPolicy
+
+
+def supports_analytic_fisher(policy: nn.Module) -> bool:
+    net = policy.mean if isinstance(policy, GaussianPolicy) else getattr(policy, "logits", None)
+    if not isinstance(policy, (GaussianPolicy, CategoricalPolicy)) or not isinstance(net, nn.Sequential):
+        return False
+    return all(isinstance(m, (nn.Linear, nn.Tanh)) for m in net)
+
+
+def analytic_fisher(policy: nn.Module, theta: torch.Tensor, obs: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
+    """v ↦ F(θ)·v over ``obs`` (undamped), for a :class:`GaussianPolicy` or :class:`CategoricalPolicy`."""
+    gaussian = isinstance(policy, GaussianPolicy)
+    names = [name for name, _ in policy.named_parameters()]
+    sizes = [p.numel() for p in policy.parameters()]
+    shapes = [p.shape for p in policy.parameters()]
+    # Positions of the MLP's (weight, bias) pairs and of log_std in the flat vector.
+    layer_idx = [i for i, name in enumerate(names) if name != "log_std"]
+    std_idx = names.index("log_std") if gaussian else None
+    pieces = [t.view(s) for t, s in zip(theta.detach().split(sizes), shapes)]
+    n_layers = len(layer_idx) // 2
+    weights = [pieces[layer_idx[2 * l]] for l in range(n_layers)]
+    biases = [pieces[layer_idx[2 * l + 1]] for l in range(n_layers)]
+    log_std = pieces[std_idx] if gaussian else None
+
+    # Cache the activations h_0 … h_{L−1} and the output at θ.
+    hs = [obs]
+    for l, w in enumerate(weights):
+        z = torch.addmm(biases[l], hs[-1], w.T)
+        hs.append(torch.tanh(z) if l < n_layers - 1 else z)
+    out = hs.pop()
+    derivs = [1.0 - h * h for h in hs[1:]]  # tanh' at each hidden layer
+    n = obs.shape[0]
+    if gaussian:
+        out_weight = torch.exp(-2.0 * log_std) / n
+    else:
+        probs = torch.softmax(out, -1)
+
+    def product(v: torch.Tensor) -> torch.Tensor:
+        vs = [t.view(s) for t, s in zip(v.split(sizes), shapes)]
+        dh = None
+        for l, w in enumerate(weights):
+            dz = torch.addmm(vs[layer_idx[2 * l + 1]], hs[l], vs[layer_idx[2 * l]].T)
+            if dh is not None:
+                dz = dz.addmm_(dh, w.T)
+            dh = dz * derivs[l] if l < n_layers - 1 else dz
+        if gaussian:
+            g = dh * out_weight
+        else:
+            pd = probs * dh
+            g = (pd - probs * pd.sum(-1, keepdim=True)) / n
+        grads: list[torch.Tensor] = [None] * len(pieces)  # type: ignore[list-item]
+        for l in reversed(range(n_layers)):
+            grads[layer_idx[2 * l]] = g.T @ hs[l]
+            grads[layer_idx[2 * l + 1]] = g.sum(0)
+            if l > 0:
+                g = (g @ weights[l]) * derivs[l - 1]
+        if gaussian:
+            grads[std_idx] = 2.0 * vs[std_idx]
+        return torch.cat([t.reshape(-1) for t in grads])
+
+    return product

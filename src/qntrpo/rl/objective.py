@@ -1,0 +1,156 @@
+"""The per-iteration policy problem of TRPO and QNTRPO on a flat parameter vector θ.
+
+For a batch {(s_i, a_i, Â_i)} collected with π_old = π_θold,
+
+    f(θ) = −L(θ) = −mean_i[ exp(log π_θ(a_i|s_i) − log π_old(a_i|s_i)) · Â_i ],
+    D̄_KL(θ) = mean_i KL(π_old(·|s_i) ‖ π_θ(·|s_i)),
+
+and the Fisher information at θ, F(θ) = mean_i J_iᵀ M_i J_i, with J_i the Jacobian of the distribution
+parameters at s_i with respect to θ and M_i their Fisher information (closed form, see
+:mod:`qntrpo.rl.distributions`). F(θ_old) is the Hessian of D̄_KL at θ_old. F·v costs one forward-mode
+Jacobian product and one reverse-mode product, on an optional random sub-sample of the batch.
+
+Every evaluation runs the network afresh at the θ it is given (``torch.func.functional_call``), so a
+gradient at a trial point never comes from a graph built elsewhere.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import torch
+from torch import nn
+from torch.func import functional_call, jvp, vjp
+
+from .fisher import analytic_fisher, supports_analytic_fisher
+
+
+class FlatParameters:
+    """Maps a flat vector to a module's named parameters (views, so gradients flow to the vector)."""
+
+    def __init__(self, module: nn.Module):
+        self.names = [name for name, _ in module.named_parameters()]
+        self.shapes = [p.shape for _, p in module.named_parameters()]
+        self.numels = [p.numel() for _, p in module.named_parameters()]
+
+    def unflatten(self, theta: torch.Tensor) -> dict[str, torch.Tensor]:
+        return {n: t.view(s) for n, t, s in zip(self.names, theta.split(self.numels), self.shapes)}
+
+    @staticmethod
+    def flatten(module: nn.Module) -> torch.Tensor:
+        return torch.cat([p.detach().reshape(-1) for p in module.parameters()])
+
+    @staticmethod
+    def assign(module: nn.Module, theta: torch.Tensor) -> None:
+        torch.nn.utils.vector_to_parameters(theta.detach().clone(), module.parameters())
+
+
+class SurrogateProblem:
+    """f, ∇f, D̄_KL and F·v for one batch.
+
+    Args:
+        policy: the policy module; its parameters are θ_old and are not changed here.
+        obs, actions, advantages: the batch (advantages already normalised if wanted).
+        fisher_fraction: fraction of the batch used for F·v (1.0 = all; e.g. 0.2 for a cheaper product).
+        generator: RNG for the Fisher sub-sample.
+        analytic: use the hand-written Fisher product when the policy supports it (default True).
+    """
+
+    def __init__(self, policy: nn.Module, obs: torch.Tensor, actions: torch.Tensor, advantages: torch.Tensor,
+                 fisher_fraction: float = 1.0, generator: torch.Generator | None = None, analytic: bool = True):
+        self.policy, self.dist = policy, policy.distribution
+        self.flat = FlatParameters(policy)
+        self.theta_old = FlatParameters.flatten(policy)
+        self.obs, self.actions, self.advantages = obs, actions, advantages
+        with torch.no_grad():
+            self.old_params = tuple(t.detach() for t in self._dist_params(self.theta_old, obs))
+            self.old_log_prob = self.dist.log_prob(self.old_params, actions)
+        n = obs.shape[0]
+        if fisher_fraction < 1.0:
+            m = max(1, int(round(fisher_fraction * n)))
+            self.fisher_obs = obs[torch.randperm(n, generator=generator)[:m]]
+        else:
+            self.fisher_obs = obs
+        self.n_fun = self.n_fvp = 0
+        self.analytic = analytic and supports_analytic_fisher(policy)
+
+    def _dist_params(self, theta: torch.Tensor, obs: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        return functional_call(self.policy, self.flat.unflatten(theta), (obs,))
+
+    def _loss(self, theta: torch.Tensor) -> torch.Tensor:
+        log_prob = self.dist.log_prob(self._dist_params(theta, self.obs), self.actions)
+        return -(torch.exp(log_prob - self.old_log_prob) * self.advantages).mean()
+
+    def loss(self, theta: torch.Tensor) -> float:
+        """f(θ) = −L(θ)."""
+        self.n_fun += 1
+        with torch.no_grad():
+            return float(self._loss(theta))
+
+    def loss_and_grad(self, theta: torch.Tensor) -> tuple[float, torch.Tensor]:
+        """(f(θ), ∇f(θ)) from a fresh forward and backward pass at θ."""
+        self.n_fun += 1
+        theta = theta.detach().requires_grad_(True)
+        loss = self._loss(theta)
+        (grad,) = torch.autograd.grad(loss, theta)
+        return float(loss.detach()), grad
+
+    def kl(self, theta: torch.Tensor) -> float:
+        """D̄_KL(θ) = mean KL(π_old ‖ π_θ) over the batch."""
+        with torch.no_grad():
+            return float(self.dist.kl(self.old_params, self._dist_params(theta, self.obs)).mean())
+
+    def entropy(self, theta: torch.Tensor) -> float:
+        with torch.no_grad():
+            return float(self.dist.entropy(self._dist_params(theta, self.obs)).mean())
+
+    def fisher_at(self, theta: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
+        """v ↦ F(θ)·v, undamped, with the forward pass at θ cached for repeated products.
+
+        Uses the hand-written Gauss-Newton product of :mod:`qntrpo.rl.fisher` for the tanh-MLP policies
+        and ``torch.func`` (forward-mode J·v, reverse-mode Jᵀ·w) for any other policy module.
+        """
+        if self.analytic:
+            inner = analytic_fisher(self.policy, theta, self.fisher_obs)
+
+            def counted(v: torch.Tensor) -> torch.Tensor:
+                self.n_fvp += 1
+                return inner(v)
+
+            return counted
+        return self.fisher_autodiff(theta)
+
+    def fisher_autodiff(self, theta: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
+        """v ↦ F(θ)·v by ``torch.func`` Jacobian products (any policy module)."""
+        theta = theta.detach()
+        obs = self.fisher_obs
+        n = obs.shape[0]
+
+        def params_of(t: torch.Tensor) -> tuple[torch.Tensor, ...]:
+            return self._dist_params(t, obs)
+
+        params, pullback = vjp(params_of, theta)
+        params = tuple(p.detach() for p in params)
+
+        def product(v: torch.Tensor) -> torch.Tensor:
+            self.n_fvp += 1
+            _, tangent = jvp(params_of, (theta,), (v,))
+            (out,) = pullback(self.dist.fisher_weight(params, tangent, n))
+            return out
+
+        return product
+
+    def fisher_double_backprop(self, theta: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
+        """v ↦ ∇²D̄_KL(θ)·v by double back-propagation; equals F(θ)·v at θ = θ_old (used by tests)."""
+        theta = theta.detach().requires_grad_(True)
+        obs = self.fisher_obs
+        with torch.no_grad():
+            anchor = tuple(t.detach() for t in self._dist_params(theta, obs))
+        kl = self.dist.kl(anchor, self._dist_params(theta, obs)).mean()
+        (grad,) = torch.autograd.grad(kl, theta, create_graph=True)
+
+        def product(v: torch.Tensor) -> torch.Tensor:
+            (hv,) = torch.autograd.grad(grad @ v, theta, retain_graph=True)
+            return hv
+
+        return product

@@ -1,0 +1,167 @@
+"""Run directories: the on-disk form of one training run, written so that a kill loses nothing.
+
+Layout of ``DIR``::
+
+    config.json            algorithm, env, seed, total steps, every hyperparameter, package versions
+    progress.csv           one row per iteration (rewritten atomically after each iteration)
+    checkpoints/iter-NNNNNN.pt   full training state every ``checkpoint_every`` iterations and at the end
+    model.pt               the final model (written when the run completes)
+
+A run is resumed from its newest loadable checkpoint: rows of ``progress.csv`` after that checkpoint's
+iteration are dropped (they are recomputed), so no iteration is counted twice.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import shutil
+from pathlib import Path
+from typing import Any, Callable
+
+import pandas as pd
+
+from .io import CheckpointError, atomic_write_json, atomic_write_text, load_checkpoint
+from .rl.agent import ALGORITHMS, PolicyOptimizer, versions
+from .rl.config import CONFIGS, ConfigError
+
+CHECKPOINT_RE = re.compile(r"iter-(\d+)\.pt$")
+
+
+class RunDirectory:
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+
+    config_path = property(lambda self: self.path / "config.json")
+    progress_path = property(lambda self: self.path / "progress.csv")
+    checkpoint_dir = property(lambda self: self.path / "checkpoints")
+    model_path = property(lambda self: self.path / "model.pt")
+
+    def exists(self) -> bool:
+        return self.config_path.exists()
+
+    def is_complete(self) -> bool:
+        return self.model_path.exists()
+
+    def read_config(self) -> dict[str, Any]:
+        try:
+            return json.loads(self.config_path.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise ConfigError(f"{self.config_path} is missing or unreadable ({type(exc).__name__}): "
+                              f"is {self.path} a qntrpo run directory?") from None
+
+    def read_progress(self) -> pd.DataFrame:
+        if not self.progress_path.exists() or self.progress_path.stat().st_size == 0:
+            return pd.DataFrame()
+        return pd.read_csv(self.progress_path)
+
+    def write_progress(self, rows: list[dict[str, Any]]) -> None:
+        atomic_write_text(self.progress_path, pd.DataFrame(rows).to_csv(index=False))
+
+    def checkpoints(self) -> list[Path]:
+        """Checkpoint files, oldest first."""
+        if not self.checkpoint_dir.is_dir():
+            return []
+        found = [(int(m.group(1)), p) for p in self.checkpoint_dir.iterdir() if (m := CHECKPOINT_RE.search(p.name))]
+        return [p for _, p in sorted(found)]
+
+    def checkpoint_path(self, iteration: int) -> Path:
+        return self.checkpoint_dir / f"iter-{iteration:06d}.pt"
+
+    def latest_model_path(self) -> Path:
+        """model.pt if the run finished, else its newest checkpoint."""
+        if self.model_path.exists():
+            return self.model_path
+        checkpoints = self.checkpoints()
+        if not checkpoints:
+            raise CheckpointError(f"{self.path} holds no model.pt and no checkpoints: train it first "
+                                  f"(qntrpo train ... --out {self.path})")
+        return checkpoints[-1]
+
+
+def prepare_run(out: str | Path, algo: str, env_id: str, seed: int, total_steps: int,
+                hyperparameters: dict[str, Any], overwrite: bool = False, resume: bool = False,
+                command: list[str] | None = None) -> tuple[PolicyOptimizer, RunDirectory, list[dict[str, Any]]]:
+    """Validate everything, then create (or reopen) the run directory and the agent.
+
+    Nothing is written before the configuration, the environment and the output directory have been checked.
+    Returns the agent (restored from the newest checkpoint when resuming), the run directory and the
+    progress rows kept so far.
+    """
+    if algo not in ALGORITHMS:
+        raise ConfigError(f"unknown algorithm {algo!r}: choose one of {', '.join(ALGORITHMS)}")
+    if isinstance(total_steps, bool) or not isinstance(total_steps, int) or total_steps < 1:
+        raise ConfigError(f"total_steps must be a positive integer, got {total_steps!r}: e.g. --total-steps 100000")
+    run = RunDirectory(out)
+    if resume and overwrite:
+        raise ConfigError("--resume and --overwrite contradict each other: choose one")
+    if resume and run.exists():
+        return _resume(run, algo, env_id, seed, total_steps, hyperparameters)
+    if run.path.exists() and any(run.path.iterdir()) and not overwrite:
+        raise ConfigError(f"output directory {run.path} already exists and is not empty: "
+                          f"pass --overwrite to replace it, --resume to continue it, or choose another --out")
+    if run.path.exists() and not run.path.is_dir():
+        raise ConfigError(f"output path {run.path} is a file, not a directory: choose another --out")
+    agent = ALGORITHMS[algo](env_id, seed=seed, **hyperparameters)  # validates config, env id and spaces
+    if run.path.exists():
+        shutil.rmtree(run.path)
+    run.path.mkdir(parents=True)
+    atomic_write_json(run.config_path, {
+        "algo": algo, "env_id": env_id, "seed": seed, "total_steps": total_steps,
+        "hyperparameters": agent.config.to_dict(), "versions": versions(), "command": command or [],
+    })
+    return agent, run, []
+
+
+def _resume(run: RunDirectory, algo: str, env_id: str, seed: int, total_steps: int,
+            hyperparameters: dict[str, Any]) -> tuple[PolicyOptimizer, RunDirectory, list[dict[str, Any]]]:
+    saved = run.read_config()
+    for key, given in (("algo", algo), ("env_id", env_id), ("seed", seed)):
+        if saved.get(key) != given:
+            raise ConfigError(f"cannot resume {run.path}: it was started with {key}={saved.get(key)!r}, not {given!r}")
+    config = CONFIGS[algo].from_dict(hyperparameters).to_dict()
+    if config != saved.get("hyperparameters"):
+        changed = sorted(k for k in config if config[k] != saved["hyperparameters"].get(k))
+        raise ConfigError(f"cannot resume {run.path} with different hyperparameters ({', '.join(changed)}): "
+                          f"give the same flags as the original run")
+    agent: PolicyOptimizer | None = None
+    for path in reversed(run.checkpoints()):  # newest loadable checkpoint; a damaged newest one is skipped
+        try:
+            agent = ALGORITHMS[algo].load(path)
+            break
+        except CheckpointError:
+            continue
+    if agent is None:
+        agent = ALGORITHMS[algo](env_id, seed=seed, **hyperparameters)
+    progress = run.read_progress()
+    rows = [] if progress.empty else [
+        {k: v for k, v in row.items() if not (isinstance(v, float) and math.isnan(v))}
+        for row in progress.to_dict("records") if row["iteration"] <= agent.iteration
+    ]
+    if saved.get("total_steps") != total_steps:
+        saved["total_steps"] = total_steps
+        atomic_write_json(run.config_path, saved)
+    run.model_path.unlink(missing_ok=True)
+    return agent, run, rows
+
+
+def execute_run(agent: PolicyOptimizer, run: RunDirectory, rows: list[dict[str, Any]], total_steps: int,
+                callback: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
+    """Train ``agent`` to ``total_steps``, logging every iteration and checkpointing into ``run``."""
+    every = agent.config.checkpoint_every
+
+    def on_iteration(row: dict[str, Any]) -> None:
+        rows.append(row)
+        run.write_progress(rows)
+        if agent.iteration % every == 0 or agent.env_steps >= total_steps:
+            agent.save(run.checkpoint_path(agent.iteration))
+        if callback is not None:
+            callback(row)
+
+    try:
+        agent.learn(total_steps, callback=on_iteration)
+    finally:
+        agent.close()
+    agent.save(run.model_path)
+    return rows
