@@ -82,7 +82,7 @@ class PolicyOptimizer:
     # ----------------------------------------------------------------------------------------------- acting
     def _dist_params(self, obs: np.ndarray) -> tuple[torch.Tensor, ...]:
         with torch.no_grad():
-            return self.policy(torch.as_tensor(obs, dtype=DTYPE))
+            return tuple(t.detach() for t in self.policy(torch.as_tensor(obs, dtype=DTYPE)))
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
         """Sample actions for normalised observations [E, D] (the behaviour policy)."""

@@ -108,10 +108,10 @@ class QNTRPOConfig(CommonConfig):
     min_curvature: float = field(default=1e-3, metadata=_meta("κ, update BFGS only if sᵀy ≥ κ", positive=True))
     trust_region: str = field(default="kl", metadata=_meta("what δ bounds: kl (½ΔᵀFΔ ≤ δ), quadratic (ΔᵀFΔ ≤ δ) or norm (√ΔᵀFΔ ≤ δ)",
                                                            choices=("kl", "quadratic", "norm")))
-    initial_hessian: str = field(default="fisher", metadata=_meta("B₀: fisher (damped Fisher at θ_old) or identity",
+    initial_hessian: str = field(default="identity", metadata=_meta("B₀: identity (the authors' code) or fisher (damped Fisher at θ_old; first step = TRPO's)",
                                                                   choices=("fisher", "identity")))
     bfgs_cg_iterations: int = field(default=50, metadata=_meta("CG iterations for B⁻¹g when B₀ is the Fisher", min=1))
-    final_kl_limit: float | None = field(default=None, metadata=_meta("if set, scale back a policy step whose actual KL exceeds it (none = off, the paper)",
+    final_kl_limit: float | None = field(default=0.02, metadata=_meta("scale back a policy step whose actual KL(π_old‖π_new) exceeds this; none = off (the paper)",
                                                                       positive=True, optional=True))
 
     @property

@@ -1,0 +1,232 @@
+"""The RL engine: distributions, Fisher products, GAE, the sampler's episode edges, and the two policy steps."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from qntrpo import QNTRPO, TRPO
+from qntrpo.optim import QNTRMOptions
+from qntrpo.rl.distributions import Categorical, DiagGaussian
+from qntrpo.rl.objective import SurrogateProblem
+from qntrpo.rl.policies import CategoricalPolicy, GaussianPolicy
+from qntrpo.rl.sampler import RunningMeanStd, Sampler, compute_gae
+from qntrpo.rl.steps import TRPOStepOptions, qntrpo_step, trpo_step
+
+DT = torch.float64
+
+
+def perturbed(policy, scale=0.3, seed=0):
+    gen = torch.Generator().manual_seed(seed)
+    policy.to(DT)
+    with torch.no_grad():
+        for p in policy.parameters():
+            p.add_(scale * torch.randn(p.shape, generator=gen, dtype=DT))
+    return policy
+
+
+def gaussian_problem(n=300, obs_dim=5, act_dim=3, seed=0, **kw):
+    gen = torch.Generator().manual_seed(seed)
+    policy = perturbed(GaussianPolicy(obs_dim, act_dim, (16, 16)), seed=seed)
+    obs = torch.randn(n, obs_dim, generator=gen, dtype=DT)
+    with torch.no_grad():
+        actions = DiagGaussian.sample(policy(obs), torch.randn(n, act_dim, generator=gen, dtype=DT))
+    return SurrogateProblem(policy, obs, actions, torch.randn(n, generator=gen, dtype=DT), **kw)
+
+
+def categorical_problem(n=300, obs_dim=4, n_actions=3, seed=0, **kw):
+    gen = torch.Generator().manual_seed(seed)
+    policy = perturbed(CategoricalPolicy(obs_dim, n_actions, (16, 16)), seed=seed)
+    obs = torch.randn(n, obs_dim, generator=gen, dtype=DT)
+    actions = torch.randint(0, n_actions, (n,), generator=gen).to(DT)
+    return SurrogateProblem(policy, obs, actions, torch.randn(n, generator=gen, dtype=DT), **kw)
+
+
+def test_distribution_formulas_match_torch_distributions():
+    mean, log_std = torch.randn(7, 3, dtype=DT), torch.randn(3, dtype=DT) * 0.3
+    mean2, log_std2 = torch.randn(7, 3, dtype=DT), torch.randn(3, dtype=DT) * 0.3
+    a = torch.randn(7, 3, dtype=DT)
+    ref = torch.distributions.Normal(mean, log_std.exp())
+    ref2 = torch.distributions.Normal(mean2, log_std2.exp())
+    torch.testing.assert_close(DiagGaussian.log_prob((mean, log_std), a), ref.log_prob(a).sum(-1))
+    torch.testing.assert_close(DiagGaussian.kl((mean, log_std), (mean2, log_std2)),
+                               torch.distributions.kl_divergence(ref, ref2).sum(-1))
+    torch.testing.assert_close(DiagGaussian.entropy((mean, log_std)), ref.entropy().sum(-1))
+    logits, logits2 = torch.randn(7, 4, dtype=DT), torch.randn(7, 4, dtype=DT)
+    c, c2 = torch.distributions.Categorical(logits=logits), torch.distributions.Categorical(logits=logits2)
+    acts = torch.tensor([0, 1, 2, 3, 0, 1, 2], dtype=DT)
+    torch.testing.assert_close(Categorical.log_prob((logits,), acts), c.log_prob(acts.long()))
+    torch.testing.assert_close(Categorical.kl((logits,), (logits2,)), torch.distributions.kl_divergence(c, c2))
+    torch.testing.assert_close(Categorical.entropy((logits,)), c.entropy())
+
+
+@pytest.mark.parametrize("make", [gaussian_problem, categorical_problem])
+def test_analytic_fisher_equals_autodiff_and_the_kl_hessian(make):
+    problem = make()
+    assert problem.analytic
+    theta_old = problem.theta_old
+    v = torch.randn(theta_old.shape, generator=torch.Generator().manual_seed(3), dtype=DT)
+    analytic = problem.fisher_at(theta_old)(v)
+    torch.testing.assert_close(analytic, problem.fisher_autodiff(theta_old)(v), rtol=1e-10, atol=1e-12)
+    torch.testing.assert_close(analytic, problem.fisher_double_backprop(theta_old)(v), rtol=1e-9, atol=1e-12)
+    # Away from θ_old it is the Fisher *at that point* (not the KL Hessian, which differs there).
+    theta = theta_old + 0.1 * v
+    torch.testing.assert_close(problem.fisher_at(theta)(v), problem.fisher_autodiff(theta)(v), rtol=1e-10, atol=1e-12)
+    # Symmetric positive semi-definite: vᵀFw = wᵀFv, vᵀFv ≥ 0.
+    w = torch.randn(theta_old.shape, generator=torch.Generator().manual_seed(4), dtype=DT)
+    fisher = problem.fisher_at(theta_old)
+    assert float(v @ fisher(w)) == pytest.approx(float(w @ fisher(v)), rel=1e-10)
+    assert float(v @ fisher(v)) > 0
+
+
+def test_subsampled_fisher_is_the_fisher_of_the_subsample():
+    full = gaussian_problem(n=400)
+    sub = SurrogateProblem(full.policy, full.obs, full.actions, full.advantages, fisher_fraction=0.25,
+                           generator=torch.Generator().manual_seed(0))
+    assert sub.fisher_obs.shape[0] == 100
+    rows = [(full.obs == row).all(1).nonzero().item() for row in sub.fisher_obs]
+    reference = SurrogateProblem(full.policy, full.obs[rows], full.actions[rows], full.advantages[rows])
+    v = torch.randn(full.theta_old.shape, dtype=DT)
+    torch.testing.assert_close(sub.fisher_at(sub.theta_old)(v), reference.fisher_at(reference.theta_old)(v))
+
+
+def test_surrogate_gradient_is_fresh_at_each_point():
+    problem = gaussian_problem()
+    theta = problem.theta_old + 0.05
+    f, g = problem.loss_and_grad(theta)
+    eps = 1e-6
+    e = torch.zeros_like(theta)
+    for i in (0, 7, theta.numel() - 1):
+        e.zero_()
+        e[i] = eps
+        numeric = (problem.loss(theta + e) - problem.loss(theta - e)) / (2 * eps)
+        assert g[i].item() == pytest.approx(numeric, rel=1e-5, abs=1e-9)
+    assert f == pytest.approx(problem.loss(theta))
+    assert problem.kl(problem.theta_old) == pytest.approx(0.0, abs=1e-14)
+
+
+def naive_gae(rewards, values, next_values, terminated, done, gamma, lam):
+    T, E = rewards.shape
+    adv = np.zeros((T, E))
+    for e in range(E):
+        for t in range(T):
+            total, discount = 0.0, 1.0
+            for u in range(t, T):
+                delta = rewards[u, e] + gamma * (1 - terminated[u, e]) * next_values[u, e] - values[u, e]
+                total += discount * delta
+                if done[u, e]:
+                    break
+                discount *= gamma * lam
+            adv[t, e] = total
+    return adv
+
+
+def test_gae_matches_the_sum_of_discounted_td_errors_within_each_episode():
+    rng = np.random.default_rng(0)
+    T, E = 9, 3
+    rewards, values, next_values = rng.normal(size=(T, E)), rng.normal(size=(T, E)), rng.normal(size=(T, E))
+    terminated = np.zeros((T, E), bool)
+    truncated = np.zeros((T, E), bool)
+    terminated[3, 0] = True
+    truncated[5, 1] = True
+    terminated[2, 2] = truncated[6, 2] = True
+    done = terminated | truncated
+    got = compute_gae(rewards, values, next_values, terminated, done, 0.99, 0.95)
+    np.testing.assert_allclose(got, naive_gae(rewards, values, next_values, terminated, done, 0.99, 0.95))
+    # A termination's advantage is r − V; a truncation's is r + γ V(final obs) − V.
+    assert got[3, 0] == pytest.approx(rewards[3, 0] - values[3, 0])
+    assert got[5, 1] == pytest.approx(rewards[5, 1] + 0.99 * next_values[5, 1] - values[5, 1])
+
+
+def test_sampler_same_step_reset_edges_and_final_observations():
+    normalizer = RunningMeanStd(4)
+    sampler = Sampler("ShortCartPole-v1", n_envs=3, seed=5, normalizer=normalizer)
+    clock = iter(range(10**6))
+
+    def act(obs):  # env 0 always pushes left (terminates); envs 1 and 2 alternate (reach the time limit)
+        t = next(clock)
+        return np.array([0, t % 2, (t + 1) % 2])
+
+    batch = sampler.collect(act, steps_per_env=40)
+    sampler.close()
+    assert batch.truncated.sum() > 0 and batch.terminated.sum() > 0
+    # Every transition is real: the step after an episode end starts a new episode from a reset state,
+    # and the final observation of an episode is not the next row's observation.
+    for t, e in zip(*np.nonzero(batch.terminated | batch.truncated)):
+        if t + 1 < batch.obs.shape[0]:
+            assert np.abs(batch.raw_obs[t + 1, e]).max() <= 0.05
+            assert not np.allclose(batch.final_obs[t, e], batch.obs[t + 1, e])
+    assert batch.terminated[:, 0].any() and not batch.truncated[:, 0].any()
+    assert batch.truncated[:, 1:].any()
+    for t, e in zip(*np.nonzero(batch.truncated)):  # truncated at the time limit, not terminated
+        assert not batch.terminated[t, e]
+        assert abs(batch.final_obs[t, e, 2]) < 0.21  # the pole is still up: the bootstrap state is real
+    assert 12 in batch.episode_lengths
+    assert sum(batch.episode_lengths) <= batch.size
+
+
+def test_samplers_with_the_same_seed_give_the_same_transitions():
+    def run(seed):
+        sampler = Sampler("Hopper-v5", n_envs=2, seed=seed, normalizer=RunningMeanStd(11),
+                          action_low=-np.ones(3), action_high=np.ones(3))
+        rng = np.random.default_rng(0)
+        batch = sampler.collect(lambda obs: rng.uniform(-1, 1, (obs.shape[0], 3)), steps_per_env=60)
+        sampler.close()
+        return batch
+
+    a, b, c = run(1), run(1), run(2)
+    np.testing.assert_array_equal(a.raw_obs, b.raw_obs)
+    np.testing.assert_array_equal(a.rewards, b.rewards)
+    assert not np.array_equal(a.raw_obs, c.raw_obs)
+
+
+def test_trpo_step_improves_the_surrogate_within_the_kl_bound():
+    problem = gaussian_problem(n=500)
+    theta, info = trpo_step(problem, TRPOStepOptions(max_kl=0.01))
+    assert info["step_accepted"]
+    assert problem.kl(theta) <= 0.015
+    assert problem.loss(theta) < problem.loss(problem.theta_old)
+    assert info["surrogate_after"] > info["surrogate_before"]
+
+
+@pytest.mark.parametrize("solver", ["trpo", "qntrpo"])
+def test_non_finite_surrogate_keeps_the_old_parameters_and_says_why(solver):
+    problem = gaussian_problem()
+    problem.advantages = problem.advantages.clone()
+    problem.advantages[3] = float("nan")
+    if solver == "trpo":
+        theta, info = trpo_step(problem, TRPOStepOptions())
+    else:
+        theta, info = qntrpo_step(problem, QNTRMOptions())
+    torch.testing.assert_close(theta, problem.theta_old)
+    assert not info["step_accepted"] and "non-finite" in info["step_reason"]
+
+
+def test_qntrpo_step_improves_the_surrogate_and_respects_the_final_kl_limit():
+    problem = gaussian_problem(n=500)
+    theta, info = qntrpo_step(problem, QNTRMOptions(initial_radius=0.05, max_radius=0.1))
+    assert info["step_accepted"] and info["inner_accepted"] >= 1
+    assert problem.loss(theta) < problem.loss(problem.theta_old)
+    assert info["kl"] == pytest.approx(problem.kl(theta))
+    limit = 0.5 * info["kl"]
+    limited, limited_info = qntrpo_step(problem, QNTRMOptions(initial_radius=0.05, max_radius=0.1), final_kl_limit=limit)
+    assert problem.kl(limited) <= limit
+    assert problem.loss(limited) < problem.loss(problem.theta_old)
+    assert "final KL check" in limited_info["step_reason"]
+
+
+def test_predict_save_load_round_trip(tmp_path):
+    agent = QNTRPO("Pendulum-v1", seed=3, batch_size=64, n_envs=2, inner_iterations=2)
+    agent.learn(64)
+    obs = np.random.default_rng(0).normal(size=(5, 3))
+    path = tmp_path / "m.pt"
+    agent.save(path)
+    loaded = QNTRPO.load(path)
+    np.testing.assert_array_equal(agent.predict(obs), loaded.predict(obs))
+    assert agent.predict(obs[0]).shape == (1,)
+    assert np.all(np.abs(agent.predict(100 * obs, deterministic=False)) <= 2.0)  # clipped to the Box
+    assert loaded.env_steps == 64 and loaded.iteration == 1
+    with pytest.raises(ValueError, match="qntrpo"):
+        TRPO.load(path)
+    agent.close()
