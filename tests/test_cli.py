@@ -1,0 +1,145 @@
+"""The qntrpo command: a real Hopper-v5 run, evaluate --json, plot, resume, and refusal of bad input."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+QNTRPO_BIN = str(Path(sys.executable).parent / "qntrpo")
+
+
+def qntrpo(*args, timeout=600):
+    return subprocess.run([QNTRPO_BIN, *map(str, args)], capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.mark.slow
+def test_hopper_run_directory_evaluate_and_plot(tmp_path):
+    out = tmp_path / "hopper"
+    res = qntrpo("train", "--env", "Hopper-v5", "--algo", "qntrpo", "--total-steps", 6000, "--seed", 1,
+                 "--batch-size", 2000, "--n-envs", 2, "--checkpoint-every", 2, "--out", out, "--no-progress")
+    assert res.returncode == 0, res.stderr
+    config = json.loads((out / "config.json").read_text())
+    assert config["algo"] == "qntrpo" and config["env_id"] == "Hopper-v5" and config["seed"] == 1
+    assert config["hyperparameters"]["batch_size"] == 2000 and config["hyperparameters"]["inner_iterations"] == 10
+    assert {"torch", "gymnasium", "mujoco", "qntrpo"} <= set(config["versions"])
+    progress = pd.read_csv(out / "progress.csv")
+    assert list(progress["iteration"]) == [1, 2, 3]
+    assert list(progress["env_steps"]) == [2000, 4000, 6000]
+    for column in ["return_mean", "return_median", "length_mean", "time_sampling", "time_advantages", "time_value",
+                   "time_policy", "surrogate_before", "surrogate_after", "kl", "entropy", "value_loss",
+                   "inner_accepted", "inner_rejected", "steps_qn", "steps_gd", "steps_dogleg", "final_radius",
+                   "bfgs_updates"]:
+        assert column in progress, column
+    assert (progress["surrogate_after"] >= progress["surrogate_before"]).all()
+    assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["iter-000002.pt", "iter-000003.pt"]
+    assert (out / "model.pt").is_file()
+
+    res = qntrpo("evaluate", out, "--episodes", 2, "--json")
+    assert res.returncode == 0, res.stderr
+    result = json.loads(res.stdout)
+    assert result["episodes"] == 2 and len(result["returns"]) == 2
+    assert result["mean_return"] == pytest.approx(sum(result["returns"]) / 2)
+    assert result["std_return"] >= 0
+
+    res = qntrpo("plot", out, "--out", tmp_path / "curve.png")
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_resume_continues_without_counting_an_iteration_twice(tmp_path):
+    out = tmp_path / "run"
+    common = ["--env", "CartPole-v1", "--algo", "trpo", "--batch-size", 256, "--n-envs", 2, "--out", out,
+              "--checkpoint-every", 1, "--no-progress"]
+    assert qntrpo("train", "--total-steps", 512, *common).returncode == 0
+    res = qntrpo("train", "--total-steps", 1024, "--resume", *common)
+    assert res.returncode == 0, res.stderr
+    progress = pd.read_csv(out / "progress.csv")
+    assert list(progress["iteration"]) == [1, 2, 3, 4]
+    assert list(progress["env_steps"]) == [256, 512, 768, 1024]
+    res = qntrpo("train", "--total-steps", 1024, "--resume", *common, "--max-kl", 0.05)
+    assert res.returncode == 2 and "max_kl" in res.stderr
+
+
+def test_a_killed_run_leaves_loadable_checkpoints_and_resumes(tmp_path):
+    out = tmp_path / "run"
+    args = [QNTRPO_BIN, "train", "--env", "CartPole-v1", "--algo", "qntrpo", "--batch-size", "256", "--n-envs", "2",
+            "--total-steps", str(256 * 40), "--checkpoint-every", "1", "--out", str(out), "--no-progress"]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list((out / "checkpoints").glob("*.pt"))) < 3:
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    checkpoints = sorted((out / "checkpoints").glob("*.pt"))
+    assert len(checkpoints) >= 3 and not (out / "model.pt").exists()
+    for path in checkpoints:
+        res = qntrpo("evaluate", path, "--episodes", 1, "--json")
+        assert res.returncode == 0, res.stderr
+    res = subprocess.run(args + ["--resume"], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    progress = pd.read_csv(out / "progress.csv")
+    assert list(progress["iteration"]) == list(range(1, 41))
+    assert progress["env_steps"].is_monotonic_increasing
+
+
+BAD_TRAIN = [
+    (["--env", "Hoper-v5"], "Hopper-v5"),
+    (["--env", "Blackjack-v1"], "observation space"),
+    (["--accept-ratio", "0.8", "--expand-ratio", "0.75"], "accept_ratio"),
+    (["--expand-factor", "1"], "expand_factor"),
+    (["--max-radius", "0"], "max_radius"),
+    (["--max-radius", "nan"], "max_radius"),
+    (["--inner-iterations", "0"], "inner_iterations"),
+    (["--batch-size", "0"], "batch_size"),
+    (["--batch-size", "ten"], "batch_size"),
+    (["--gamma", "1.5"], "gamma"),
+    (["--gae-lambda", "-0.1"], "gae_lambda"),
+    (["--trust-region", "box"], "trust_region"),
+    (["--max-kl", "0.01"], "--max-kl applies to --algo trpo"),
+    (["--total-steps", "-5"], "--total-steps"),
+    (["--seed", "x"], "--seed"),
+    (["--frobnicate", "1"], "unrecognized arguments"),
+]
+
+
+@pytest.mark.parametrize("extra, needle", BAD_TRAIN, ids=[" ".join(e) for e, _ in BAD_TRAIN])
+def test_bad_train_input_is_refused_in_one_line_before_anything_is_written(tmp_path, extra, needle):
+    out = tmp_path / "never"
+    base = {"--env": "CartPole-v1", "--algo": "qntrpo", "--total-steps": "1000", "--out": str(out)}
+    for flag_, value in zip(extra[::2], extra[1::2]):
+        base[flag_] = value
+    argv = [x for kv in base.items() for x in kv]
+    res = qntrpo("train", *argv)
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
+    assert needle in lines[0]
+    assert not out.exists()
+
+
+def test_existing_output_directory_needs_overwrite(tmp_path):
+    out = tmp_path / "taken"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    res = qntrpo("train", "--env", "CartPole-v1", "--algo", "trpo", "--total-steps", 100, "--out", out)
+    assert res.returncode == 2 and "--overwrite" in res.stderr
+    assert (out / "keep.txt").read_text() == "mine"
+
+
+def test_missing_and_corrupt_checkpoints_are_refused(tmp_path):
+    res = qntrpo("evaluate", tmp_path / "nothing.pt")
+    assert res.returncode == 2 and "no checkpoint" in res.stderr
+    empty = tmp_path / "empty-run"
+    empty.mkdir()
+    res = qntrpo("evaluate", empty)
+    assert res.returncode == 2 and "no model.pt" in res.stderr
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"\x00" * 100)
+    res = qntrpo("evaluate", bad)
+    assert res.returncode == 2 and "corrupt" in res.stderr and len(res.stderr.strip().splitlines()) == 1
