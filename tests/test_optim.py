@@ -11,7 +11,15 @@ from qntrpo.optim import (
     minimize_qntrm,
 )
 
-torch.set_default_dtype(torch.float64)
+
+
+@pytest.fixture(autouse=True)
+def _float64():
+    """These problems are built with the default dtype; make it float64 here only."""
+    previous = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float64)
+    yield
+    torch.set_default_dtype(previous)
 
 
 def spd(n, cond=10.0, seed=0):
@@ -299,7 +307,7 @@ def test_metric_initial_hessian_makes_the_first_step_the_natural_gradient_step()
     f = spd(n, cond=50.0, seed=17)
     a = spd(n, cond=5.0, seed=18)
     g0 = torch.linspace(-1, 1, n)
-    opts = QNTRMOptions(max_iter=1, damping=0.1, initial_radius=0.01, cg_max_iter=100)
+    opts = QNTRMOptions(max_iter=1, damping=0.1, initial_radius=0.01, cg_max_iter=100, constraint="kl")
     rec = Recorder(quadratic(a, g0), f)
     minimize_qntrm(rec.fun_and_grad, torch.zeros(n), rec.metric_at, opts)
     damped = f + 0.1 * torch.eye(n)

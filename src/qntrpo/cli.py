@@ -1,4 +1,4 @@
-"""The ``qntrpo`` command: train, evaluate, plot.
+"""The ``qntrpo`` command: train, evaluate, plot, sweep, report.
 
 Every problem with the user's input is reported as one line on stderr with exit status 2, before any
 environment is built or anything is written.
@@ -46,9 +46,12 @@ def build_parser() -> Parser:
     train.add_argument("--total-steps", required=True, help="environment steps to train for (whole iterations)")
     train.add_argument("--seed", default="0", help="random seed (default 0)")
     train.add_argument("--out", required=True, help="run directory to create")
+    train.add_argument("--label", default=None, help="name of this variant in plots and reports (default: the algorithm)")
     train.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its newest checkpoint")
     train.add_argument("--no-progress", action="store_true", help="no progress bar; one log line per iteration")
+    train.add_argument("--torch-threads", default="1", help="intra-op threads for torch (default 1: the networks are "
+                       "small, and more threads than free cores slows every small operation)")
     groups = {CommonConfig: train.add_argument_group("hyperparameters (both algorithms)"),
               TRPOConfig: train.add_argument_group("TRPO step (--algo trpo)"),
               QNTRPOConfig: train.add_argument_group("QNTRM step (--algo qntrpo)")}
@@ -63,6 +66,23 @@ def build_parser() -> Parser:
     evaluate.add_argument("--episodes", default="10", help="number of episodes (default 10)")
     evaluate.add_argument("--seed", default=None, help="seed of the evaluation episodes (default: the run's seed + 1000003)")
     evaluate.add_argument("--json", action="store_true", help="print one JSON object")
+
+    sweep = sub.add_parser("sweep", help="run a grid of training runs from a YAML spec",
+                           description="Run envs × algos × seeds (× overrides) from SPEC into DIR/<env>/<label>/seed-<s>/. "
+                                       "Rerunning skips finished runs and resumes unfinished ones.")
+    sweep.add_argument("spec", help="YAML spec (see experiments/1m.yaml)")
+    sweep.add_argument("--out", required=True, help="sweep directory")
+    sweep.add_argument("--workers", default=None, help="concurrent runs on the local pool (default: number of cores)")
+    sweep.add_argument("--ray", default=None, metavar="ADDRESS", help="run on an existing Ray cluster ('auto' or host:port)")
+    sweep.add_argument("--retries", default="2", help="retries of a run whose process dies, from its checkpoint (default 2)")
+    sweep.add_argument("--report", default=None, metavar="REPORT_DIR", help="write the report there when the sweep ends")
+
+    report = sub.add_parser("report", help="figures and tables of a sweep directory",
+                            description="Learning curves per env (mean ± std over seeds) and a Markdown table: final "
+                                        "deterministic return, return at budgets, AUC, steps to threshold, wall time.")
+    report.add_argument("sweep_dir", help="a sweep directory")
+    report.add_argument("--out", required=True, help="report directory (report.md, metrics.json, <env>.png)")
+    report.add_argument("--spec", default=None, help="spec with budgets/thresholds/eval_episodes (default: DIR/spec.yaml)")
 
     plot = sub.add_parser("plot", help="learning curves of one or more runs",
                           description="Return vs environment steps; runs grouped by algorithm (mean ± std across seeds), one panel per env.")
@@ -89,8 +109,11 @@ def _train(args: argparse.Namespace) -> int:
     from .rl.envs import check_env_id
     from .run import execute_run, prepare_run
 
+    import torch
+
     total_steps = _int("--total-steps", args.total_steps, 1)
     seed = _int("--seed", args.seed, 0)
+    torch.set_num_threads(_int("--torch-threads", args.torch_threads, 1))
     given = {k[3:]: v for k, v in vars(args).items() if k.startswith("hp_") and v is not None}
     config_class = CONFIGS[args.algo]
     for name in given:
@@ -100,7 +123,7 @@ def _train(args: argparse.Namespace) -> int:
     config_class.from_dict(given)  # every hyperparameter checked before the env id and the output directory
     check_env_id(args.env)
     agent, run, rows = prepare_run(args.out, args.algo, args.env, seed, total_steps, given,
-                                   overwrite=args.overwrite, resume=args.resume, command=sys.argv)
+                                   overwrite=args.overwrite, resume=args.resume, command=sys.argv, label=args.label)
     with _Reporter(total_steps, agent.env_steps, args.algo, args.no_progress) as report:
         rows = execute_run(agent, run, rows, total_steps, callback=report)
     last = rows[-1] if rows else {}
@@ -150,6 +173,9 @@ def _evaluate(args: argparse.Namespace) -> int:
     from .rl.agent import PolicyOptimizer
     from .run import RunDirectory
 
+    import torch
+
+    torch.set_num_threads(1)
     episodes = _int("--episodes", args.episodes, 1)
     seed = None if args.seed is None else _int("--seed", args.seed, 0)
     path = Path(args.run_dir)
@@ -168,6 +194,53 @@ def _evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    import os
+    from pathlib import Path
+
+    from .experiments.spec import load_spec
+    from .experiments.sweep import run_local, run_ray, summarize
+    from .io import atomic_write_text
+
+    spec = load_spec(args.spec)
+    workers = _int("--workers", args.workers, 1) if args.workers is not None else (os.cpu_count() or 1)
+    retries = _int("--retries", args.retries, 0)
+    root = Path(args.out).resolve()
+    root.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(root / "spec.yaml", Path(args.spec).read_text())
+
+    def done(outcome) -> None:
+        c = outcome.cell
+        print(f"{outcome.status:7s} {c.env}/{c.label}/seed-{c.seed} (attempts {outcome.attempts})", flush=True)
+
+    print(f"sweep: {len(spec.cells)} runs into {root} on "
+          f"{'Ray at ' + args.ray if args.ray else f'{workers} local workers'}", flush=True)
+    outcomes = run_ray(spec, root, args.ray, retries, done) if args.ray else run_local(spec, root, workers, retries, done)
+    counts = summarize(outcomes)
+    print("sweep finished: " + ", ".join(f"{n} {k}" for k, n in sorted(counts.items())))
+    if args.report:
+        from .experiments.report import build_report
+
+        print(f"wrote {build_report(root, args.report, spec.budgets, spec.thresholds, spec.eval_episodes)}")
+    return 1 if counts.get("failed") else 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .experiments.report import build_report
+    from .experiments.spec import load_spec
+
+    spec_path = Path(args.spec) if args.spec else Path(args.sweep_dir) / "spec.yaml"
+    if spec_path.exists():
+        spec = load_spec(spec_path)
+        budgets, thresholds, episodes = spec.budgets, spec.thresholds, spec.eval_episodes
+    else:
+        budgets, thresholds, episodes = None, None, 10
+    print(f"wrote {build_report(args.sweep_dir, args.out, budgets, thresholds, episodes)}")
+    return 0
+
+
 def _plot(args: argparse.Namespace) -> int:
     from .experiments.plot import plot_runs
 
@@ -182,7 +255,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        return {"train": _train, "evaluate": _evaluate, "plot": _plot}[args.command](args)
+        commands = {"train": _train, "evaluate": _evaluate, "plot": _plot, "sweep": _sweep, "report": _report}
+        return commands[args.command](args)
     except UsageError as exc:
         print(str(exc), file=sys.stderr)
     except (ConfigError, CheckpointError) as exc:

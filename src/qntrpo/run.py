@@ -5,7 +5,7 @@ Layout of ``DIR``::
     config.json            algorithm, env, seed, total steps, every hyperparameter, package versions
     progress.csv           one row per iteration (rewritten atomically after each iteration)
     checkpoints/iter-NNNNNN.pt   full training state every ``checkpoint_every`` iterations and at the end
-    model.pt               the final model (written when the run completes)
+    model.pt               the final model (written when the run completes; model.zip for an sb3-trpo peer run)
 
 A run is resumed from its newest loadable checkpoint: rows of ``progress.csv`` after that checkpoint's
 iteration are dropped (they are recomputed), so no iteration is counted twice.
@@ -37,12 +37,13 @@ class RunDirectory:
     progress_path = property(lambda self: self.path / "progress.csv")
     checkpoint_dir = property(lambda self: self.path / "checkpoints")
     model_path = property(lambda self: self.path / "model.pt")
+    peer_model_path = property(lambda self: self.path / "model.zip")  # a finished sb3-trpo peer run
 
     def exists(self) -> bool:
         return self.config_path.exists()
 
     def is_complete(self) -> bool:
-        return self.model_path.exists()
+        return self.model_path.exists() or self.peer_model_path.exists()
 
     def read_config(self) -> dict[str, Any]:
         try:
@@ -82,7 +83,8 @@ class RunDirectory:
 
 def prepare_run(out: str | Path, algo: str, env_id: str, seed: int, total_steps: int,
                 hyperparameters: dict[str, Any], overwrite: bool = False, resume: bool = False,
-                command: list[str] | None = None) -> tuple[PolicyOptimizer, RunDirectory, list[dict[str, Any]]]:
+                command: list[str] | None = None,
+                label: str | None = None) -> tuple[PolicyOptimizer, RunDirectory, list[dict[str, Any]]]:
     """Validate everything, then create (or reopen) the run directory and the agent.
 
     Nothing is written before the configuration, the environment and the output directory have been checked.
@@ -108,7 +110,7 @@ def prepare_run(out: str | Path, algo: str, env_id: str, seed: int, total_steps:
         shutil.rmtree(run.path)
     run.path.mkdir(parents=True)
     atomic_write_json(run.config_path, {
-        "algo": algo, "env_id": env_id, "seed": seed, "total_steps": total_steps,
+        "algo": algo, "label": label or algo, "env_id": env_id, "seed": seed, "total_steps": total_steps,
         "hyperparameters": agent.config.to_dict(), "versions": versions(), "command": command or [],
     })
     return agent, run, []

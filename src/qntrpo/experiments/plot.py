@@ -16,7 +16,7 @@ COLORS = {"qntrpo": "tab:red", "trpo": "tab:blue", "sb3-trpo": "tab:green"}
 
 
 def load_curves(run_dirs: Sequence[str | Path]) -> dict[str, dict[str, list[pd.DataFrame]]]:
-    """{env_id: {algo: [progress frames]}} for the given run directories."""
+    """{env_id: {label: [progress frames]}} for the given run directories (label defaults to the algorithm)."""
     curves: dict[str, dict[str, list[pd.DataFrame]]] = defaultdict(lambda: defaultdict(list))
     for d in run_dirs:
         run = RunDirectory(d)
@@ -24,8 +24,14 @@ def load_curves(run_dirs: Sequence[str | Path]) -> dict[str, dict[str, list[pd.D
         progress = run.read_progress()
         if progress.empty or "return_mean" not in progress:
             raise ConfigError(f"{run.progress_path} has no iterations yet: train the run before plotting it")
-        curves[config["env_id"]][config["algo"]].append(progress[["env_steps", "return_mean"]].dropna())
+        label = config.get("label") or config["algo"]
+        curves[config["env_id"]][label].append(progress[["env_steps", "return_mean"]].dropna())
     return curves
+
+
+def plot_groups(groups: dict[str, list[Path]], out: str | Path, title: str | None = None) -> Path:
+    """One panel: each label's runs as mean ± std."""
+    return plot_runs([p for paths in groups.values() for p in paths], out, title=title)
 
 
 def mean_std_curve(frames: list[pd.DataFrame], points: int = 200) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -50,7 +56,7 @@ def plot_runs(run_dirs: Sequence[str | Path], out: str | Path, title: str | None
         for algo in sorted(curves[env]):
             frames = curves[env][algo]
             steps, mean, std = mean_std_curve(frames)
-            color = COLORS.get(algo)
+            color = COLORS.get(algo)  # known labels keep their colour; variants get matplotlib's cycle
             ax.plot(steps, mean, label=f"{algo} ({len(frames)} seed{'s' if len(frames) > 1 else ''})", color=color)
             if len(frames) > 1:
                 ax.fill_between(steps, mean - std, mean + std, alpha=0.2, color=color)

@@ -19,12 +19,13 @@ The loop runs while ‖∇f_k‖ > ε and k < K and returns the last accepted it
 
 Choices the paper leaves open (see ``docs/qntrm.md``):
 
-* ``constraint`` — what the radius δ bounds: ``"quadratic"`` ΔᵀFΔ ≤ δ (the appendix read literally),
-  ``"kl"`` ½ΔᵀFΔ ≤ δ (δ is then the second-order KL of each inner step, TRPO's unit; the default), or
-  ``"norm"`` √(ΔᵀFΔ) ≤ δ (the authors' released code).
+* ``constraint`` — what the radius δ bounds: ``"norm"`` √(ΔᵀFΔ) ≤ δ (the authors' released code; the
+  default), ``"quadratic"`` ΔᵀFΔ ≤ δ (the appendix read literally) or ``"kl"`` ½ΔᵀFΔ ≤ δ (δ is then the
+  second-order KL of each inner step, TRPO's unit).
 * ``initial_hessian`` — B₀: ``"metric"`` (F at x₀, damped; then β = 1, Δ_QN = Δ_GD and the first step is
-  TRPO's natural-gradient step; the default) or a positive float σ for B₀ = σI (the authors' code, σ = 1).
-* ``initial_radius`` δ₀ (default 0.01, TRPO's KL step in the ``"kl"`` form).
+  TRPO's natural-gradient step; the default here) or a positive float σ for B₀ = σI (the authors' code,
+  σ = 1, and the default of :class:`qntrpo.QNTRPO`, where it is much cheaper).
+* ``initial_radius`` δ₀ (default 0.01, the authors' code).
 """
 
 from __future__ import annotations
@@ -59,7 +60,7 @@ class QNTRMOptions:
         max_radius: δ̄ (0.1).
         initial_radius: δ₀ ∈ (0, δ̄] (0.01).
         gtol: ε, stop when ‖∇f‖ ≤ ε (1e-8).
-        constraint: ``"kl"`` (½ΔᵀFΔ ≤ δ), ``"quadratic"`` (ΔᵀFΔ ≤ δ) or ``"norm"`` (√ΔᵀFΔ ≤ δ).
+        constraint: ``"norm"`` (√ΔᵀFΔ ≤ δ), ``"quadratic"`` (ΔᵀFΔ ≤ δ) or ``"kl"`` (½ΔᵀFΔ ≤ δ).
         initial_hessian: ``"metric"`` for B₀ = F(x₀) + λI, or σ > 0 for B₀ = σI.
         damping: λ ≥ 0 added to the metric, F + λI (0.1).
         cg_max_iter, cg_tol: CG for F⁻¹g (10, 1e-10).
@@ -76,7 +77,7 @@ class QNTRMOptions:
     max_radius: float = 0.1
     initial_radius: float = 0.01
     gtol: float = 1e-8
-    constraint: Constraint = "kl"
+    constraint: Constraint = "norm"
     initial_hessian: Literal["metric"] | float = "metric"
     damping: float = 0.1
     cg_max_iter: int = 10

@@ -106,12 +106,12 @@ class QNTRPOConfig(CommonConfig):
     shrink_factor: float = field(default=0.3, metadata=_meta("ω_ ∈ (0, 1), radius factor on rejection", open_unit=True))
     expand_factor: float = field(default=2.0, metadata=_meta("ω̄ > 1, radius factor on expansion"))
     min_curvature: float = field(default=1e-3, metadata=_meta("κ, update BFGS only if sᵀy ≥ κ", positive=True))
-    trust_region: str = field(default="kl", metadata=_meta("what δ bounds: kl (½ΔᵀFΔ ≤ δ), quadratic (ΔᵀFΔ ≤ δ) or norm (√ΔᵀFΔ ≤ δ)",
+    trust_region: str = field(default="norm", metadata=_meta("what δ bounds: kl (½ΔᵀFΔ ≤ δ), quadratic (ΔᵀFΔ ≤ δ) or norm (√ΔᵀFΔ ≤ δ)",
                                                            choices=("kl", "quadratic", "norm")))
     initial_hessian: str = field(default="identity", metadata=_meta("B₀: identity (the authors' code) or fisher (damped Fisher at θ_old; first step = TRPO's)",
                                                                   choices=("fisher", "identity")))
     bfgs_cg_iterations: int = field(default=50, metadata=_meta("CG iterations for B⁻¹g when B₀ is the Fisher", min=1))
-    final_kl_limit: float | None = field(default=0.02, metadata=_meta("scale back a policy step whose actual KL(π_old‖π_new) exceeds this; none = off (the paper)",
+    final_kl_limit: float | None = field(default=None, metadata=_meta("if set, scale back a policy step whose actual KL(π_old‖π_new) exceeds it; none = off (the paper)",
                                                                       positive=True, optional=True))
 
     @property

@@ -10,11 +10,17 @@ from torch import nn
 from .distributions import Categorical, DiagGaussian
 
 
+DTYPE = torch.float64  # as the authors' code; the trust-region ratios need the precision
+
+
 def mlp(sizes: Sequence[int], out_gain: float) -> nn.Sequential:
-    """tanh MLP with orthogonal init; the last layer's weights are scaled by ``out_gain``, biases zero."""
+    """tanh MLP in float64 with orthogonal init; the last layer's weights are scaled by ``out_gain``, biases zero.
+
+    Built in float64 directly, so the initial weights do not depend on torch's global default dtype.
+    """
     layers: list[nn.Module] = []
     for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
-        linear = nn.Linear(a, b)
+        linear = nn.Linear(a, b, dtype=DTYPE)
         last = i == len(sizes) - 2
         nn.init.orthogonal_(linear.weight, gain=out_gain if last else 2**0.5)
         nn.init.zeros_(linear.bias)
@@ -33,7 +39,7 @@ class GaussianPolicy(nn.Module):
     def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int] = (64, 64)):
         super().__init__()
         self.mean = mlp([obs_dim, *hidden, act_dim], out_gain=0.1)
-        self.log_std = nn.Parameter(torch.zeros(act_dim))
+        self.log_std = nn.Parameter(torch.zeros(act_dim, dtype=DTYPE))
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.mean(obs), self.log_std

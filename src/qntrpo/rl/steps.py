@@ -95,21 +95,25 @@ def qntrpo_step(problem: SurrogateProblem, opts: QNTRMOptions,
         reasons.append("non-finite KL")
         theta, f, kl = theta0, f0, 0.0
     elif final_kl_limit is not None and kl > final_kl_limit:
-        theta, f, kl, fraction = _backtrack_to_kl(problem, theta0, theta - theta0, f0, final_kl_limit)
-        reasons.append(f"final KL check: step scaled by {fraction:g}")
+        theta, f, kl, fraction = _backtrack_to_kl(problem, theta0, theta - theta0, f0, final_kl_limit, kl)
+        reasons.append(f"final KL check: step scaled by {fraction:.3g}")
     info.update(surrogate_after=-f, kl=kl, step_accepted=bool(result.n_accepted) and not torch.equal(theta, theta0),
                 step_reason="; ".join(reasons))
     return theta, info
 
 
 def _backtrack_to_kl(problem: SurrogateProblem, theta0: torch.Tensor, step: torch.Tensor, f0: float,
-                     limit: float, steps: int = 10) -> tuple[torch.Tensor, float, float, float]:
-    """Halve the step until the actual KL is within ``limit`` and f still decreases; else keep θ_old."""
-    fraction = 1.0
+                     limit: float, kl: float, steps: int = 10) -> tuple[torch.Tensor, float, float, float]:
+    """Shorten the step until the actual KL is within ``limit`` and f still decreases; else keep θ_old.
+
+    The KL grows about quadratically along the step, so the first trial is 0.95·√(limit / KL); later
+    trials halve it.
+    """
+    fraction = 0.95 * math.sqrt(limit / kl)
     for _ in range(steps):
-        fraction *= 0.5
         theta = theta0 + fraction * step
-        f, kl = problem.loss(theta), problem.kl(theta)
-        if _finite(f, kl) and kl <= limit and f < f0:
-            return theta, f, kl, fraction
+        f, new_kl = problem.loss(theta), problem.kl(theta)
+        if _finite(f, new_kl) and new_kl <= limit and f < f0:
+            return theta, f, new_kl, fraction
+        fraction *= 0.5
     return theta0, f0, 0.0, 0.0

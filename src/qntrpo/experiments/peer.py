@@ -1,0 +1,216 @@
+"""The peer TRPO: sb3-contrib's TRPO driven through qntrpo's run-directory format.
+
+Defaults are rl-baselines3-zoo's tuned TRPO hyperparameters for the MuJoCo tasks (``hyperparams/trpo.yml``,
+shared by Hopper, Walker2d, HalfCheetah, Ant and Humanoid): 2 envs, n_steps 1024 per env, minibatch 128
+for the critic, γ 0.99, λ 0.95, CG 25 steps with damping 0.1, 20 critic updates at learning rate 1e-3,
+observation and reward normalisation (VecNormalize); HalfCheetah uses target_kl 0.04, the others SB3's
+default 0.01. For envs the zoo does not tune, the same values apply.
+
+The run directory has the same layout as a qntrpo run: ``config.json``, ``progress.csv`` (one row per
+rollout: env steps, batch-mean training return, wall time, and every ``eval_every`` iterations a
+deterministic evaluation), ``checkpoints/`` and, when finished, ``model.zip`` + ``vecnormalize.pkl``.
+``--resume`` continues from the newest checkpoint. Run as ``python -m qntrpo.experiments.peer``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..io import atomic_write_json, atomic_write_text
+
+ZOO_MUJOCO = {"n_envs": 2, "n_steps": 1024, "batch_size": 128, "gamma": 0.99, "gae_lambda": 0.95,
+              "sub_sampling_factor": 1, "cg_max_steps": 25, "cg_damping": 0.1, "n_critic_updates": 20,
+              "learning_rate": 1e-3, "target_kl": 0.01}
+ZOO_OVERRIDES = {"HalfCheetah": {"target_kl": 0.04}}
+
+
+def zoo_hyperparameters(env_id: str) -> dict[str, Any]:
+    params = dict(ZOO_MUJOCO)
+    params.update(ZOO_OVERRIDES.get(env_id.split("-")[0], {}))
+    return params
+
+
+def _require_sb3():
+    try:
+        import sb3_contrib  # noqa: F401
+        import stable_baselines3  # noqa: F401
+    except ImportError:
+        from ..rl.config import ConfigError
+
+        raise ConfigError("the sb3-trpo peer needs sb3-contrib: pip install 'qntrpo[sb3]'") from None
+
+
+def _vec_env(env_id: str, n_envs: int, seed: int):
+    from stable_baselines3.common.env_util import make_vec_env
+
+    return make_vec_env(env_id, n_envs=n_envs, seed=seed)
+
+
+def _save_state(model, vecnorm, directory: Path, stem: str) -> None:
+    import io as _io
+    import pickle
+
+    buffer = _io.BytesIO()
+    model.save(buffer)
+    from ..io import atomic_write_bytes
+
+    atomic_write_bytes(directory / f"{stem}.zip", buffer.getvalue())
+    atomic_write_bytes(directory / f"{stem}-vecnormalize.pkl", pickle.dumps(vecnorm))
+
+
+def evaluate_peer(run_dir: str | Path, episodes: int, seed: int = 1_000_003) -> list[float]:
+    """Deterministic returns of a finished peer run, with its normalisation statistics frozen."""
+    import pickle
+
+    from sb3_contrib import TRPO as SB3TRPO
+
+    import gymnasium as gym
+
+    run_dir = Path(run_dir)
+    env_id = json.loads((run_dir / "config.json").read_text())["env_id"]
+    vecnorm = pickle.loads((run_dir / "model-vecnormalize.pkl").read_bytes())
+    model = SB3TRPO.load(run_dir / "model.zip", device="cpu")
+    env = gym.make(env_id)
+    returns = []
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=seed + episode)
+        total, done = 0.0, False
+        while not done:
+            action, _ = model.predict(vecnorm.normalize_obs(obs[None]), deterministic=True)
+            obs, reward, terminated, truncated, _ = env.step(action[0])
+            total += float(reward)
+            done = terminated or truncated
+        returns.append(total)
+    env.close()
+    return returns
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m qntrpo.experiments.peer", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--env", required=True)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--total-steps", type=int, required=True)
+    parser.add_argument("--out", required=True)
+    parser.add_argument("--label", default="sb3-trpo")
+    parser.add_argument("--eval-every", type=int, default=10, help="iterations between deterministic evaluations")
+    parser.add_argument("--eval-episodes", type=int, default=5)
+    parser.add_argument("--checkpoint-every", type=int, default=10)
+    parser.add_argument("--resume", action="store_true")
+    for key in ZOO_MUJOCO:
+        parser.add_argument("--" + key.replace("_", "-"), type=type(ZOO_MUJOCO[key]), default=None)
+    args = parser.parse_args(argv)
+    _require_sb3()
+    import torch
+    from sb3_contrib import TRPO as SB3TRPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from ..rl.agent import versions
+    from ..run import RunDirectory
+
+    torch.set_num_threads(1)
+    params = zoo_hyperparameters(args.env)
+    params.update({k: v for k, v in vars(args).items() if k in ZOO_MUJOCO and v is not None})
+    run = RunDirectory(args.out)
+    checkpoints = run.checkpoint_dir
+    rows: list[dict[str, Any]] = []
+    n_envs = params.pop("n_envs")
+    train_env = VecNormalize(_vec_env(args.env, n_envs, args.seed), gamma=params["gamma"])
+    latest = checkpoints / "latest.zip"
+    if args.resume and latest.exists():
+        import pickle
+
+        vecnorm = pickle.loads((checkpoints / "latest-vecnormalize.pkl").read_bytes())
+        vecnorm.set_venv(_vec_env(args.env, n_envs, args.seed + 7919))
+        train_env = vecnorm
+        model = SB3TRPO.load(latest, env=train_env, device="cpu")
+        progress = run.read_progress()
+        rows = [r for r in progress.to_dict("records") if r["env_steps"] <= model.num_timesteps]
+    else:
+        run.path.mkdir(parents=True, exist_ok=True)
+        model = SB3TRPO("MlpPolicy", train_env, seed=args.seed, device="cpu", **params)
+        atomic_write_json(run.config_path, {
+            "algo": "sb3-trpo", "label": args.label, "env_id": args.env, "seed": args.seed,
+            "total_steps": args.total_steps, "hyperparameters": {"n_envs": n_envs, **params, "normalize": True},
+            "versions": {**versions(), "sb3_contrib": sys.modules["sb3_contrib"].__version__}, "command": sys.argv})
+
+    class ProgressWriter(BaseCallback):
+        """One progress row per SB3 iteration (a rollout and the train() after it).
+
+        SB3 has no hook after train(), so a row is completed at the start of the next rollout (or at the end
+        of training): its wall time runs from one rollout start to the next.
+        """
+
+        def _on_training_start(self) -> None:
+            self.pending: dict[str, Any] | None = None
+
+        def _on_rollout_start(self) -> None:
+            self._flush()
+            self.started = time.perf_counter()
+            self.episodes: list[float] = []
+
+        def _on_step(self) -> bool:
+            self.episodes += [info["episode"]["r"] for info in self.locals.get("infos", []) if "episode" in info]
+            return True
+
+        def _on_rollout_end(self) -> None:
+            self.pending = {"iteration": len(rows) + 1, "env_steps": self.num_timesteps, "episodes": len(self.episodes),
+                            "return_mean": float(np.mean(self.episodes)) if self.episodes else float("nan"),
+                            "time_sampling": time.perf_counter() - self.started}
+
+        def _on_training_end(self) -> None:
+            self._flush()
+
+        def _flush(self) -> None:
+            if self.pending is None:
+                return
+            row, self.pending = self.pending, None
+            row["time_total"] = time.perf_counter() - self.started
+            if row["iteration"] % args.eval_every == 0:
+                row["eval_return"] = _evaluate_live(self.model, train_env, args.env, args.eval_episodes, args.seed)
+            rows.append(row)
+            atomic_write_text(run.progress_path, _csv(rows))
+            if row["iteration"] % args.checkpoint_every == 0:
+                _save_state(self.model, train_env, checkpoints, "latest")
+
+    checkpoints.mkdir(parents=True, exist_ok=True)
+    remaining = args.total_steps - model.num_timesteps
+    if remaining > 0:
+        model.learn(remaining, callback=ProgressWriter(), reset_num_timesteps=not args.resume)
+    _save_state(model, train_env, run.path, "model")
+    return 0
+
+
+def _evaluate_live(model, train_env, env_id: str, episodes: int, seed: int) -> float:
+    import gymnasium as gym
+
+    env = gym.make(env_id)
+    total_returns = []
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=seed + 10_000 + episode)
+        total, done = 0.0, False
+        while not done:
+            action, _ = model.predict(train_env.normalize_obs(obs[None]), deterministic=True)
+            obs, reward, terminated, truncated, _ = env.step(action[0])
+            total += float(reward)
+            done = terminated or truncated
+        total_returns.append(total)
+    env.close()
+    return float(np.mean(total_returns))
+
+
+def _csv(rows: list[dict[str, Any]]) -> str:
+    import pandas as pd
+
+    return pd.DataFrame(rows).to_csv(index=False)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

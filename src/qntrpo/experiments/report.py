@@ -1,0 +1,138 @@
+"""Reports of a sweep directory: learning curves per env and a Markdown table (the paper's Figure 2 and Table 2).
+
+For every (env, label) group of runs under ``DIR/<env>/<label>/seed-<s>/``:
+
+* final deterministic evaluation return — mean ± std over seeds of each seed's mean over ``eval_episodes``
+  episodes (computed once and cached in the run's ``eval.json``);
+* training return at fixed budgets — the batch-mean return interpolated at each budget, mean ± std over
+  seeds (only if every seed reached the budget);
+* area under the curve — the batch-mean return averaged over env steps, from the first iteration to the
+  shortest seed's last step;
+* env steps to reach the env's threshold — the first iteration whose 5-iteration running mean of the
+  batch return reaches it (median over the seeds that did, with their count);
+* wall time per iteration and per 1M env steps (mean over seeds).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ..io import atomic_write_json, atomic_write_text
+from ..rl.config import ConfigError
+from ..run import RunDirectory
+
+
+def find_runs(root: Path) -> list[RunDirectory]:
+    return [RunDirectory(p.parent) for p in sorted(root.glob("*/*/seed-*/config.json"))]
+
+
+def evaluate_run(run: RunDirectory, episodes: int) -> dict[str, Any]:
+    """Deterministic evaluation of a finished run, cached in ``eval.json`` next to its model."""
+    cache = run.path / "eval.json"
+    model = run.model_path if run.model_path.exists() else run.peer_model_path
+    if cache.exists():
+        cached = json.loads(cache.read_text())
+        if cached.get("episodes") == episodes and cached.get("model_mtime") == model.stat().st_mtime:
+            return cached
+    config = run.read_config()
+    if config["algo"] == "sb3-trpo":
+        from .peer import evaluate_peer
+
+        returns = evaluate_peer(run.path, episodes)
+    else:
+        import torch
+
+        from ..rl.agent import PolicyOptimizer
+
+        torch.set_num_threads(1)
+        agent = PolicyOptimizer.load(model)
+        returns = agent.evaluate(episodes)
+    result = {"episodes": episodes, "returns": returns, "mean_return": float(np.mean(returns)),
+              "std_return": float(np.std(returns)), "model_mtime": model.stat().st_mtime}
+    atomic_write_json(cache, result)
+    return result
+
+
+def _pm(values: list[float], digits: int = 0) -> str:
+    values = [v for v in values if not math.isnan(v)]
+    if not values:
+        return "—"
+    return f"{np.mean(values):.{digits}f} ± {np.std(values):.{digits}f}"
+
+
+def group_metrics(runs: list[RunDirectory], budgets: list[int], threshold: float | None,
+                  episodes: int) -> dict[str, Any]:
+    progress = [r.read_progress() for r in runs]
+    finals = [evaluate_run(r, episodes)["mean_return"] for r in runs if r.is_complete()]
+    curves = [p[["env_steps", "return_mean"]].dropna() for p in progress]
+    end = min(c["env_steps"].max() for c in curves)
+    start = max(c["env_steps"].min() for c in curves)
+    grid = np.linspace(start, end, 200) if end > start else np.array([end])
+    auc = [float(np.mean(np.interp(grid, c["env_steps"], c["return_mean"]))) for c in curves]
+    at_budget = {}
+    for b in budgets:
+        if all(c["env_steps"].max() >= b for c in curves):
+            at_budget[b] = [float(np.interp(b, c["env_steps"], c["return_mean"])) for c in curves]
+    reached = []
+    if threshold is not None:
+        for c in curves:
+            smooth = c["return_mean"].rolling(5, min_periods=1).mean()
+            hit = c["env_steps"][smooth >= threshold]
+            if len(hit):
+                reached.append(int(hit.iloc[0]))
+    per_iter = [float(p["time_total"].mean()) for p in progress if "time_total" in p]
+    per_million = [float(p["time_total"].sum() / p["env_steps"].max() * 1e6) for p in progress if "time_total" in p]
+    return {"seeds": len(runs), "complete": len(finals), "final": finals, "auc": auc, "at_budget": at_budget,
+            "reached": reached, "time_per_iteration": per_iter, "time_per_million": per_million,
+            "steps": [int(c["env_steps"].max()) for c in curves]}
+
+
+def build_report(root: str | Path, out: str | Path, budgets: list[int] | None = None,
+                 thresholds: dict[str, float] | None = None, episodes: int = 10) -> Path:
+    """Write ``out/report.md``, ``out/metrics.json`` and ``out/<env>.png``; return the Markdown path."""
+    from .plot import plot_groups
+
+    root, out = Path(root), Path(out)
+    runs = find_runs(root)
+    if not runs:
+        raise ConfigError(f"no runs under {root}: expected {root}/<env>/<label>/seed-<s>/config.json")
+    budgets = budgets or [250_000, 500_000, 1_000_000]
+    thresholds = thresholds or {}
+    groups: dict[str, dict[str, list[RunDirectory]]] = defaultdict(lambda: defaultdict(list))
+    for run in runs:
+        if run.read_progress().empty:
+            continue
+        groups[run.path.parent.parent.name][run.path.parent.name].append(run)
+    out.mkdir(parents=True, exist_ok=True)
+    lines = [f"# Results: {root}", "",
+             f"Runs found: {len(runs)}. Deterministic evaluation: {episodes} episodes per seed.",
+             "Training return is the mean return of the episodes finished in each batch.", ""]
+    metrics: dict[str, Any] = {}
+    for env in sorted(groups):
+        plot_groups({label: [r.path for r in rs] for label, rs in groups[env].items()}, out / f"{env}.png", title=env)
+        lines += [f"## {env}", "", f"![{env}]({env}.png)", ""]
+        header = ["algorithm", "seeds", "env steps", "final eval return", *[f"return @ {b // 1000}k" for b in budgets],
+                  "AUC (mean return)", f"steps to {thresholds.get(env, '—')}", "s / iteration", "s / 1M steps"]
+        lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+        metrics[env] = {}
+        for label in sorted(groups[env]):
+            m = group_metrics(groups[env][label], budgets, thresholds.get(env), episodes)
+            metrics[env][label] = m
+            reached = (f"{int(np.median(m['reached'])):,} ({len(m['reached'])}/{m['seeds']})" if m["reached"]
+                       else ("not reached" if env in thresholds else "—"))
+            row = [label, f"{m['complete']}/{m['seeds']}", f"{min(m['steps']):,}", _pm(m["final"]),
+                   *[_pm(m["at_budget"].get(b, [])) for b in budgets], _pm(m["auc"]), reached,
+                   _pm(m["time_per_iteration"], 2), _pm(m["time_per_million"], 0)]
+            lines.append("| " + " | ".join(row) + " |")
+        lines.append("")
+    atomic_write_json(out / "metrics.json", metrics)
+    report = out / "report.md"
+    atomic_write_text(report, "\n".join(lines) + "\n")
+    return report

@@ -1,0 +1,153 @@
+"""Sweep specifications: a YAML grid of environments × algorithms × seeds × hyperparameters.
+
+The smallest spec::
+
+    envs: [Hopper-v5, Walker2d-v5]
+    algos: [qntrpo, trpo]
+    seeds: [0, 1, 2]
+    total_steps: 1000000
+    batch_size: 15000          # any train hyperparameter, applied to every cell that accepts it
+
+Overrides nest under an env or an algorithm (written as mappings). An algorithm entry is a *label*: its
+``algo`` key says which algorithm it runs (default: the label), so variants sit side by side::
+
+    envs:
+      Hopper-v5: {total_steps: 500000}
+    algos:
+      trpo: {}
+      qntrpo: {}
+      qntrpo-kl: {algo: qntrpo, trust_region: kl, final_kl_limit: 0.02}
+
+Precedence: top level < env < algo. Each cell runs as ``qntrpo train`` into ``DIR/<env>/<label>/seed-<s>/``.
+Report settings: ``budgets`` (env steps at which to read the return, default 250k/500k/1M),
+``thresholds`` (env → return, for steps-to-threshold) and ``eval_episodes`` (default 10).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from ..rl.config import CONFIGS, ConfigError
+
+PEER_ALGOS = ("sb3-trpo",)
+REPORT_KEYS = {"budgets", "thresholds", "eval_episodes"}
+CELL_KEYS = {"total_steps"}
+
+
+@dataclass(frozen=True)
+class Cell:
+    env: str
+    label: str
+    algo: str
+    seed: int
+    total_steps: int
+    hyperparameters: dict[str, Any] = field(hash=False)
+
+    def path(self, root: Path) -> Path:
+        return root / self.env / self.label / f"seed-{self.seed}"
+
+
+@dataclass
+class Spec:
+    cells: list[Cell]
+    budgets: list[int]
+    thresholds: dict[str, float]
+    eval_episodes: int
+    raw: dict[str, Any]
+
+
+def _all_hyperparameters() -> set[str]:
+    names: set[str] = set()
+    for cls in CONFIGS.values():
+        names.update(cls.field_names())
+    return names
+
+
+def _as_mapping(value: Any, key: str) -> dict[str, dict[str, Any]]:
+    if isinstance(value, str):
+        value = [value]
+    if isinstance(value, list):
+        if not value or not all(isinstance(v, str) for v in value):
+            raise ConfigError(f"spec key {key} must be a non-empty list of names or a mapping of name → overrides")
+        return {v: {} for v in value}
+    if isinstance(value, dict) and value:
+        out = {}
+        for name, overrides in value.items():
+            if overrides is None:
+                overrides = {}
+            if not isinstance(overrides, dict):
+                raise ConfigError(f"spec {key}.{name} must be a mapping of overrides, got {overrides!r}")
+            out[str(name)] = overrides
+        return out
+    raise ConfigError(f"spec key {key} is missing or empty: list at least one")
+
+
+def _check_keys(values: dict[str, Any], where: str, allowed: set[str]) -> None:
+    import difflib
+
+    for key in values:
+        if key not in allowed:
+            close = difflib.get_close_matches(key, sorted(allowed), n=1)
+            hint = f" (did you mean {close[0]}?)" if close else ""
+            raise ConfigError(f"unknown key {key!r} in {where}{hint}")
+
+
+def load_spec(path: str | Path) -> Spec:
+    """Parse and validate a spec file; every cell's configuration is checked before anything runs."""
+    from ..rl.envs import check_env_id
+
+    path = Path(path)
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise ConfigError(f"cannot read spec {path}: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"spec {path} is not valid YAML: {str(exc).splitlines()[0]}") from None
+    if not isinstance(raw, dict):
+        raise ConfigError(f"spec {path} must be a YAML mapping with keys envs, algos, seeds")
+    hyper = _all_hyperparameters()
+    _check_keys(raw, f"spec {path}", {"envs", "algos", "seeds"} | REPORT_KEYS | CELL_KEYS | hyper)
+    envs = _as_mapping(raw.get("envs"), "envs")
+    algos = _as_mapping(raw.get("algos"), "algos")
+    seeds = raw.get("seeds")
+    if isinstance(seeds, int) and not isinstance(seeds, bool):
+        seeds = list(range(seeds))
+    if not isinstance(seeds, list) or not seeds or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds):
+        raise ConfigError("spec key seeds must be a count or a non-empty list of non-negative integers")
+    top = {k: v for k, v in raw.items() if k in hyper or k in CELL_KEYS}
+    cells = []
+    for env, env_over in envs.items():
+        check_env_id(env)
+        _check_keys(env_over, f"envs.{env}", hyper | CELL_KEYS)
+        for label, algo_over in algos.items():
+            algo = algo_over.get("algo", label)
+            if algo not in CONFIGS and algo not in PEER_ALGOS:
+                raise ConfigError(f"algos.{label}: unknown algorithm {algo!r}; choose from "
+                                  f"{', '.join([*CONFIGS, *PEER_ALGOS])} (or set its algo key)")
+            _check_keys(algo_over, f"algos.{label}", hyper | CELL_KEYS | {"algo"})
+            merged = {**top, **env_over, **{k: v for k, v in algo_over.items() if k != "algo"}}
+            total = merged.pop("total_steps", None)
+            if isinstance(total, bool) or not isinstance(total, int) or total < 1:
+                raise ConfigError(f"total_steps for {env}/{label} must be a positive integer, got {total!r}")
+            if algo in CONFIGS:
+                accepted = set(CONFIGS[algo].field_names())
+                params = {k: v for k, v in merged.items() if k in accepted}
+                CONFIGS[algo].from_dict(params)
+            else:
+                params = {k: v for k, v in merged.items() if k in ("batch_size", "n_envs")}
+            for seed in seeds:
+                cells.append(Cell(env, label, algo, seed, total, params))
+    budgets = raw.get("budgets", [250_000, 500_000, 1_000_000])
+    thresholds = raw.get("thresholds", {})
+    episodes = raw.get("eval_episodes", 10)
+    if not isinstance(budgets, list) or not all(isinstance(b, int) and b > 0 for b in budgets):
+        raise ConfigError("spec key budgets must be a list of positive step counts")
+    if not isinstance(thresholds, dict) or not all(isinstance(v, (int, float)) for v in thresholds.values()):
+        raise ConfigError("spec key thresholds must map env ids to returns")
+    if not isinstance(episodes, int) or episodes < 1:
+        raise ConfigError("spec key eval_episodes must be a positive integer")
+    return Spec(cells, budgets, {str(k): float(v) for k, v in thresholds.items()}, episodes, raw)

@@ -1,0 +1,135 @@
+"""Running a sweep: every cell a normal ``qntrpo train`` process, on a local pool or a Ray cluster.
+
+A cell whose run directory holds ``model.pt`` is finished and skipped; one with a ``config.json`` but no
+``model.pt`` is resumed from its newest checkpoint (``--resume``); a cell whose process dies (killed, out
+of memory, a lost Ray worker) is retried from its checkpoint up to ``retries`` times. A refusal of the
+cell's input (exit status 2) is not retried. Process output goes to ``DIR/logs/<env>-<label>-seed-<s>.log``.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from ..rl.config import CONFIGS, flag
+from ..run import RunDirectory
+from .spec import Cell, Spec
+
+USAGE_ERROR = 2
+
+
+@dataclass
+class CellOutcome:
+    cell: Cell
+    status: str  # "skipped" (already finished), "done", "failed"
+    attempts: int
+    returncode: int
+
+
+def train_command(cell: Cell, root: Path) -> list[str]:
+    """The ``qntrpo train`` (or peer) command line that runs ``cell`` into its directory."""
+    out = cell.path(root)
+    resume = (out / "config.json").exists()
+    if cell.algo in CONFIGS:
+        cmd = [sys.executable, "-m", "qntrpo.cli", "train", "--env", cell.env, "--algo", cell.algo,
+               "--seed", str(cell.seed), "--total-steps", str(cell.total_steps), "--out", str(out),
+               "--label", cell.label, "--no-progress"]
+        for key, value in sorted(cell.hyperparameters.items()):
+            text = "none" if value is None else ",".join(map(str, value)) if isinstance(value, (list, tuple)) else str(value)
+            cmd += [flag(key), text]
+    else:
+        cmd = [sys.executable, "-m", "qntrpo.experiments.peer", "--env", cell.env, "--seed", str(cell.seed),
+               "--total-steps", str(cell.total_steps), "--out", str(out), "--label", cell.label]
+        for key, value in sorted(cell.hyperparameters.items()):
+            cmd += [flag(key), str(value)]
+    if resume:
+        cmd.append("--resume")
+    return cmd
+
+
+def run_cell(cell: Cell, root: Path, retries: int = 2, env: dict[str, str] | None = None) -> CellOutcome:
+    """Run one cell to completion in a subprocess, resuming from its checkpoint after a crash."""
+    run = RunDirectory(cell.path(root))
+    if run.is_complete():
+        return CellOutcome(cell, "skipped", 0, 0)
+    log = root / "logs" / f"{cell.env}-{cell.label}-seed-{cell.seed}.log"
+    log.parent.mkdir(parents=True, exist_ok=True)
+    returncode = -1
+    for attempt in range(1, retries + 2):
+        with open(log, "a") as fh:
+            fh.write(f"# attempt {attempt}: {' '.join(train_command(cell, root))}\n")
+            fh.flush()
+            returncode = subprocess.run(train_command(cell, root), stdout=fh, stderr=subprocess.STDOUT,
+                                        env=env, cwd=root).returncode
+        if returncode == 0 and run.is_complete():
+            return CellOutcome(cell, "done", attempt, 0)
+        if returncode == USAGE_ERROR:
+            break
+    return CellOutcome(cell, "failed", attempt, returncode)
+
+
+def _child_env() -> dict[str, str]:
+    env = dict(os.environ)
+    env.setdefault("OMP_NUM_THREADS", "1")
+    return env
+
+
+def run_local(spec: Spec, root: Path, workers: int, retries: int,
+              on_done: Callable[[CellOutcome], None] | None = None) -> list[CellOutcome]:
+    """Run the cells on a pool of ``workers`` concurrent processes on this machine."""
+    env = _child_env()
+    outcomes = []
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        for outcome in pool.map(lambda c: run_cell(c, root, retries, env), spec.cells):
+            outcomes.append(outcome)
+            if on_done:
+                on_done(outcome)
+    return outcomes
+
+
+def run_ray(spec: Spec, root: Path, address: str, retries: int,
+            on_done: Callable[[CellOutcome], None] | None = None) -> list[CellOutcome]:
+    """Run the cells as Ray tasks on an existing cluster (one CPU each).
+
+    Every node must see ``root`` at the same path (one machine, or a shared file system). A task whose
+    worker dies is retried by Ray (``max_retries``); the retry resumes the cell from its checkpoint.
+    """
+    try:
+        import ray
+    except ImportError:
+        from ..rl.config import ConfigError
+
+        raise ConfigError("the Ray backend needs Ray: pip install 'qntrpo[ray]'") from None
+    ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
+    env = _child_env()
+
+    @ray.remote(num_cpus=1, max_retries=retries, retry_exceptions=False)
+    def remote_cell(cell: Cell) -> CellOutcome:
+        return run_cell(cell, root, retries, env)
+
+    pending = {remote_cell.remote(cell): cell for cell in spec.cells}
+    outcomes = []
+    while pending:
+        ready, _ = ray.wait(list(pending), num_returns=1)
+        for ref in ready:
+            cell = pending.pop(ref)
+            try:
+                outcome = ray.get(ref)
+            except Exception:  # noqa: BLE001 - the task failed after all its retries
+                outcome = CellOutcome(cell, "failed", retries + 1, -1)
+            outcomes.append(outcome)
+            if on_done:
+                on_done(outcome)
+    return outcomes
+
+
+def summarize(outcomes: list[CellOutcome]) -> dict[str, Any]:
+    counts: dict[str, int] = {}
+    for o in outcomes:
+        counts[o.status] = counts.get(o.status, 0) + 1
+    return counts
