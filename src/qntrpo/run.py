@@ -32,6 +32,31 @@ CHECKPOINT_RE = re.compile(r"iter-(\d+)\.pt$")
 class RunDirectory:
     def __init__(self, path: str | Path):
         self.path = Path(path)
+        self._lock_fd: int | None = None
+
+    def lock(self, timeout: float = 60.0) -> None:
+        """Hold an exclusive lock on the directory for this process's lifetime (released when it exits).
+
+        A second trainer of the same directory — e.g. a sweep retry racing a dying process — waits for
+        it up to ``timeout`` seconds, then is refused.
+        """
+        import fcntl
+        import os
+        import time
+
+        self.path.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    os.close(fd)
+                    raise ConfigError(f"{self.path} is being trained by another process: wait for it or stop it") from None
+                time.sleep(0.2)
+        self._lock_fd = fd
 
     config_path = property(lambda self: self.path / "config.json")
     progress_path = property(lambda self: self.path / "progress.csv")
@@ -98,9 +123,11 @@ def prepare_run(out: str | Path, algo: str, env_id: str, seed: int, total_steps:
     run = RunDirectory(out)
     if resume and overwrite:
         raise ConfigError("--resume and --overwrite contradict each other: choose one")
-    if resume and run.exists():
-        return _resume(run, algo, env_id, seed, total_steps, hyperparameters)
-    if run.path.exists() and any(run.path.iterdir()) and not overwrite:
+    if resume and run.path.exists():
+        run.lock()
+        if run.exists():
+            return _resume(run, algo, env_id, seed, total_steps, hyperparameters)
+    if run.path.exists() and any(p.name != ".lock" for p in run.path.iterdir()) and not overwrite:
         raise ConfigError(f"output directory {run.path} already exists and is not empty: "
                           f"pass --overwrite to replace it, --resume to continue it, or choose another --out")
     if run.path.exists() and not run.path.is_dir():
@@ -108,7 +135,7 @@ def prepare_run(out: str | Path, algo: str, env_id: str, seed: int, total_steps:
     agent = ALGORITHMS[algo](env_id, seed=seed, **hyperparameters)  # validates config, env id and spaces
     if run.path.exists():
         shutil.rmtree(run.path)
-    run.path.mkdir(parents=True)
+    run.lock()
     atomic_write_json(run.config_path, {
         "algo": algo, "label": label or algo, "env_id": env_id, "seed": seed, "total_steps": total_steps,
         "hyperparameters": agent.config.to_dict(), "versions": versions(), "command": command or [],

@@ -52,6 +52,15 @@ def train_command(cell: Cell, root: Path) -> list[str]:
     return cmd
 
 
+def die_with_parent() -> None:
+    """In a child process: ask Linux to SIGKILL it when its parent dies (no orphan keeps training)."""
+    import ctypes
+    import signal
+
+    PR_SET_PDEATHSIG = 1
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+
+
 def run_cell(cell: Cell, root: Path, retries: int = 2, env: dict[str, str] | None = None) -> CellOutcome:
     """Run one cell to completion in a subprocess, resuming from its checkpoint after a crash."""
     run = RunDirectory(cell.path(root))
@@ -65,7 +74,7 @@ def run_cell(cell: Cell, root: Path, retries: int = 2, env: dict[str, str] | Non
             fh.write(f"# attempt {attempt}: {' '.join(train_command(cell, root))}\n")
             fh.flush()
             returncode = subprocess.run(train_command(cell, root), stdout=fh, stderr=subprocess.STDOUT,
-                                        env=env, cwd=root).returncode
+                                        env=env, cwd=root, preexec_fn=die_with_parent).returncode
         if returncode == 0 and run.is_complete():
             return CellOutcome(cell, "done", attempt, 0)
         if returncode == USAGE_ERROR:

@@ -1,0 +1,162 @@
+"""Sweeps: spec validation, resumable local runs, and the Ray backend on a real local cluster with a worker killed."""
+
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from qntrpo.experiments.spec import load_spec
+from qntrpo.rl.config import ConfigError
+
+QNTRPO_BIN = str(Path(sys.executable).parent / "qntrpo")
+RAY_BIN = str(Path(sys.executable).parent / "ray")
+
+SPEC = """
+envs: [CartPole-v1]
+algos:
+  trpo: {}
+  qntrpo-kl: {algo: qntrpo, trust_region: kl, max_radius: 0.02}
+seeds: [0, 1]
+total_steps: STEPS
+batch_size: 256
+n_envs: 2
+checkpoint_every: 1
+thresholds: {CartPole-v1: 30}
+budgets: [512]
+eval_episodes: 1
+"""
+
+
+def write_spec(tmp_path, steps=1024):
+    path = tmp_path / "spec.yaml"
+    path.write_text(SPEC.replace("STEPS", str(steps)))
+    return path
+
+
+def test_spec_builds_the_grid_with_overrides(tmp_path):
+    spec = load_spec(write_spec(tmp_path))
+    assert len(spec.cells) == 4
+    kl = [c for c in spec.cells if c.label == "qntrpo-kl"]
+    assert {c.algo for c in kl} == {"qntrpo"} and kl[0].hyperparameters["trust_region"] == "kl"
+    trpo = next(c for c in spec.cells if c.label == "trpo")
+    assert "trust_region" not in trpo.hyperparameters and trpo.hyperparameters["batch_size"] == 256
+    assert spec.thresholds == {"CartPole-v1": 30.0} and spec.budgets == [512]
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("envs: [CartPole-v1]\nalgos: [trpo]\nseeds: [0]\ntotal_steps: 10\nbatch_sise: 5\n", "batch_sise"),
+    ("envs: [CartPole-v1]\nalgos: [ppo]\nseeds: [0]\ntotal_steps: 10\n", "ppo"),
+    ("envs: [CartPol-v1]\nalgos: [trpo]\nseeds: [0]\ntotal_steps: 10\n", "CartPole-v1"),
+    ("envs: [CartPole-v1]\nalgos: [trpo]\nseeds: [-1]\ntotal_steps: 10\n", "seeds"),
+    ("envs: [CartPole-v1]\nalgos: [trpo]\nseeds: [0]\n", "total_steps"),
+    ("envs: [CartPole-v1]\nalgos: [qntrpo]\nseeds: [0]\ntotal_steps: 10\nmax_radius: -1\n", "max_radius"),
+    ("envs: [CartPole-v1\n", "not valid YAML"),
+])
+def test_bad_specs_are_refused_naming_the_problem(tmp_path, text, needle):
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=needle):
+        load_spec(path)
+    res = subprocess.run([QNTRPO_BIN, "sweep", str(path), "--out", str(tmp_path / "out")], capture_output=True, text=True)
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1 and not (tmp_path / "out").exists()
+
+
+def check_complete(root, steps=1024, batch=256):
+    for env_dir in ("trpo", "qntrpo-kl"):
+        for seed in (0, 1):
+            run = root / "CartPole-v1" / env_dir / f"seed-{seed}"
+            assert (run / "model.pt").exists(), run
+            progress = pd.read_csv(run / "progress.csv")
+            assert list(progress["iteration"]) == list(range(1, steps // batch + 1))
+            assert list(progress["env_steps"]) == list(range(batch, steps + 1, batch))
+
+
+@pytest.mark.slow
+def test_local_sweep_is_resumable_and_reports(tmp_path):
+    spec = write_spec(tmp_path)
+    out = tmp_path / "sweep"
+    res = subprocess.run([QNTRPO_BIN, "sweep", str(spec), "--out", str(out), "--workers", "2"],
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr + res.stdout
+    check_complete(out)
+    # Half-finished run: remove the final model and the last checkpoint, as a kill would have left it.
+    run = out / "CartPole-v1" / "trpo" / "seed-1"
+    (run / "model.pt").unlink()
+    sorted((run / "checkpoints").glob("*.pt"))[-1].unlink()
+    res = subprocess.run([QNTRPO_BIN, "sweep", str(spec), "--out", str(out), "--report", str(tmp_path / "report")],
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr + res.stdout
+    statuses = [line.split()[0] for line in res.stdout.splitlines() if "/seed-" in line and "(attempts" in line]
+    assert sorted(statuses) == ["done", "skipped", "skipped", "skipped"]
+    check_complete(out)
+    report = (tmp_path / "report" / "report.md").read_text()
+    assert "| trpo | 2/2 |" in report and "| qntrpo-kl | 2/2 |" in report
+    assert (tmp_path / "report" / "CartPole-v1.png").exists()
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def ray_cluster():
+    pytest.importorskip("ray")
+    base = Path(tempfile.mkdtemp(prefix="/tmp/qr"))  # short: Ray's unix sockets have a path limit
+    env = dict(os.environ, HOME=str(base), RAY_TMPDIR=str(base), RAY_USAGE_STATS_ENABLED="0")
+    port = free_port()
+    start = subprocess.run([RAY_BIN, "start", "--head", "--node-ip-address=127.0.0.1", f"--port={port}",
+                            "--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats",
+                            f"--temp-dir={base}"], env=env, capture_output=True, text=True, timeout=180)
+    assert start.returncode == 0, start.stderr
+    try:
+        yield f"127.0.0.1:{port}", env
+    finally:
+        subprocess.run([RAY_BIN, "stop", "--force"], env=env, capture_output=True, timeout=120)
+        shutil.rmtree(base, ignore_errors=True)
+
+
+def ray_task_workers():
+    import psutil
+
+    found = []
+    for proc in psutil.process_iter(["cmdline"]):
+        cmd = " ".join(proc.info["cmdline"] or [])
+        if cmd.startswith("ray::remote_cell"):
+            found.append(proc)
+    return found
+
+
+@pytest.mark.slow
+def test_ray_sweep_survives_a_killed_worker(tmp_path, ray_cluster):
+    address, env = ray_cluster
+    spec = write_spec(tmp_path, steps=256 * 12)
+    out = tmp_path / "sweep"
+    sweep = subprocess.Popen([QNTRPO_BIN, "sweep", str(spec), "--out", str(out), "--ray", address],
+                             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    killed = None
+    deadline = time.time() + 240
+    while time.time() < deadline and killed is None:
+        checkpoints = list(out.glob("CartPole-v1/*/seed-*/checkpoints/*.pt"))
+        workers = ray_task_workers()
+        if len(checkpoints) >= 2 and workers:
+            workers[0].send_signal(signal.SIGKILL)
+            killed = workers[0].pid
+        time.sleep(0.1)
+    assert killed is not None, "no Ray task worker was seen running"
+    output, _ = sweep.communicate(timeout=600)
+    assert sweep.returncode == 0, output
+    statuses = [line.split()[0] for line in output.splitlines() if "(attempts" in line]
+    assert statuses == ["done"] * 4, output
+    check_complete(out, steps=256 * 12)
+    logs = [p.read_text() for p in (out / "logs").glob("*.log")]
+    assert any("--resume" in log for log in logs), "the killed run was not resumed from its checkpoint"
