@@ -18,7 +18,12 @@ Overrides nest under an env or an algorithm (written as mappings). An algorithm 
       qntrpo: {}
       qntrpo-kl: {algo: qntrpo, trust_region: kl, final_kl_limit: 0.02}
 
-Precedence: top level < env < algo. Each cell runs as ``qntrpo train`` into ``DIR/<env>/<label>/seed-<s>/``.
+An env's overrides may nest a mapping under an algorithm label, for that pair only::
+
+    envs:
+      CartPole-v1: {total_steps: 80000, qntrpo: {final_kl_limit: 0.05}}
+
+Precedence: top level < env < algo < env.algo. Each cell runs as ``qntrpo train`` into ``DIR/<env>/<label>/seed-<s>/``.
 Report settings: ``budgets`` (env steps at which to read the return, default 250k/500k/1M),
 ``thresholds`` (env → return, for steps-to-threshold) and ``eval_episodes`` (default 10).
 """
@@ -122,14 +127,20 @@ def load_spec(path: str | Path) -> Spec:
     cells = []
     for env, env_over in envs.items():
         check_env_id(env)
-        _check_keys(env_over, f"envs.{env}", hyper | CELL_KEYS)
+        _check_keys(env_over, f"envs.{env}", hyper | CELL_KEYS | set(algos))
+        pair_overrides = {k: env_over.pop(k) for k in list(env_over) if k in algos}
+        for label, over in pair_overrides.items():
+            if not isinstance(over, dict):
+                raise ConfigError(f"spec envs.{env}.{label} must be a mapping of overrides, got {over!r}")
+            _check_keys(over, f"envs.{env}.{label}", hyper | CELL_KEYS)
         for label, algo_over in algos.items():
             algo = algo_over.get("algo", label)
             if algo not in CONFIGS and algo not in PEER_ALGOS:
                 raise ConfigError(f"algos.{label}: unknown algorithm {algo!r}; choose from "
                                   f"{', '.join([*CONFIGS, *PEER_ALGOS])} (or set its algo key)")
             _check_keys(algo_over, f"algos.{label}", hyper | CELL_KEYS | {"algo"})
-            merged = {**top, **env_over, **{k: v for k, v in algo_over.items() if k != "algo"}}
+            merged = {**top, **env_over, **{k: v for k, v in algo_over.items() if k != "algo"},
+                      **pair_overrides.get(label, {})}
             total = merged.pop("total_steps", None)
             if isinstance(total, bool) or not isinstance(total, int) or total < 1:
                 raise ConfigError(f"total_steps for {env}/{label} must be a positive integer, got {total!r}")
