@@ -24,6 +24,9 @@ class Parser(argparse.ArgumentParser):
     """argparse with one-line errors (``qntrpo train: error: ... (see --help)``) and exit status 2."""
 
     def error(self, message: str) -> NoReturn:
+        if message.endswith("expected one argument"):
+            option = message.split()[1].rstrip(":")
+            message += f"; a value that starts with '-' needs the = form, e.g. {option}=-1"
         raise UsageError(f"{self.prog}: error: {message} (see {self.prog} --help)")
 
 

@@ -58,6 +58,13 @@ class RunDirectory:
                 time.sleep(0.2)
         self._lock_fd = fd
 
+    def unlock(self) -> None:
+        import os
+
+        if self._lock_fd is not None:
+            os.close(self._lock_fd)  # closing the descriptor releases the flock
+            self._lock_fd = None
+
     config_path = property(lambda self: self.path / "config.json")
     progress_path = property(lambda self: self.path / "progress.csv")
     checkpoint_dir = property(lambda self: self.path / "checkpoints")
@@ -126,7 +133,11 @@ def prepare_run(out: str | Path, algo: str, env_id: str, seed: int, total_steps:
     if resume and run.path.exists():
         run.lock()
         if run.exists():
-            return _resume(run, algo, env_id, seed, total_steps, hyperparameters)
+            try:
+                return _resume(run, algo, env_id, seed, total_steps, hyperparameters)
+            except BaseException:
+                run.unlock()
+                raise
     if run.path.exists() and any(p.name != ".lock" for p in run.path.iterdir()) and not overwrite:
         raise ConfigError(f"output directory {run.path} already exists and is not empty: "
                           f"pass --overwrite to replace it, --resume to continue it, or choose another --out")
@@ -190,7 +201,8 @@ def execute_run(agent: PolicyOptimizer, run: RunDirectory, rows: list[dict[str, 
 
     try:
         agent.learn(total_steps, callback=on_iteration)
+        agent.save(run.model_path)
     finally:
         agent.close()
-    agent.save(run.model_path)
+        run.unlock()
     return rows

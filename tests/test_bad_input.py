@@ -1,0 +1,166 @@
+"""Bad input, property-based: every invalid CLI argument or spec value is refused with exit status 2 and one
+line naming the field, with no traceback and nothing written; damaged or mismatched checkpoints are refused."""
+
+import math
+from dataclasses import fields
+
+import pytest
+import torch
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from qntrpo import QNTRPO, TRPO
+from qntrpo.cli import main
+from qntrpo.experiments.spec import load_spec
+from qntrpo.io import CheckpointError
+from qntrpo.rl.config import CommonConfig, ConfigError, QNTRPOConfig, TRPOConfig, flag
+
+from conftest import UNSUPPORTED
+
+HYPER = {f.name: (f, cls) for cls in (TRPOConfig, QNTRPOConfig) for f in fields(cls)}
+NON_FINITE = st.sampled_from(["nan", "inf", "-inf", "NaN", "1e999"])
+TEXT = st.text(alphabet="abcxyz!@#", min_size=1, max_size=6)
+
+
+def bad_values(f):
+    """A strategy of strings that are invalid for field ``f`` according to its type and metadata."""
+    meta, default = f.metadata, f.default
+    if isinstance(default, bool):
+        return TEXT.filter(lambda t: t.lower() not in {"true", "false", "yes", "no", "on", "off"})
+    if isinstance(default, tuple):
+        return st.one_of(TEXT, st.sampled_from(["0,64", "-1", "64,,64", "1.5,2"]))
+    if isinstance(default, str):
+        return TEXT.filter(lambda t: t not in meta["choices"])
+    if isinstance(default, int):
+        low = meta.get("min", 1)
+        return st.one_of(TEXT, NON_FINITE, st.integers(-10**6, low - 1).map(str),
+                         st.floats(0.1, 100).filter(lambda x: not x.is_integer()).map(repr))
+    options = [TEXT, NON_FINITE]
+    if meta.get("unit"):
+        options.append(st.one_of(st.floats(1.0001, 1e6), st.floats(-1e6, -0.0001)).map(repr))
+    if meta.get("open_unit") or meta.get("fraction"):
+        options.append(st.one_of(st.floats(1.0001, 1e6), st.floats(-1e6, 0.0)).map(repr))
+    if meta.get("positive"):
+        options.append(st.floats(-1e6, 0.0).map(repr))
+    if meta.get("nonneg"):
+        options.append(st.floats(-1e6, -1e-9).map(repr))
+    return st.one_of(*options)
+
+
+@st.composite
+def bad_argument(draw):
+    name = draw(st.sampled_from(sorted(HYPER)))
+    f, cls = HYPER[name]
+    algo = "trpo" if cls is TRPOConfig and name not in CommonConfig.field_names() else "qntrpo"
+    return algo, name, draw(bad_values(f))
+
+
+def needles(name):
+    """A field may be named as itself or as its flag (argparse names the flag)."""
+    return [name, flag(name)] if not name.startswith("-") and " " not in name else [name]
+
+
+def assert_refused(capsys, argv, needle, out_dir):
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code == 2, (argv, err)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert any(n in lines[0] for n in needles(needle)), (needle, lines[0])
+    assert not out_dir.exists()
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(case=bad_argument())
+def test_invalid_hyperparameter_flags_are_refused_naming_the_field(tmp_path, capsys, case):
+    algo, name, value = case
+    out = tmp_path / "out"
+    argv = ["train", "--env", "CartPole-v1", "--algo", algo, "--total-steps", "100", "--out", str(out),
+            flag(name), value]
+    assert_refused(capsys, argv, name, out)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(flag_name=st.sampled_from(["--total-steps", "--seed", "--torch-threads"]),
+       value=st.one_of(TEXT, NON_FINITE, st.integers(-10**6, -1).map(str), st.just("1.5")))
+def test_invalid_run_arguments_are_refused(tmp_path, capsys, flag_name, value):
+    out = tmp_path / "out"
+    args = {"--env": "CartPole-v1", "--algo": "trpo", "--total-steps": "100", "--out": str(out), flag_name: value}
+    argv = ["train"] + [f"{k}={v}" for k, v in args.items()]
+    assert_refused(capsys, argv, flag_name, out)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(env_id=st.text(alphabet="ABCHopertv-0123456789", min_size=1, max_size=14))
+def test_unknown_env_ids_are_refused(tmp_path, capsys, env_id):
+    import gymnasium as gym
+
+    if env_id in gym.envs.registry:
+        return
+    out = tmp_path / "out"
+    assert_refused(capsys, ["train", "--env", env_id, "--algo", "qntrpo", "--total-steps", "100", "--out", str(out)],
+                   "environment id", out)
+
+
+@pytest.mark.parametrize("env_id", sorted(UNSUPPORTED))
+def test_unsupported_spaces_are_refused(tmp_path, capsys, env_id):
+    out = tmp_path / "out"
+    needle = "action space" if "Act" in env_id else "observation space"
+    assert_refused(capsys, ["train", "--env", env_id, "--algo", "trpo", "--total-steps", "100", "--out", str(out)],
+                   needle, out)
+
+
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(case=bad_argument())
+def test_invalid_spec_values_are_refused_naming_the_field(tmp_path, case):
+    import yaml
+
+    algo, name, value = case
+    try:
+        parsed = yaml.safe_load(value)  # a spec holds YAML values, not strings
+    except yaml.YAMLError:
+        parsed = value
+    if isinstance(parsed, float) and math.isfinite(parsed) and HYPER[name][0].metadata.get("choices"):
+        parsed = value
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(yaml.safe_dump({"envs": ["CartPole-v1"], "algos": [algo], "seeds": [0], "total_steps": 100,
+                                    name: parsed}))
+    with pytest.raises(ConfigError, match=name):
+        load_spec(spec)
+
+
+def test_damaged_and_mismatched_checkpoints_are_refused(tmp_path):
+    agent = QNTRPO("CartPole-v1", seed=0, batch_size=64, n_envs=2)
+    path = tmp_path / "model.pt"
+    agent.save(path)
+    data = path.read_bytes()
+    truncated = tmp_path / "truncated.pt"
+    truncated.write_bytes(data[: len(data) // 2])
+    with pytest.raises(CheckpointError, match="corrupt or truncated"):
+        QNTRPO.load(truncated)
+    with pytest.raises(CheckpointError, match="holds a 'qntrpo' model"):
+        TRPO.load(path)
+    state = torch.load(path, weights_only=True)
+    state["format_version"] = 99
+    newer = tmp_path / "newer.pt"
+    torch.save(state, newer)
+    with pytest.raises(CheckpointError, match="newer than this qntrpo"):
+        QNTRPO.load(newer)
+    state["format_version"] = 1
+    state["policy"] = {k: v[:1] for k, v in state["policy"].items()}
+    wrong_shape = tmp_path / "wrong.pt"
+    torch.save(state, wrong_shape)
+    with pytest.raises(CheckpointError, match="does not match"):
+        QNTRPO.load(wrong_shape)
+    agent.close()
+
+
+def test_resuming_with_another_env_or_algorithm_is_refused(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", "--env", "CartPole-v1", "--algo", "trpo", "--total-steps", "64", "--batch-size", "64",
+                 "--n-envs", "2", "--out", str(out), "--no-progress"]) == 0
+    capsys.readouterr()
+    for env_id, algo, needle in [("Acrobot-v1", "trpo", "env_id"), ("CartPole-v1", "qntrpo", "algo")]:
+        code = main(["train", "--env", env_id, "--algo", algo, "--total-steps", "128", "--out", str(out), "--resume"])
+        err = capsys.readouterr().err
+        assert code == 2 and needle in err and len(err.strip().splitlines()) == 1
