@@ -224,7 +224,8 @@ def _sweep(args: argparse.Namespace) -> int:
     if args.report:
         from .experiments.report import build_report
 
-        print(f"wrote {build_report(root, args.report, spec.budgets, spec.thresholds, spec.eval_episodes)}")
+        command = f"qntrpo sweep {args.spec} --out {args.out} --report {args.report}"
+        print(f"wrote {build_report(root, args.report, spec.budgets, spec.thresholds, spec.eval_episodes, command)}")
     return 1 if counts.get("failed") else 0
 
 
@@ -240,7 +241,8 @@ def _report(args: argparse.Namespace) -> int:
         budgets, thresholds, episodes = spec.budgets, spec.thresholds, spec.eval_episodes
     else:
         budgets, thresholds, episodes = None, None, 10
-    print(f"wrote {build_report(args.sweep_dir, args.out, budgets, thresholds, episodes)}")
+    command = f"qntrpo report {args.sweep_dir} --out {args.out}" + (f" --spec {args.spec}" if args.spec else "")
+    print(f"wrote {build_report(args.sweep_dir, args.out, budgets, thresholds, episodes, command)}")
     return 0
 
 

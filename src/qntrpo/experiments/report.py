@@ -95,7 +95,7 @@ def group_metrics(runs: list[RunDirectory], budgets: list[int], threshold: float
 
 
 def build_report(root: str | Path, out: str | Path, budgets: list[int] | None = None,
-                 thresholds: dict[str, float] | None = None, episodes: int = 10) -> Path:
+                 thresholds: dict[str, float] | None = None, episodes: int = 10, command: str | None = None) -> Path:
     """Write ``out/report.md``, ``out/metrics.json`` and ``out/<env>.png``; return the Markdown path."""
     from .plot import plot_groups
 
@@ -111,12 +111,16 @@ def build_report(root: str | Path, out: str | Path, budgets: list[int] | None = 
             continue
         groups[run.path.parent.parent.name][run.path.parent.name].append(run)
     out.mkdir(parents=True, exist_ok=True)
-    lines = [f"# Results: {root}", "",
-             f"Runs found: {len(runs)}. Deterministic evaluation: {episodes} episodes per seed.",
-             "Training return is the mean return of the episodes finished in each batch.", ""]
+    lines = [f"# Results: {root.name}", ""]
+    if command:
+        lines += [f"Produced by `{command}`.", ""]
+    lines += [f"Runs found: {len(runs)}. Final evaluation: {episodes} deterministic episodes per seed, after "
+              f"the last iteration. Returns at budgets, AUC and steps to threshold use the training return: the "
+              f"mean return of the episodes finished in each batch (5-iteration running mean for the threshold). "
+              f"Mean ± std over seeds.", ""]
     metrics: dict[str, Any] = {}
     for env in sorted(groups):
-        plot_groups({label: [r.path for r in rs] for label, rs in groups[env].items()}, out / f"{env}.png", title=env)
+        plot_groups({label: [r.path for r in rs] for label, rs in groups[env].items()}, out / f"{env}.png")
         lines += [f"## {env}", "", f"![{env}]({env}.png)", ""]
         header = ["algorithm", "seeds", "env steps", "final eval return", *[f"return @ {b // 1000}k" for b in budgets],
                   "AUC (mean return)", f"steps to {thresholds.get(env, '—')}", "s / iteration", "s / 1M steps"]
