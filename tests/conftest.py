@@ -43,3 +43,21 @@ UNSUPPORTED = {
 for _name, (_obs, _act) in UNSUPPORTED.items():
     if _name not in gym.envs.registry:
         gym.register(_name, entry_point=_SpaceEnv, kwargs={"observation_space": _obs, "action_space": _act})
+
+
+class _RaisingEnv(_SpaceEnv):
+    """Raises in its 5th step: an environment that crashes mid-episode."""
+
+    def __init__(self):
+        super().__init__(_BOX, gym.spaces.Discrete(2))
+        self.steps = 0
+
+    def step(self, action):
+        self.steps += 1
+        if self.steps == 5:
+            raise RuntimeError("simulator exploded")
+        return self.observation_space.sample(), 0.0, False, False, {}
+
+
+if "RaisingStep-v0" not in gym.envs.registry:
+    gym.register("RaisingStep-v0", entry_point=_RaisingEnv)

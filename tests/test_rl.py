@@ -11,7 +11,7 @@ from qntrpo.optim import QNTRMOptions
 from qntrpo.rl.distributions import Categorical, DiagGaussian
 from qntrpo.rl.objective import SurrogateProblem
 from qntrpo.rl.policies import CategoricalPolicy, GaussianPolicy
-from qntrpo.rl.sampler import RunningMeanStd, Sampler, compute_gae
+from qntrpo.rl.sampler import BehaviourPolicy, ParallelSampler, RunningMeanStd, Sampler, SamplerError, compute_gae
 from qntrpo.rl.steps import TRPOStepOptions, qntrpo_step, trpo_step
 
 DT = torch.float64
@@ -139,16 +139,21 @@ def test_gae_matches_the_sum_of_discounted_td_errors_within_each_episode():
     assert got[5, 1] == pytest.approx(rewards[5, 1] + 0.99 * next_values[5, 1] - values[5, 1])
 
 
+class ScriptedPolicy:
+    """Env 0 always pushes left (terminates); envs 1 and 2 alternate (reach the time limit)."""
+
+    def __init__(self):
+        self.t = 0
+
+    def act(self, obs, rngs):
+        self.t += 1
+        return np.array([0, self.t % 2, (self.t + 1) % 2])
+
+
 def test_sampler_same_step_reset_edges_and_final_observations():
     normalizer = RunningMeanStd(4)
-    sampler = Sampler("ShortCartPole-v1", n_envs=3, seed=5, normalizer=normalizer)
-    clock = iter(range(10**6))
-
-    def act(obs):  # env 0 always pushes left (terminates); envs 1 and 2 alternate (reach the time limit)
-        t = next(clock)
-        return np.array([0, t % 2, (t + 1) % 2])
-
-    batch = sampler.collect(act, steps_per_env=40)
+    sampler = Sampler("ShortCartPole-v1", n_envs=3, seed=5)
+    batch = sampler.collect(ScriptedPolicy(), normalizer, steps_per_env=40)
     sampler.close()
     assert batch.truncated.sum() > 0 and batch.terminated.sum() > 0
     # Every transition is real: the step after an episode end starts a new episode from a reset state,
@@ -166,19 +171,43 @@ def test_sampler_same_step_reset_edges_and_final_observations():
     assert sum(batch.episode_lengths) <= batch.size
 
 
-def test_samplers_with_the_same_seed_give_the_same_transitions():
-    def run(seed):
-        sampler = Sampler("Hopper-v5", n_envs=2, seed=seed, normalizer=RunningMeanStd(11),
-                          action_low=-np.ones(3), action_high=np.ones(3))
-        rng = np.random.default_rng(0)
-        batch = sampler.collect(lambda obs: rng.uniform(-1, 1, (obs.shape[0], 3)), steps_per_env=60)
-        sampler.close()
-        return batch
+def hopper_policy():
+    return BehaviourPolicy.from_module(perturbed(GaussianPolicy(11, 3, (16, 16)), scale=0.5))
 
-    a, b, c = run(1), run(1), run(2)
-    np.testing.assert_array_equal(a.raw_obs, b.raw_obs)
-    np.testing.assert_array_equal(a.rewards, b.rewards)
-    assert not np.array_equal(a.raw_obs, c.raw_obs)
+
+@pytest.mark.parametrize("env_id, policy", [("Hopper-v5", hopper_policy),
+                                            ("CartPole-v1", lambda: BehaviourPolicy.from_module(
+                                                perturbed(CategoricalPolicy(4, 2, (16, 16)), scale=2.0)))])
+def test_parallel_sampler_gives_the_serial_samplers_transitions(env_id, policy):
+    behaviour = policy()
+    dim = 11 if env_id == "Hopper-v5" else 4
+    normalizer = RunningMeanStd(dim)
+    normalizer.update(np.random.default_rng(0).normal(size=(50, dim)))
+    low, high = (-np.ones(3), np.ones(3)) if env_id == "Hopper-v5" else (None, None)
+
+    def run(seed, workers):
+        sampler = (Sampler(env_id, 4, seed, low, high) if workers == 1
+                   else ParallelSampler(env_id, 4, seed, workers, low, high))
+        batches = [sampler.collect(behaviour, normalizer, 80) for _ in range(2)]  # episodes carry over
+        sampler.close()
+        return batches
+
+    serial, parallel, other = run(1, 1), run(1, 2), run(2, 1)
+    assert sum(len(b.episode_returns) for b in serial) > 0
+    for a, b in zip(serial, parallel):
+        for name in ("raw_obs", "obs", "actions", "rewards", "terminated", "truncated", "final_obs", "last_obs"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+        assert a.episode_returns == b.episode_returns and a.episode_lengths == b.episode_lengths
+    assert not np.array_equal(serial[0].raw_obs, other[0].raw_obs)
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_an_environment_that_raises_in_step_stops_sampling_with_a_clear_error(workers):
+    sampler = Sampler("RaisingStep-v0", 2, 0) if workers == 1 else ParallelSampler("RaisingStep-v0", 2, 0, 2)
+    policy = BehaviourPolicy.from_module(perturbed(CategoricalPolicy(3, 2, (8,))))
+    with pytest.raises(SamplerError, match="RaisingStep-v0 raised in step: RuntimeError: simulator exploded"):
+        sampler.collect(policy, RunningMeanStd(3), 10)
+    sampler.close()
 
 
 def test_trpo_step_improves_the_surrogate_within_the_kl_bound():

@@ -256,6 +256,7 @@ def _plot(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     from .io import CheckpointError
+    from .rl.sampler import SamplerError
 
     parser = build_parser()
     try:
@@ -266,6 +267,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(str(exc), file=sys.stderr)
     except (ConfigError, CheckpointError) as exc:
         print(f"qntrpo: error: {exc}", file=sys.stderr)
+    except SamplerError as exc:
+        print(f"qntrpo: error: {exc}; the run directory keeps everything up to its last checkpoint "
+              f"(continue with --resume once the environment is fixed)", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("qntrpo: interrupted; the run directory holds everything up to the last checkpoint "
               "(continue with --resume)", file=sys.stderr)

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
+from ..processes import die_with_parent
 from ..rl.config import CONFIGS, flag
 from ..run import RunDirectory
 from .spec import Cell, Spec
@@ -50,15 +51,6 @@ def train_command(cell: Cell, root: Path) -> list[str]:
     if resume:
         cmd.append("--resume")
     return cmd
-
-
-def die_with_parent() -> None:
-    """In a child process: ask Linux to SIGKILL it when its parent dies (no orphan keeps training)."""
-    import ctypes
-    import signal
-
-    PR_SET_PDEATHSIG = 1
-    ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
 
 
 def run_cell(cell: Cell, root: Path, retries: int = 2, env: dict[str, str] | None = None) -> CellOutcome:

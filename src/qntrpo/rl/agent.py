@@ -27,7 +27,8 @@ from .config import CommonConfig, ConfigError, QNTRPOConfig, TRPOConfig
 from .envs import EnvInfo, inspect_env, make_env
 from .objective import FlatParameters, SurrogateProblem
 from .policies import CategoricalPolicy, GaussianPolicy, ValueFunction
-from .sampler import Batch, IdentityNormalizer, RunningMeanStd, Sampler, compute_gae
+from .sampler import (Batch, BehaviourPolicy, IdentityNormalizer, ParallelSampler, RunningMeanStd, Sampler,
+                      compute_gae)
 from .steps import TRPOStepOptions, qntrpo_step, trpo_step
 
 DTYPE = torch.float64
@@ -80,28 +81,12 @@ class PolicyOptimizer:
         self._sampler: Sampler | None = None
 
     # ----------------------------------------------------------------------------------------------- acting
-    def _dist_params(self, obs: np.ndarray) -> tuple[torch.Tensor, ...]:
-        with torch.no_grad():
-            return tuple(t.detach() for t in self.policy(torch.as_tensor(obs, dtype=DTYPE)))
-
-    def _act(self, obs: np.ndarray) -> np.ndarray:
-        """Sample actions for normalised observations [E, D] (the behaviour policy)."""
-        params = self._dist_params(obs)
-        if self.env_info.discrete:
-            uniform = torch.as_tensor(self.rng.random(obs.shape[0]), dtype=DTYPE)
-            return self.policy.distribution.sample_from_uniform(params, uniform).numpy()
-        noise = torch.as_tensor(self.rng.standard_normal((obs.shape[0], self.env_info.act_dim)), dtype=DTYPE)
-        return self.policy.distribution.sample(params, noise).numpy()
-
     def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
         """Actions for raw observations ([D] or [N, D]); Box actions are clipped to the action bounds."""
         obs = np.asarray(obs, dtype=np.float64)
         single = obs.ndim == 1
         norm = self.normalizer.normalize(obs.reshape(-1, self.env_info.obs_dim))
-        if deterministic:
-            action = self.policy.distribution.mode(self._dist_params(norm)).numpy()
-        else:
-            action = self._act(norm)
+        action = BehaviourPolicy.from_module(self.policy).act(norm, [self.rng] * norm.shape[0], deterministic)
         if not self.env_info.discrete:
             action = np.clip(action, self.env_info.action_low, self.env_info.action_high)
         return action[0] if single else action
@@ -129,12 +114,16 @@ class PolicyOptimizer:
     def steps_per_env(self) -> int:
         return math.ceil(self.config.batch_size / self.config.n_envs)
 
-    def _ensure_sampler(self) -> Sampler:
+    def _ensure_sampler(self) -> Sampler | ParallelSampler:
         if self._sampler is None:
-            info = self.env_info
+            info, cfg = self.env_info, self.config
             # A resumed run starts fresh episodes with a seed that depends on where it resumes.
-            self._sampler = Sampler(self.env_id, self.config.n_envs, self.seed + 7919 * self.iteration,
-                                    self.normalizer, info.action_low, info.action_high)
+            seed = self.seed + 7919 * self.iteration
+            if cfg.n_workers > 1:
+                self._sampler = ParallelSampler(self.env_id, cfg.n_envs, seed, cfg.n_workers,
+                                                info.action_low, info.action_high)
+            else:
+                self._sampler = Sampler(self.env_id, cfg.n_envs, seed, info.action_low, info.action_high)
         return self._sampler
 
     def learn(self, total_steps: int, callback: Callback | None = None) -> "PolicyOptimizer":
@@ -157,7 +146,7 @@ class PolicyOptimizer:
         t_start = time.perf_counter()
 
         # 1. Sampling.
-        batch = sampler.collect(self._act, self.steps_per_env)
+        batch = sampler.collect(BehaviourPolicy.from_module(self.policy), self.normalizer, self.steps_per_env)
         t_sampled = time.perf_counter()
 
         # 2. Advantages, with the value function before this iteration's fit.
@@ -199,6 +188,7 @@ class PolicyOptimizer:
             "time_advantages": t_advantages - t_sampled,
             "time_value": t_value - t_advantages,
             "time_policy": t_policy - t_value,
+            "time_env": batch.env_seconds,
             "entropy": entropy,
             "value_loss_before": value_loss_before,
             "value_loss": value_loss,

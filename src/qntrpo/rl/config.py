@@ -29,6 +29,7 @@ class CommonConfig:
 
     batch_size: int = field(default=15000, metadata=_meta("environment steps collected per iteration (N)", min=1))
     n_envs: int = field(default=8, metadata=_meta("environments stepped side by side; batch_size/n_envs steps each", min=1))
+    n_workers: int = field(default=1, metadata=_meta("sampling processes, each stepping n_envs/n_workers envs for a whole segment (1 = in this process)", min=1))
     gamma: float = field(default=0.99, metadata=_meta("discount factor γ ∈ [0, 1]", unit=True))
     gae_lambda: float = field(default=0.97, metadata=_meta("GAE parameter λ ∈ [0, 1]", unit=True))
     hidden_sizes: tuple[int, ...] = field(default=(64, 64), metadata=_meta("hidden layer widths of policy and value MLPs, e.g. 64,64"))
@@ -56,6 +57,9 @@ class CommonConfig:
         if self.batch_size < self.n_envs:
             raise ConfigError(f"batch_size ({self.batch_size}) must be ≥ n_envs ({self.n_envs}): "
                               f"lower --n-envs or raise --batch-size")
+        if self.n_workers > self.n_envs:
+            raise ConfigError(f"n_workers ({self.n_workers}) must be ≤ n_envs ({self.n_envs}): each worker steps "
+                              f"at least one env; lower --n-workers or raise --n-envs")
 
     def to_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)

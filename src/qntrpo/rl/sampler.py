@@ -10,7 +10,7 @@ termination is not bootstrapped. Episodes carry over from one batch to the next.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
+import time
 
 import gymnasium as gym
 import numpy as np
@@ -70,82 +70,254 @@ class Batch:
     final_obs: np.ndarray  # the observation an episode ended in, where terminated | truncated (else zeros)
     last_obs: np.ndarray  # [E, D]: the observation after the last step, for bootstrapping unfinished episodes
     raw_obs: np.ndarray
-    episode_returns: list[float] = field(default_factory=list)
+    episode_returns: list[float] = field(default_factory=list)  # finished episodes, ordered by (end step, env)
     episode_lengths: list[int] = field(default_factory=list)
+    episode_ends: list[tuple[int, int]] = field(default_factory=list)  # (step, env) where each episode ended
+    env_seconds: float = 0.0  # wall time inside env.step, summed over workers
 
     @property
     def size(self) -> int:
         return self.rewards.size
 
+    @staticmethod
+    def concatenate(parts: list["Batch"]) -> "Batch":
+        """Join batches of disjoint env groups along the env axis (in group order)."""
+        def cat(name: str, axis: int = 1) -> np.ndarray:
+            return np.concatenate([getattr(p, name) for p in parts], axis=axis)
 
-ActFn = Callable[[np.ndarray], np.ndarray]
+        ends = []
+        offset = 0
+        for p in parts:
+            ends += [(t, e + offset, r, n) for (t, e), r, n in zip(p.episode_ends, p.episode_returns, p.episode_lengths)]
+            offset += p.rewards.shape[1]
+        ends.sort()
+        batch = Batch(obs=cat("obs"), actions=cat("actions"), rewards=cat("rewards"), terminated=cat("terminated"),
+                      truncated=cat("truncated"), final_obs=cat("final_obs"), last_obs=cat("last_obs", 0),
+                      raw_obs=cat("raw_obs"), episode_returns=[r for *_, r, _ in ends],
+                      episode_lengths=[n for *_, n in ends], episode_ends=[(t, e) for t, e, _, _ in ends],
+                      env_seconds=sum(p.env_seconds for p in parts))
+        return batch
 
 
-class Sampler:
-    """Steps ``n_envs`` copies of an environment with a policy and returns :class:`Batch` es.
+class SamplerError(RuntimeError):
+    """An environment failed while sampling (in this process or a worker); the message says how."""
 
-    Args:
-        env_id: a Gymnasium id.
-        n_envs: number of environments.
-        seed: seeds the environments (env i is reset with a seed drawn from ``SeedSequence(seed)``).
-        normalizer: observation normaliser, applied before the policy sees an observation.
-        action_low, action_high: Box action bounds; sampled actions are clipped to them for the env only.
+
+class BehaviourPolicy:
+    """The policy's forward pass in NumPy, for acting: no autograd, no torch threads, cheap to ship to workers.
+
+    Built from a :class:`~qntrpo.rl.policies.GaussianPolicy` or :class:`~qntrpo.rl.policies.CategoricalPolicy`
+    (tanh MLPs). Action noise comes from one generator per environment, so the actions of env i do not
+    depend on how the environments are split between processes.
     """
 
-    def __init__(self, env_id: str, n_envs: int, seed: int, normalizer: RunningMeanStd,
-                 action_low: np.ndarray | None = None, action_high: np.ndarray | None = None):
-        self.env_id, self.n_envs, self.normalizer = env_id, n_envs, normalizer
+    def __init__(self, layers: list[tuple[np.ndarray, np.ndarray]], log_std: np.ndarray | None):
+        self.layers, self.log_std = layers, log_std
+
+    @classmethod
+    def from_module(cls, policy) -> "BehaviourPolicy":
+        net = policy.logits if policy.discrete else policy.mean
+        linears = [m for m in net if hasattr(m, "weight")]
+        layers = [(m.weight.detach().numpy().copy(), m.bias.detach().numpy().copy()) for m in linears]
+        log_std = None if policy.discrete else policy.log_std.detach().numpy().copy()
+        return cls(layers, log_std)
+
+    def forward(self, obs: np.ndarray) -> np.ndarray:
+        h = obs
+        for i, (w, b) in enumerate(self.layers):
+            h = h @ w.T + b
+            if i < len(self.layers) - 1:
+                h = np.tanh(h)
+        return h
+
+    def act(self, obs: np.ndarray, rngs: list[np.random.Generator], deterministic: bool = False) -> np.ndarray:
+        out = self.forward(obs)
+        if self.log_std is None:  # categorical: inverse-CDF sampling, one uniform draw per env
+            if deterministic:
+                return out.argmax(-1)
+            z = out - out.max(-1, keepdims=True)
+            cdf = np.cumsum(np.exp(z), -1)
+            u = np.array([rng.random() for rng in rngs]) * cdf[:, -1]
+            return np.minimum((cdf < u[:, None]).sum(-1), out.shape[-1] - 1)
+        if deterministic:
+            return out
+        noise = np.stack([rng.standard_normal(out.shape[-1]) for rng in rngs])
+        return out + np.exp(self.log_std) * noise
+
+
+def env_streams(seed: int, n_envs: int) -> tuple[list[int], list[np.random.Generator]]:
+    """Per-env reset seeds and action-noise generators, derived from ``seed`` by env index."""
+    children = np.random.SeedSequence(seed).spawn(n_envs)
+    return [int(c.generate_state(1)[0]) for c in children], [np.random.default_rng(c) for c in children]
+
+
+class EnvGroup:
+    """Some of the environments (global indices ``indices``), stepped together in one process."""
+
+    def __init__(self, env_id: str, indices: list[int], n_envs: int, seed: int,
+                 action_low: np.ndarray | None, action_high: np.ndarray | None):
+        self.env_id, self.indices = env_id, indices
         self.action_low, self.action_high = action_low, action_high
-        self.envs = SyncVectorEnv([lambda: make_env(env_id) for _ in range(n_envs)],
-                                  autoreset_mode=AutoresetMode.SAME_STEP)
-        self.reset(seed)
+        self.envs = SyncVectorEnv([lambda: make_env(env_id) for _ in indices], autoreset_mode=AutoresetMode.SAME_STEP)
+        self.reset(seed, n_envs)
 
-    def reset(self, seed: int) -> None:
-        """Start fresh episodes in every env, seeded from ``seed``."""
-        env_seeds = np.random.SeedSequence(seed).generate_state(self.n_envs).tolist()
-        self._obs, _ = self.envs.reset(seed=env_seeds)
-        self.envs.action_space.seed(seed)
-        self._ep_return = np.zeros(self.n_envs)
-        self._ep_length = np.zeros(self.n_envs, dtype=np.int64)
+    def reset(self, seed: int, n_envs: int) -> None:
+        """Start fresh episodes, env i seeded and its action noise drawn from stream i of ``seed``."""
+        seeds, rngs = env_streams(seed, n_envs)
+        self.rngs = [rngs[i] for i in self.indices]
+        self._obs, _ = self.envs.reset(seed=[seeds[i] for i in self.indices])
+        self._ep_return = np.zeros(len(self.indices))
+        self._ep_length = np.zeros(len(self.indices), dtype=np.int64)
 
-    def collect(self, act: ActFn, steps_per_env: int) -> Batch:
-        """Run ``steps_per_env`` vector steps with ``act`` (normalised obs [E, D] → actions [E, ...])."""
-        T, E = steps_per_env, self.n_envs
+    def collect(self, policy: BehaviourPolicy, normalizer: RunningMeanStd, steps: int) -> Batch:
+        T, E = steps, len(self.indices)
         dim = self._obs.shape[1]
-        raw_obs = np.empty((T, E, dim))
-        obs = np.empty((T, E, dim))
-        final_obs = np.zeros((T, E, dim))
+        raw_obs, obs, final_obs = np.empty((T, E, dim)), np.empty((T, E, dim)), np.zeros((T, E, dim))
         rewards = np.empty((T, E))
-        terminated = np.zeros((T, E), dtype=bool)
-        truncated = np.zeros((T, E), dtype=bool)
+        terminated, truncated = np.zeros((T, E), dtype=bool), np.zeros((T, E), dtype=bool)
         actions = None
-        returns, lengths = [], []
+        ends, returns, lengths = [], [], []
+        env_seconds = 0.0
         for t in range(T):
             raw_obs[t] = self._obs
-            obs[t] = self.normalizer.normalize(self._obs)
-            action = act(obs[t])
+            obs[t] = normalizer.normalize(self._obs)
+            action = policy.act(obs[t], self.rngs)
             if actions is None:
                 actions = np.empty((T, *action.shape), dtype=action.dtype)
             actions[t] = action
             env_action = action if self.action_low is None else np.clip(action, self.action_low, self.action_high)
-            self._obs, reward, term, trunc, infos = self.envs.step(env_action)
+            started = time.perf_counter()
+            try:
+                self._obs, reward, term, trunc, infos = self.envs.step(env_action)
+            except Exception as exc:  # noqa: BLE001 - the env's own failure, reported with its cause
+                raise SamplerError(f"environment {self.env_id} raised in step: {type(exc).__name__}: {exc}") from exc
+            env_seconds += time.perf_counter() - started
             rewards[t], terminated[t], truncated[t] = reward, term, trunc
             self._ep_return += reward
             self._ep_length += 1
             done = term | trunc
             if done.any():
                 for i in np.flatnonzero(done):
-                    final_obs[t, i] = self.normalizer.normalize(infos["final_obs"][i])
+                    final_obs[t, i] = normalizer.normalize(infos["final_obs"][i])
+                    ends.append((t, int(i)))
                     returns.append(float(self._ep_return[i]))
                     lengths.append(int(self._ep_length[i]))
                 self._ep_return[done] = 0.0
                 self._ep_length[done] = 0
         return Batch(obs=obs, actions=actions, rewards=rewards, terminated=terminated, truncated=truncated,
-                     final_obs=final_obs, last_obs=self.normalizer.normalize(self._obs), raw_obs=raw_obs,
-                     episode_returns=returns, episode_lengths=lengths)
+                     final_obs=final_obs, last_obs=normalizer.normalize(self._obs), raw_obs=raw_obs,
+                     episode_returns=returns, episode_lengths=lengths, episode_ends=ends, env_seconds=env_seconds)
 
     def close(self) -> None:
         self.envs.close()
+
+
+class Sampler:
+    """Steps ``n_envs`` copies of an environment with the behaviour policy, in this process.
+
+    Args:
+        env_id: a Gymnasium id.
+        n_envs: number of environments.
+        seed: env i is reset with, and draws its action noise from, stream i of ``SeedSequence(seed)``.
+        action_low, action_high: Box action bounds; sampled actions are clipped to them for the env only.
+    """
+
+    def __init__(self, env_id: str, n_envs: int, seed: int,
+                 action_low: np.ndarray | None = None, action_high: np.ndarray | None = None):
+        self.n_envs = n_envs
+        self.group = EnvGroup(env_id, list(range(n_envs)), n_envs, seed, action_low, action_high)
+
+    def collect(self, policy: BehaviourPolicy, normalizer: RunningMeanStd, steps_per_env: int) -> Batch:
+        """Run ``steps_per_env`` steps of every env; the normaliser is applied, not updated."""
+        return Batch.concatenate([self.group.collect(policy, normalizer, steps_per_env)])
+
+    def close(self) -> None:
+        self.group.close()
+
+
+def _worker(conn, env_id: str, indices: list[int], n_envs: int, seed: int, low, high) -> None:
+    """A sampling process: owns some envs, collects whole segments on request."""
+    import traceback
+
+    from ..processes import die_with_parent
+
+    die_with_parent()
+    try:
+        group = EnvGroup(env_id, indices, n_envs, seed, low, high)
+        conn.send(("ready", None))
+    except Exception:  # noqa: BLE001 - reported to the parent, which raises
+        conn.send(("error", traceback.format_exc()))
+        return
+    while True:
+        command, payload = conn.recv()
+        if command == "close":
+            group.close()
+            return
+        try:
+            policy, normalizer, steps = payload
+            conn.send(("batch", group.collect(policy, normalizer, steps)))
+        except SamplerError as exc:
+            conn.send(("error", str(exc)))
+        except Exception:  # noqa: BLE001
+            conn.send(("error", traceback.format_exc()))
+
+
+class ParallelSampler:
+    """Like :class:`Sampler`, with the envs split over ``n_workers`` processes that each collect a whole segment.
+
+    One message each way per iteration (the policy's weights out, the segment back) instead of one per step:
+    per-step inter-process pipes cost more than they save on a 2-core machine. For the same seed the
+    transitions are those of :class:`Sampler` (per-env seeds and noise streams). Workers die with the parent.
+    """
+
+    def __init__(self, env_id: str, n_envs: int, seed: int, n_workers: int,
+                 action_low: np.ndarray | None = None, action_high: np.ndarray | None = None):
+        import multiprocessing as mp
+
+        self.n_envs = n_envs
+        # fork: no re-import of the user's __main__ (no guard needed) and a fast start. The workers use
+        # only NumPy and the environments, never torch, so torch's threads in the parent do not matter.
+        context = mp.get_context("fork")
+        chunks = [list(c) for c in np.array_split(np.arange(n_envs), n_workers) if len(c)]
+        self.workers, self.conns = [], []
+        for chunk in chunks:
+            parent, child = context.Pipe()
+            proc = context.Process(target=_worker, args=(child, env_id, [int(i) for i in chunk], n_envs, seed,
+                                                         action_low, action_high), daemon=True)
+            proc.start()
+            child.close()
+            self.workers.append(proc)
+            self.conns.append(parent)
+        for conn in self.conns:
+            self._receive(conn, "ready")
+
+    def _receive(self, conn, expected: str):
+        try:
+            kind, payload = conn.recv()
+        except EOFError:
+            self.close()
+            raise SamplerError("a sampling worker died") from None
+        if kind == "error":
+            self.close()
+            raise SamplerError(payload.strip().splitlines()[-1] if "Traceback" in payload else payload)
+        assert kind == expected, kind
+        return payload
+
+    def collect(self, policy: BehaviourPolicy, normalizer: RunningMeanStd, steps_per_env: int) -> Batch:
+        for conn in self.conns:
+            conn.send(("collect", (policy, normalizer, steps_per_env)))
+        return Batch.concatenate([self._receive(conn, "batch") for conn in self.conns])
+
+    def close(self) -> None:
+        for conn, proc in zip(self.conns, self.workers):
+            try:
+                conn.send(("close", None))
+            except (BrokenPipeError, OSError):
+                pass
+            proc.join(timeout=5)
+            if proc.is_alive():
+                proc.kill()
+        self.conns, self.workers = [], []
 
 
 def compute_gae(rewards: np.ndarray, values: np.ndarray, next_values: np.ndarray, terminated: np.ndarray,
