@@ -98,7 +98,7 @@ def test_unknown_env_ids_are_refused(tmp_path, capsys, env_id):
     if env_id in gym.envs.registry:
         return
     out = tmp_path / "out"
-    assert_refused(capsys, ["train", "--env", env_id, "--algo", "qntrpo", "--total-steps", "100", "--out", str(out)],
+    assert_refused(capsys, ["train", f"--env={env_id}", "--algo", "qntrpo", "--total-steps", "100", "--out", str(out)],
                    "environment id", out)
 
 

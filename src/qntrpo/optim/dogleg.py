@@ -118,7 +118,7 @@ class DoglegSubproblem:
         tau = (-2.0 * c) / (b + disc) if b > 0 else (-b + disc) / (2.0 * a)
         tau = min(max(tau, 0.0), 1.0)
         step = p_gd + tau * d
-        c_step = float(torch.dot(step, metric(step)))
+        c_step = c_gd + tau * b + tau * tau * a  # = bound by construction, from the products already made
         return self._finish(step, DOGLEG, c_step, grad, model, bound, beta, tau, cg_iterations), u
 
     def _finish(

@@ -166,7 +166,8 @@ class PolicyOptimizer:
         t_value = time.perf_counter()
 
         # 4. Policy step: the one place where TRPO and QNTRPO differ.
-        problem = SurrogateProblem(self.policy, obs, actions, adv, cfg.fisher_fraction, self.torch_generator)
+        problem = SurrogateProblem(self.policy, obs, actions, adv, cfg.fisher_fraction, self.torch_generator,
+                                   fisher_dtype=getattr(torch, cfg.fisher_precision))
         theta, step_info = self.policy_step(problem)
         FlatParameters.assign(self.policy, theta)
         entropy = problem.entropy(theta)

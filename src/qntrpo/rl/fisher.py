@@ -29,8 +29,15 @@ def supports_analytic_fisher(policy: nn.Module) -> bool:
     return all(isinstance(m, (nn.Linear, nn.Tanh)) for m in net)
 
 
-def analytic_fisher(policy: nn.Module, theta: torch.Tensor, obs: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
-    """v ↦ F(θ)·v over ``obs`` (undamped), for a :class:`GaussianPolicy` or :class:`CategoricalPolicy`."""
+def analytic_fisher(policy: nn.Module, theta: torch.Tensor, obs: torch.Tensor,
+                    dtype: torch.dtype = torch.float64) -> Callable[[torch.Tensor], torch.Tensor]:
+    """v ↦ F(θ)·v over ``obs`` (undamped), for a :class:`GaussianPolicy` or :class:`CategoricalPolicy`.
+
+    ``dtype`` is the precision of the products' arithmetic (activations cached in it); v and the result
+    keep θ's dtype. float32 halves the cost; ``tests/test_rl.py`` bounds what it changes in a policy step.
+    """
+    out_dtype = theta.dtype
+    theta, obs = theta.to(dtype), obs.to(dtype)
     gaussian = isinstance(policy, GaussianPolicy)
     names = [name for name, _ in policy.named_parameters()]
     sizes = [p.numel() for p in policy.parameters()]
@@ -58,7 +65,7 @@ def analytic_fisher(policy: nn.Module, theta: torch.Tensor, obs: torch.Tensor) -
         probs = torch.softmax(out, -1)
 
     def product(v: torch.Tensor) -> torch.Tensor:
-        vs = [t.view(s) for t, s in zip(v.split(sizes), shapes)]
+        vs = [t.view(s) for t, s in zip(v.to(dtype).split(sizes), shapes)]
         dh = None
         for l, w in enumerate(weights):
             dz = torch.addmm(vs[layer_idx[2 * l + 1]], hs[l], vs[layer_idx[2 * l]].T)
@@ -78,6 +85,6 @@ def analytic_fisher(policy: nn.Module, theta: torch.Tensor, obs: torch.Tensor) -
                 g = (g @ weights[l]) * derivs[l - 1]
         if gaussian:
             grads[std_idx] = 2.0 * vs[std_idx]
-        return torch.cat([t.reshape(-1) for t in grads])
+        return torch.cat([t.reshape(-1) for t in grads]).to(out_dtype)
 
     return product

@@ -54,10 +54,12 @@ class SurrogateProblem:
         fisher_fraction: fraction of the batch used for F·v (1.0 = all; e.g. 0.2 for a cheaper product).
         generator: RNG for the Fisher sub-sample.
         analytic: use the hand-written Fisher product when the policy supports it (default True).
+        fisher_dtype: arithmetic precision of the analytic Fisher product (default float64).
     """
 
     def __init__(self, policy: nn.Module, obs: torch.Tensor, actions: torch.Tensor, advantages: torch.Tensor,
-                 fisher_fraction: float = 1.0, generator: torch.Generator | None = None, analytic: bool = True):
+                 fisher_fraction: float = 1.0, generator: torch.Generator | None = None, analytic: bool = True,
+                 fisher_dtype: torch.dtype = torch.float64):
         self.policy, self.dist = policy, policy.distribution
         self.flat = FlatParameters(policy)
         self.theta_old = FlatParameters.flatten(policy)
@@ -73,6 +75,7 @@ class SurrogateProblem:
             self.fisher_obs = obs
         self.n_fun = self.n_fvp = 0
         self.analytic = analytic and supports_analytic_fisher(policy)
+        self.fisher_dtype = fisher_dtype
 
     def _dist_params(self, theta: torch.Tensor, obs: torch.Tensor) -> tuple[torch.Tensor, ...]:
         return functional_call(self.policy, self.flat.unflatten(theta), (obs,))
@@ -111,7 +114,7 @@ class SurrogateProblem:
         and ``torch.func`` (forward-mode J·v, reverse-mode Jᵀ·w) for any other policy module.
         """
         if self.analytic:
-            inner = analytic_fisher(self.policy, theta, self.fisher_obs)
+            inner = analytic_fisher(self.policy, theta, self.fisher_obs, self.fisher_dtype)
 
             def counted(v: torch.Tensor) -> torch.Tensor:
                 self.n_fvp += 1
