@@ -259,3 +259,18 @@ def test_predict_save_load_round_trip(tmp_path):
     with pytest.raises(ValueError, match="qntrpo"):
         TRPO.load(path)
     agent.close()
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_float32_fisher_products_change_a_policy_step_by_less_than_1e_4(seed):
+    """The stated tolerance of --fisher-precision float32: relative change of the step ≤ 1e-4."""
+    p64 = gaussian_problem(n=2000, seed=seed)
+    p32 = SurrogateProblem(p64.policy, p64.obs, p64.actions, p64.advantages, fisher_dtype=torch.float32)
+    v = torch.randn(p64.theta_old.shape, dtype=DT)
+    f64, f32 = p64.fisher_at(p64.theta_old)(v), p32.fisher_at(p32.theta_old)(v)
+    assert f32.dtype == torch.float64 and (f32 - f64).norm() <= 1e-5 * f64.norm()
+    theta_old = p64.theta_old
+    for step in (lambda p: qntrpo_step(p, QNTRMOptions(initial_hessian=1.0)), lambda p: trpo_step(p, TRPOStepOptions())):
+        a, _ = step(p64)
+        b, _ = step(p32)
+        assert (a - b).norm() <= 1e-4 * (a - theta_old).norm()

@@ -41,7 +41,7 @@ class CommonConfig:
     cg_iterations: int = field(default=10, metadata=_meta("conjugate-gradient iterations for F⁻¹g", min=1))
     cg_damping: float = field(default=0.1, metadata=_meta("damping λ in F + λI", nonneg=True))
     fisher_fraction: float = field(default=1.0, metadata=_meta("fraction of the batch used for Fisher-vector products, (0, 1]", fraction=True))
-    fisher_precision: str = field(default="float64", metadata=_meta("arithmetic of Fisher-vector products: float64 or float32 (about twice as fast)",
+    fisher_precision: str = field(default="float32", metadata=_meta("arithmetic of Fisher-vector products: float32 (about twice as fast) or float64",
                                                                       choices=("float64", "float32")))
     checkpoint_every: int = field(default=10, metadata=_meta("iterations between checkpoints in a run directory", min=1))
 
