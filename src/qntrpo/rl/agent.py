@@ -78,7 +78,8 @@ class PolicyOptimizer:
         self.torch_generator = torch.Generator().manual_seed(seed)
         self.iteration = 0
         self.env_steps = 0
-        self._sampler: Sampler | None = None
+        self._sampler: Sampler | ParallelSampler | None = None
+        self.time_physics = False  # benchmarks set it to time mujoco.mj_step inside sampling
 
     # ----------------------------------------------------------------------------------------------- acting
     def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
@@ -121,9 +122,10 @@ class PolicyOptimizer:
             seed = self.seed + 7919 * self.iteration
             if cfg.n_workers > 1:
                 self._sampler = ParallelSampler(self.env_id, cfg.n_envs, seed, cfg.n_workers,
-                                                info.action_low, info.action_high)
+                                                info.action_low, info.action_high, self.time_physics)
             else:
-                self._sampler = Sampler(self.env_id, cfg.n_envs, seed, info.action_low, info.action_high)
+                self._sampler = Sampler(self.env_id, cfg.n_envs, seed, info.action_low, info.action_high,
+                                        self.time_physics)
         return self._sampler
 
     def learn(self, total_steps: int, callback: Callback | None = None) -> "PolicyOptimizer":
@@ -141,6 +143,44 @@ class PolicyOptimizer:
 
     def train_iteration(self) -> dict[str, Any]:
         """Run one iteration and return its log row."""
+        batch, problem, info = self.collect_problem()
+
+        # 4. Policy step: the one place where TRPO and QNTRPO differ.
+        t_value = time.perf_counter()
+        theta, step_info = self.policy_step(problem)
+        FlatParameters.assign(self.policy, theta)
+        entropy = problem.entropy(theta)
+        t_policy = time.perf_counter()
+
+        self.iteration += 1
+        self.env_steps += batch.size
+        ep_returns, ep_lengths = batch.episode_returns, batch.episode_lengths
+        row: dict[str, Any] = {
+            "iteration": self.iteration,
+            "env_steps": self.env_steps,
+            "episodes": len(ep_returns),
+            "return_mean": float(np.mean(ep_returns)) if ep_returns else math.nan,
+            "return_median": float(np.median(ep_returns)) if ep_returns else math.nan,
+            "length_mean": float(np.mean(ep_lengths)) if ep_lengths else math.nan,
+            "length_median": float(np.median(ep_lengths)) if ep_lengths else math.nan,
+            "time_total": info["time_sampling"] + info["time_advantages"] + info["time_value"] + t_policy - t_value,
+            "time_sampling": info["time_sampling"],
+            "time_advantages": info["time_advantages"],
+            "time_value": info["time_value"],
+            "time_policy": t_policy - t_value,
+            "time_env": batch.env_seconds,
+            "entropy": entropy,
+            "value_loss_before": info["value_loss_before"],
+            "value_loss": info["value_loss"],
+            "fun_evaluations": problem.n_fun,
+            "fisher_products": problem.n_fvp,
+            **step_info,
+        }
+        return row
+
+    def collect_problem(self) -> tuple[Batch, SurrogateProblem, dict[str, float]]:
+        """Steps 1–3 of an iteration: sample, compute advantages, fit V. Returns the batch, the policy
+        problem for step 4 (not yet solved) and the timings (s) and value losses of the steps."""
         cfg = self.config
         sampler = self._ensure_sampler()
         t_start = time.perf_counter()
@@ -165,39 +205,11 @@ class PolicyOptimizer:
         value_loss_before, value_loss = self._fit_value(obs, torch.as_tensor(returns.reshape(-1), dtype=DTYPE))
         t_value = time.perf_counter()
 
-        # 4. Policy step: the one place where TRPO and QNTRPO differ.
         problem = SurrogateProblem(self.policy, obs, actions, adv, cfg.fisher_fraction, self.torch_generator,
                                    fisher_dtype=getattr(torch, cfg.fisher_precision))
-        theta, step_info = self.policy_step(problem)
-        FlatParameters.assign(self.policy, theta)
-        entropy = problem.entropy(theta)
-        t_policy = time.perf_counter()
-
-        self.iteration += 1
-        self.env_steps += batch.size
-        ep_returns, ep_lengths = batch.episode_returns, batch.episode_lengths
-        row: dict[str, Any] = {
-            "iteration": self.iteration,
-            "env_steps": self.env_steps,
-            "episodes": len(ep_returns),
-            "return_mean": float(np.mean(ep_returns)) if ep_returns else math.nan,
-            "return_median": float(np.median(ep_returns)) if ep_returns else math.nan,
-            "length_mean": float(np.mean(ep_lengths)) if ep_lengths else math.nan,
-            "length_median": float(np.median(ep_lengths)) if ep_lengths else math.nan,
-            "time_total": t_policy - t_start,
-            "time_sampling": t_sampled - t_start,
-            "time_advantages": t_advantages - t_sampled,
-            "time_value": t_value - t_advantages,
-            "time_policy": t_policy - t_value,
-            "time_env": batch.env_seconds,
-            "entropy": entropy,
-            "value_loss_before": value_loss_before,
-            "value_loss": value_loss,
-            "fun_evaluations": problem.n_fun,
-            "fisher_products": problem.n_fvp,
-            **step_info,
-        }
-        return row
+        info = {"time_sampling": t_sampled - t_start, "time_advantages": t_advantages - t_sampled,
+                "time_value": t_value - t_advantages, "value_loss_before": value_loss_before, "value_loss": value_loss}
+        return batch, problem, info
 
     def _advantages(self, batch: Batch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         T, E, D = batch.obs.shape

@@ -34,8 +34,12 @@ def check_env_id(env_id: str) -> None:
 
 
 def make_env(env_id: str) -> gym.Env:
-    """The registered env with its registered wrappers (TimeLimit among them)."""
-    return gym.make(env_id)
+    """The registered env with its registered wrappers (TimeLimit among them), without the env checker.
+
+    The checker (``PassiveEnvChecker``) inspects every step's output; :func:`inspect_env` checks the spaces
+    once instead.
+    """
+    return gym.make(env_id, disable_env_checker=True)
 
 
 def inspect_env(env_id: str) -> EnvInfo:

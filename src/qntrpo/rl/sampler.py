@@ -1,10 +1,15 @@
-"""Collecting batches: observation normalisation, vectorised environments, episode bookkeeping.
+"""Collecting batches: observation normalisation, groups of environments, episode bookkeeping.
 
-Episodes run on a :class:`gymnasium.vector.SyncVectorEnv` in ``SAME_STEP`` autoreset mode, chosen on
-purpose: an env that ends at step t is reset within that same step, so every transition in a batch is a
-real one (no reset-only step to mask out), and the observation the episode ended in arrives in
-``infos["final_obs"]``. That final observation is what a time-limit truncation is bootstrapped from; a
-termination is not bootstrapped. Episodes carry over from one batch to the next.
+Episodes are reset on the *same step* they end (Gymnasium's ``SAME_STEP`` autoreset semantics), chosen on
+purpose: every transition in a batch is a real one (no reset-only step to mask out, as the default
+``NEXT_STEP`` mode would insert), and the observation the episode ended in is kept as ``final_obs``. A
+time-limit truncation is bootstrapped from that final observation; a termination is not. Episodes carry
+over from one batch to the next.
+
+The environments of a group are stepped in a plain loop rather than through
+:class:`gymnasium.vector.SyncVectorEnv`: the same semantics without merging every step's info dicts,
+which measured 14% more env steps per second on Hopper-v5 (``bench/``). The env checker wrapper is off
+for the same reason (``make_env``).
 """
 
 from __future__ import annotations
@@ -12,9 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import time
 
-import gymnasium as gym
 import numpy as np
-from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from .envs import make_env
 
@@ -73,7 +76,8 @@ class Batch:
     episode_returns: list[float] = field(default_factory=list)  # finished episodes, ordered by (end step, env)
     episode_lengths: list[int] = field(default_factory=list)
     episode_ends: list[tuple[int, int]] = field(default_factory=list)  # (step, env) where each episode ended
-    env_seconds: float = 0.0  # wall time inside env.step, summed over workers
+    env_seconds: float = 0.0  # wall time stepping and resetting envs (sampling minus the policy), summed over workers
+    physics_seconds: float = 0.0  # wall time inside mujoco.mj_step (only when the sampler times physics)
 
     @property
     def size(self) -> int:
@@ -95,7 +99,8 @@ class Batch:
                       truncated=cat("truncated"), final_obs=cat("final_obs"), last_obs=cat("last_obs", 0),
                       raw_obs=cat("raw_obs"), episode_returns=[r for *_, r, _ in ends],
                       episode_lengths=[n for *_, n in ends], episode_ends=[(t, e) for t, e, _, _ in ends],
-                      env_seconds=sum(p.env_seconds for p in parts))
+                      env_seconds=sum(p.env_seconds for p in parts),
+                      physics_seconds=sum(p.physics_seconds for p in parts))
         return batch
 
 
@@ -155,17 +160,37 @@ class EnvGroup:
     """Some of the environments (global indices ``indices``), stepped together in one process."""
 
     def __init__(self, env_id: str, indices: list[int], n_envs: int, seed: int,
-                 action_low: np.ndarray | None, action_high: np.ndarray | None):
+                 action_low: np.ndarray | None, action_high: np.ndarray | None, time_physics: bool = False):
         self.env_id, self.indices = env_id, indices
         self.action_low, self.action_high = action_low, action_high
-        self.envs = SyncVectorEnv([lambda: make_env(env_id) for _ in indices], autoreset_mode=AutoresetMode.SAME_STEP)
+        self.envs = [make_env(env_id) for _ in indices]
+        self.physics_seconds = 0.0
+        if time_physics:
+            for env in self.envs:
+                self._time_physics(env.unwrapped)
         self.reset(seed, n_envs)
+
+    def _time_physics(self, env) -> None:
+        """Accumulate the time a MuJoCo env spends in mj_step (its ``_step_mujoco_simulation``)."""
+        inner = getattr(env, "_step_mujoco_simulation", None)
+        if inner is None:
+            return
+
+        def timed(*args, **kwargs):
+            started = time.perf_counter()
+            try:
+                return inner(*args, **kwargs)
+            finally:
+                self.physics_seconds += time.perf_counter() - started
+
+        env._step_mujoco_simulation = timed
 
     def reset(self, seed: int, n_envs: int) -> None:
         """Start fresh episodes, env i seeded and its action noise drawn from stream i of ``seed``."""
         seeds, rngs = env_streams(seed, n_envs)
         self.rngs = [rngs[i] for i in self.indices]
-        self._obs, _ = self.envs.reset(seed=[seeds[i] for i in self.indices])
+        self._obs = np.stack([np.asarray(env.reset(seed=seeds[i])[0], dtype=np.float64)
+                              for env, i in zip(self.envs, self.indices)])
         self._ep_return = np.zeros(len(self.indices))
         self._ep_length = np.zeros(len(self.indices), dtype=np.int64)
 
@@ -177,39 +202,49 @@ class EnvGroup:
         terminated, truncated = np.zeros((T, E), dtype=bool), np.zeros((T, E), dtype=bool)
         actions = None
         ends, returns, lengths = [], [], []
-        env_seconds = 0.0
+        physics_before = self.physics_seconds
+        started = time.perf_counter()
+        policy_seconds = 0.0
+        current = self._obs
         for t in range(T):
-            raw_obs[t] = self._obs
-            obs[t] = normalizer.normalize(self._obs)
+            raw_obs[t] = current
+            tick = time.perf_counter()
+            obs[t] = normalizer.normalize(current)
             action = policy.act(obs[t], self.rngs)
+            policy_seconds += time.perf_counter() - tick
             if actions is None:
                 actions = np.empty((T, *action.shape), dtype=action.dtype)
             actions[t] = action
             env_action = action if self.action_low is None else np.clip(action, self.action_low, self.action_high)
-            started = time.perf_counter()
-            try:
-                self._obs, reward, term, trunc, infos = self.envs.step(env_action)
-            except Exception as exc:  # noqa: BLE001 - the env's own failure, reported with its cause
-                raise SamplerError(f"environment {self.env_id} raised in step: {type(exc).__name__}: {exc}") from exc
-            env_seconds += time.perf_counter() - started
-            rewards[t], terminated[t], truncated[t] = reward, term, trunc
-            self._ep_return += reward
-            self._ep_length += 1
-            done = term | trunc
-            if done.any():
-                for i in np.flatnonzero(done):
-                    final_obs[t, i] = normalizer.normalize(infos["final_obs"][i])
-                    ends.append((t, int(i)))
+            current = np.empty_like(current)
+            for i, env in enumerate(self.envs):
+                try:
+                    o, reward, term, trunc, _ = env.step(env_action[i])
+                    if term or trunc:
+                        final_obs[t, i] = normalizer.normalize(np.asarray(o, dtype=np.float64))
+                        o, _ = env.reset()
+                except Exception as exc:  # noqa: BLE001 - the env's own failure, reported with its cause
+                    raise SamplerError(f"environment {self.env_id} raised in step: {type(exc).__name__}: {exc}") from exc
+                current[i] = o
+                rewards[t, i], terminated[t, i], truncated[t, i] = reward, term, trunc
+                self._ep_return[i] += reward
+                self._ep_length[i] += 1
+                if term or trunc:
+                    ends.append((t, i))
                     returns.append(float(self._ep_return[i]))
                     lengths.append(int(self._ep_length[i]))
-                self._ep_return[done] = 0.0
-                self._ep_length[done] = 0
+                    self._ep_return[i] = 0.0
+                    self._ep_length[i] = 0
+        self._obs = current
+        env_seconds = time.perf_counter() - started - policy_seconds
         return Batch(obs=obs, actions=actions, rewards=rewards, terminated=terminated, truncated=truncated,
-                     final_obs=final_obs, last_obs=normalizer.normalize(self._obs), raw_obs=raw_obs,
-                     episode_returns=returns, episode_lengths=lengths, episode_ends=ends, env_seconds=env_seconds)
+                     final_obs=final_obs, last_obs=normalizer.normalize(current), raw_obs=raw_obs,
+                     episode_returns=returns, episode_lengths=lengths, episode_ends=ends, env_seconds=env_seconds,
+                     physics_seconds=self.physics_seconds - physics_before)
 
     def close(self) -> None:
-        self.envs.close()
+        for env in self.envs:
+            env.close()
 
 
 class Sampler:
@@ -222,10 +257,10 @@ class Sampler:
         action_low, action_high: Box action bounds; sampled actions are clipped to them for the env only.
     """
 
-    def __init__(self, env_id: str, n_envs: int, seed: int,
-                 action_low: np.ndarray | None = None, action_high: np.ndarray | None = None):
+    def __init__(self, env_id: str, n_envs: int, seed: int, action_low: np.ndarray | None = None,
+                 action_high: np.ndarray | None = None, time_physics: bool = False):
         self.n_envs = n_envs
-        self.group = EnvGroup(env_id, list(range(n_envs)), n_envs, seed, action_low, action_high)
+        self.group = EnvGroup(env_id, list(range(n_envs)), n_envs, seed, action_low, action_high, time_physics)
 
     def collect(self, policy: BehaviourPolicy, normalizer: RunningMeanStd, steps_per_env: int) -> Batch:
         """Run ``steps_per_env`` steps of every env; the normaliser is applied, not updated."""
@@ -235,7 +270,7 @@ class Sampler:
         self.group.close()
 
 
-def _worker(conn, env_id: str, indices: list[int], n_envs: int, seed: int, low, high) -> None:
+def _worker(conn, env_id: str, indices: list[int], n_envs: int, seed: int, low, high, time_physics: bool) -> None:
     """A sampling process: owns some envs, collects whole segments on request."""
     import traceback
 
@@ -243,7 +278,7 @@ def _worker(conn, env_id: str, indices: list[int], n_envs: int, seed: int, low, 
 
     die_with_parent()
     try:
-        group = EnvGroup(env_id, indices, n_envs, seed, low, high)
+        group = EnvGroup(env_id, indices, n_envs, seed, low, high, time_physics)
         conn.send(("ready", None))
     except Exception:  # noqa: BLE001 - reported to the parent, which raises
         conn.send(("error", traceback.format_exc()))
@@ -270,8 +305,8 @@ class ParallelSampler:
     transitions are those of :class:`Sampler` (per-env seeds and noise streams). Workers die with the parent.
     """
 
-    def __init__(self, env_id: str, n_envs: int, seed: int, n_workers: int,
-                 action_low: np.ndarray | None = None, action_high: np.ndarray | None = None):
+    def __init__(self, env_id: str, n_envs: int, seed: int, n_workers: int, action_low: np.ndarray | None = None,
+                 action_high: np.ndarray | None = None, time_physics: bool = False):
         import multiprocessing as mp
 
         self.n_envs = n_envs
@@ -283,7 +318,7 @@ class ParallelSampler:
         for chunk in chunks:
             parent, child = context.Pipe()
             proc = context.Process(target=_worker, args=(child, env_id, [int(i) for i in chunk], n_envs, seed,
-                                                         action_low, action_high), daemon=True)
+                                                         action_low, action_high, time_physics), daemon=True)
             proc.start()
             child.close()
             self.workers.append(proc)

@@ -1,0 +1,1 @@
+"""Benchmarks of qntrpo (``python -m bench``); see bench/__main__.py."""

@@ -1,0 +1,284 @@
+"""Benchmark: QNTRPO's cost against TRPO's, sampling against the physics engine, qntrpo against sb3-contrib.
+
+    python -m bench [--name NAME] [--envs Hopper-v5 ...] [--iterations 3] [--skip peer,memory]
+
+Everything is measured side by side in one run and reported as ratios, because this machine is noisy:
+
+1. per env, a QNTRPO agent and a TRPO agent (same code, same settings, batch 15000) train alternately,
+   iteration by iteration; the wall time per iteration and its split (sampling / advantages / value fit /
+   policy step) give the QNTRPO/TRPO ratio. On every batch the QNTRPO agent collects, TRPO's step is
+   also timed on the *same* batch, which gives the exact policy-step-only ratio, with the counts of
+   Fisher-vector products, surrogate evaluations and CG iterations per step;
+2. sampling: env steps per second during training against the physics-only rate of the same
+   trajectories (time inside ``mujoco.mj_step``, recorded while sampling), and with 2 workers against 1;
+3. end to end against sb3-contrib's TRPO (rl-zoo hyperparameters) on Hopper-v5, same env steps;
+4. peak RSS of a Humanoid-v5 QNTRPO run at batch 15000 (main process and workers together).
+
+Writes ``bench/results/NAME.json`` and ``bench/results/NAME.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+RESULTS = Path(__file__).resolve().parent / "results"
+ENVS = ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5", "Humanoid-v5"]
+SETTINGS = {"batch_size": 15000, "n_envs": 8, "n_workers": 2, "fisher_fraction": 0.2, "fisher_precision": "float32"}
+PARTS = ("solvers", "sampling", "peer", "memory")
+
+
+def machine() -> dict:
+    import torch
+
+    from qntrpo.rl.agent import versions
+
+    cpu = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                if line.startswith("model name")), platform.processor())
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform(),
+            "torch_threads": torch.get_num_threads(), **versions()}
+
+
+def solvers(env_id: str, iterations: int) -> dict:
+    """Whole iterations of QNTRPO and TRPO alternately, and both policy steps on QNTRPO's batches."""
+    import torch
+
+    from qntrpo import QNTRPO, TRPO
+    from qntrpo.rl.objective import FlatParameters
+    from qntrpo.rl.steps import TRPOStepOptions, qntrpo_step, trpo_step
+
+    q, t = QNTRPO(env_id, seed=0, **SETTINGS), TRPO(env_id, seed=0, **SETTINGS)
+    q.time_physics = True
+    rows = {"qntrpo": [], "trpo": []}
+    steps = {"qntrpo": [], "trpo": []}
+    for i in range(iterations + 1):  # the first iteration of each warms up (process start, first L-BFGS)
+        row_t = t.train_iteration()
+        batch, problem, info = q.collect_problem()
+        twin = type(problem)(q.policy, problem.obs, problem.actions, problem.advantages, q.config.fisher_fraction,
+                             torch.Generator().manual_seed(i), fisher_dtype=problem.fisher_dtype)
+        twin.fisher_obs = problem.fisher_obs  # the same Fisher sub-sample: the comparison is exact
+        started = time.perf_counter()
+        theta_t, info_t = trpo_step(twin, TRPOStepOptions(max_kl=0.01, damping=q.config.cg_damping,
+                                                          cg_max_iter=q.config.cg_iterations))
+        time_trpo_step = time.perf_counter() - started
+        started = time.perf_counter()
+        theta_q, info_q = qntrpo_step(problem, q.config.qntrm_options(), q.config.final_kl_limit)
+        time_qntrpo_step = time.perf_counter() - started
+        FlatParameters.assign(q.policy, theta_q)
+        q.iteration += 1
+        q.env_steps += batch.size
+        row_q = {**info, "time_policy": time_qntrpo_step,
+                 "time_total": info["time_sampling"] + info["time_advantages"] + info["time_value"] + time_qntrpo_step,
+                 "physics_seconds": batch.physics_seconds, "env_seconds": batch.env_seconds, "steps": batch.size}
+        if i == 0:
+            continue
+        rows["qntrpo"].append(row_q)
+        rows["trpo"].append(row_t)
+        steps["qntrpo"].append({"time": time_qntrpo_step, "fisher_products": problem.n_fvp, "fun_evaluations": problem.n_fun,
+                                "cg_iterations": info_q["cg_iterations"], "inner_accepted": info_q["inner_accepted"]})
+        steps["trpo"].append({"time": time_trpo_step, "fisher_products": twin.n_fvp, "fun_evaluations": twin.n_fun,
+                              "cg_iterations": info_t["cg_iterations"]})
+    q.close()
+    t.close()
+
+    def mean(rs, key):
+        return float(np.mean([r[key] for r in rs]))
+
+    phases = ["time_total", "time_sampling", "time_advantages", "time_value", "time_policy"]
+    out = {algo: {k: mean(rows[algo], k) for k in phases} for algo in rows}
+    for algo in steps:
+        out[algo]["step"] = {k: mean(steps[algo], k) for k in steps[algo][0]}
+    out["iteration_ratio"] = out["qntrpo"]["time_total"] / out["trpo"]["time_total"]
+    out["policy_step_ratio"] = out["qntrpo"]["step"]["time"] / out["trpo"]["step"]["time"]
+    workers = SETTINGS["n_workers"]
+    sampling = mean(rows["qntrpo"], "time_sampling")
+    physics = mean(rows["qntrpo"], "physics_seconds")
+    batch_steps = mean(rows["qntrpo"], "steps")
+    out["sampling"] = {"steps_per_s": batch_steps / sampling,
+                       "physics_only_steps_per_s_per_core": batch_steps / physics,
+                       "efficiency_per_core": (batch_steps / sampling) / (workers * batch_steps / physics)}
+    return out
+
+
+def sampling_scaling(env_id: str, steps_per_env: int) -> dict:
+    """Env steps per second of 1 worker (in process) and of 2 worker processes, same policy and seeds."""
+    from qntrpo.rl.envs import inspect_env
+    from qntrpo.rl.policies import GaussianPolicy
+    from qntrpo.rl.sampler import BehaviourPolicy, ParallelSampler, RunningMeanStd, Sampler
+
+    info = inspect_env(env_id)
+    policy = BehaviourPolicy.from_module(GaussianPolicy(info.obs_dim, info.act_dim))
+    normalizer = RunningMeanStd(info.obs_dim)
+    out = {}
+    for workers in (1, 2):
+        sampler = (Sampler(env_id, 8, 0, info.action_low, info.action_high, time_physics=True) if workers == 1
+                   else ParallelSampler(env_id, 8, 0, workers, info.action_low, info.action_high, time_physics=True))
+        sampler.collect(policy, normalizer, 50)  # warm-up
+        started = time.perf_counter()
+        batch = sampler.collect(policy, normalizer, steps_per_env)
+        elapsed = time.perf_counter() - started
+        sampler.close()
+        out[f"{workers}_worker"] = {"steps_per_s": batch.size / elapsed,
+                                    "physics_only_steps_per_s_per_core": batch.size / batch.physics_seconds}
+    one = out["1_worker"]
+    out["efficiency_1_worker"] = one["steps_per_s"] / one["physics_only_steps_per_s_per_core"]
+    out["scaling_2_vs_1"] = out["2_worker"]["steps_per_s"] / one["steps_per_s"]
+    return out
+
+
+def peer(steps: int) -> dict:
+    """Wall time of sb3-contrib TRPO and of qntrpo QNTRPO for the same env steps on Hopper-v5."""
+    with tempfile.TemporaryDirectory() as tmp:
+        commands = {
+            "sb3_trpo": [sys.executable, "-m", "qntrpo.experiments.peer", "--env", "Hopper-v5", "--total-steps",
+                         str(steps), "--out", f"{tmp}/sb3", "--eval-every", "1000000"],
+            "qntrpo": [sys.executable, "-m", "qntrpo.cli", "train", "--env", "Hopper-v5", "--algo", "qntrpo",
+                       "--total-steps", str(steps), "--out", f"{tmp}/q", "--no-progress",
+                       *[x for k, v in SETTINGS.items() for x in ("--" + k.replace("_", "-"), str(v))]],
+        }
+        out = {"env_steps": steps, "commands": {k: " ".join(v[1:]) for k, v in commands.items()}}
+        for name, command in commands.items():
+            started = time.perf_counter()
+            subprocess.run(command, check=True, capture_output=True, cwd=tmp)
+            out[f"{name}_seconds"] = time.perf_counter() - started
+    out["speedup"] = out["sb3_trpo_seconds"] / out["qntrpo_seconds"]
+    return out
+
+
+def memory(steps: int) -> dict:
+    """Peak resident memory of a Humanoid-v5 QNTRPO run (sum over the process and its workers)."""
+    import psutil
+
+    with tempfile.TemporaryDirectory() as tmp:
+        command = [sys.executable, "-m", "qntrpo.cli", "train", "--env", "Humanoid-v5", "--algo", "qntrpo",
+                   "--total-steps", str(steps), "--out", f"{tmp}/h", "--no-progress",
+                   *[x for k, v in SETTINGS.items() for x in ("--" + k.replace("_", "-"), str(v))]]
+        proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp)
+        root = psutil.Process(proc.pid)
+        peak_total = peak_main = 0
+        while proc.poll() is None:
+            try:
+                main = root.memory_info().rss
+                total = main + sum(c.memory_info().rss for c in root.children(recursive=True))
+            except psutil.NoSuchProcess:
+                break
+            peak_main, peak_total = max(peak_main, main), max(peak_total, total)
+            time.sleep(0.1)
+        if proc.wait() != 0:
+            raise RuntimeError("the Humanoid-v5 memory run failed")
+    return {"env_steps": steps, "peak_rss_main_mb": peak_main / 2**20, "peak_rss_total_mb": peak_total / 2**20,
+            "command": " ".join(command[1:])}
+
+
+PAPER_TABLE2 = {"Humanoid-v5": (9.68, 91.99), "HalfCheetah-v5": (3.19, 54.66), "Hopper-v5": (3.79, 30.02),
+                "Walker2d-v5": (4.29, 37.98)}
+
+
+def markdown(results: dict) -> str:
+    m = results["machine"]
+    lines = [f"# Benchmark `{results['name']}`", "",
+             f"Command: `{results['command']}`  ", f"Machine: {m['cpu']}, {m['cores']} cores; Python {m['python']}, "
+             f"torch {m['torch']}, gymnasium {m['gymnasium']}, mujoco {m['mujoco']}, qntrpo {m['qntrpo']}  ",
+             f"Settings: {', '.join(f'{k}={v}' for k, v in SETTINGS.items())}; {results['iterations']} timed "
+             f"iterations per algorithm after one warm-up.", ""]
+    if "solvers" in results:
+        lines += ["## 1. QNTRPO vs TRPO, same code and batch 15000", "",
+                  "| env | s/iter QNTRPO | s/iter TRPO | ratio (target ≤ 1.25) | policy step QNTRPO | policy step TRPO | "
+                  "step ratio | FVPs/step Q / T | f evals/step Q / T | CG its/step Q / T | paper's ratio (Table 2) |",
+                  "|" + "---|" * 11]
+        for env, r in results["solvers"].items():
+            q, t = r["qntrpo"], r["trpo"]
+            paper = PAPER_TABLE2.get(env)
+            lines.append(
+                f"| {env} | {q['time_total']:.2f} | {t['time_total']:.2f} | **{r['iteration_ratio']:.2f}** | "
+                f"{q['step']['time']:.3f} | {t['step']['time']:.3f} | {r['policy_step_ratio']:.1f} | "
+                f"{q['step']['fisher_products']:.0f} / {t['step']['fisher_products']:.0f} | "
+                f"{q['step']['fun_evaluations']:.0f} / {t['step']['fun_evaluations']:.0f} | "
+                f"{q['step']['cg_iterations']:.0f} / {t['step']['cg_iterations']:.0f} | "
+                f"{paper[1] / paper[0]:.1f} ({paper[1]:.1f} s / {paper[0]:.2f} s) |" if paper else "—")
+        lines += ["", "Time split per iteration (s): sampling / advantages / value fit / policy step", "",
+                  "| env | QNTRPO | TRPO |", "|---|---|---|"]
+        for env, r in results["solvers"].items():
+            def split(x):
+                return " / ".join(f"{x[k]:.2f}" for k in ("time_sampling", "time_advantages", "time_value", "time_policy"))
+            lines.append(f"| {env} | {split(r['qntrpo'])} | {split(r['trpo'])} |")
+        lines += ["", "Sampling during training (2 workers): env steps/s and per-core efficiency against the "
+                  "time inside mujoco.mj_step of the same trajectories (target ≥ 0.70)", "",
+                  "| env | steps/s | physics-only steps/s per core | efficiency per core |", "|---|---|---|---|"]
+        for env, r in results["solvers"].items():
+            s = r["sampling"]
+            lines.append(f"| {env} | {s['steps_per_s']:.0f} | {s['physics_only_steps_per_s_per_core']:.0f} | "
+                         f"{s['efficiency_per_core']:.2f} |")
+    if "sampling" in results:
+        lines += ["", "## 2. Sampling: 1 worker vs 2 workers (8 envs, same policy and seeds)", "",
+                  "| env | 1 worker steps/s | physics-only per core | efficiency (target ≥ 0.70) | 2 workers steps/s | "
+                  "scaling (target ≥ 1.6) |", "|---|---|---|---|---|---|"]
+        for env, r in results["sampling"].items():
+            one, two = r["1_worker"], r["2_worker"]
+            lines.append(f"| {env} | {one['steps_per_s']:.0f} | {one['physics_only_steps_per_s_per_core']:.0f} | "
+                         f"{r['efficiency_1_worker']:.2f} | {two['steps_per_s']:.0f} | {r['scaling_2_vs_1']:.2f} |")
+    if "peer" in results:
+        p = results["peer"]
+        lines += ["", "## 3. End to end against sb3-contrib TRPO (rl-zoo hyperparameters), Hopper-v5", "",
+                  f"{p['env_steps']} env steps: sb3-contrib TRPO {p['sb3_trpo_seconds']:.1f} s, qntrpo QNTRPO "
+                  f"{p['qntrpo_seconds']:.1f} s: **{p['speedup']:.1f}x** faster (target ≥ 4x).",
+                  f"Commands: `{p['commands']['sb3_trpo']}` and `{p['commands']['qntrpo']}`."]
+    if "memory" in results:
+        mm = results["memory"]
+        lines += ["", "## 4. Memory, Humanoid-v5 QNTRPO at batch 15000", "",
+                  f"Peak RSS over {mm['env_steps']} env steps: **{mm['peak_rss_total_mb']:.0f} MB** for the main process "
+                  f"and its workers together ({mm['peak_rss_main_mb']:.0f} MB main process; target ≤ 1536 MB)."]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m bench", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--name", default="local", help="results name (bench/results/NAME.json, .md)")
+    parser.add_argument("--envs", nargs="+", default=ENVS)
+    parser.add_argument("--iterations", type=int, default=3, help="timed iterations per algorithm and env")
+    parser.add_argument("--skip", default="", help=f"comma-separated parts to skip: {', '.join(PARTS)}")
+    parser.add_argument("--peer-steps", type=int, default=45000)
+    parser.add_argument("--memory-steps", type=int, default=45000)
+    args = parser.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)
+    skip = {s for s in args.skip.split(",") if s}
+    results = {"name": args.name, "command": "python -m bench " + " ".join(argv if argv is not None else sys.argv[1:]),
+               "machine": machine(), "settings": SETTINGS, "iterations": args.iterations}
+    if "solvers" not in skip:
+        results["solvers"] = {}
+        for env in args.envs:
+            print(f"solvers: {env}", flush=True)
+            results["solvers"][env] = solvers(env, args.iterations)
+    if "sampling" not in skip:
+        results["sampling"] = {}
+        for env in args.envs:
+            print(f"sampling: {env}", flush=True)
+            results["sampling"][env] = sampling_scaling(env, 1875)
+    if "peer" not in skip:
+        print("peer: Hopper-v5", flush=True)
+        results["peer"] = peer(args.peer_steps)
+    if "memory" not in skip:
+        print("memory: Humanoid-v5", flush=True)
+        results["memory"] = memory(args.memory_steps)
+    from qntrpo.io import atomic_write_json, atomic_write_text
+
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(RESULTS / f"{args.name}.json", results)
+    atomic_write_text(RESULTS / f"{args.name}.md", markdown(results))
+    print(markdown(results))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
