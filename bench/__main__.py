@@ -252,7 +252,15 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
+    from qntrpo.io import atomic_write_json, atomic_write_text
+
     skip = {s for s in args.skip.split(",") if s}
+    RESULTS.mkdir(parents=True, exist_ok=True)
+
+    def save() -> None:  # after every part, so that a failure later loses nothing measured
+        atomic_write_json(RESULTS / f"{args.name}.json", results)
+        atomic_write_text(RESULTS / f"{args.name}.md", markdown(results))
+
     results = {"name": args.name, "command": "python -m bench " + " ".join(argv if argv is not None else sys.argv[1:]),
                "machine": machine(), "settings": SETTINGS, "iterations": args.iterations}
     if "solvers" not in skip:
@@ -260,22 +268,21 @@ def main(argv: list[str] | None = None) -> int:
         for env in args.envs:
             print(f"solvers: {env}", flush=True)
             results["solvers"][env] = solvers(env, args.iterations)
+            save()
     if "sampling" not in skip:
         results["sampling"] = {}
         for env in args.envs:
             print(f"sampling: {env}", flush=True)
             results["sampling"][env] = sampling_scaling(env, 1875)
+            save()
     if "peer" not in skip:
         print("peer: Hopper-v5", flush=True)
         results["peer"] = peer(args.peer_steps)
+        save()
     if "memory" not in skip:
         print("memory: Humanoid-v5", flush=True)
         results["memory"] = memory(args.memory_steps)
-    from qntrpo.io import atomic_write_json, atomic_write_text
-
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(RESULTS / f"{args.name}.json", results)
-    atomic_write_text(RESULTS / f"{args.name}.md", markdown(results))
+    save()
     print(markdown(results))
     return 0
 

@@ -14,7 +14,6 @@ iteration are dropped (they are recomputed), so no iteration is counted twice.
 from __future__ import annotations
 
 import json
-import math
 import re
 import shutil
 from pathlib import Path
@@ -175,10 +174,9 @@ def _resume(run: RunDirectory, algo: str, env_id: str, seed: int, total_steps: i
     if agent is None:
         agent = ALGORITHMS[algo](env_id, seed=seed, **hyperparameters)
     progress = run.read_progress()
-    rows = [] if progress.empty else [
-        {k: v for k, v in row.items() if not (isinstance(v, float) and math.isnan(v))}
-        for row in progress.to_dict("records") if row["iteration"] <= agent.iteration
-    ]
+    # Rows after the checkpoint are dropped: they are recomputed. Missing values stay missing (written
+    # back as empty fields, as the original run wrote them), so the file reads the same as before the kill.
+    rows = [] if progress.empty else [row for row in progress.to_dict("records") if row["iteration"] <= agent.iteration]
     if saved.get("total_steps") != total_steps:
         saved["total_steps"] = total_steps
         atomic_write_json(run.config_path, saved)

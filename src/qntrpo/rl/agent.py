@@ -80,6 +80,7 @@ class PolicyOptimizer:
         self.env_steps = 0
         self._sampler: Sampler | ParallelSampler | None = None
         self.time_physics = False  # benchmarks set it to time mujoco.mj_step inside sampling
+        self._sampler_state: list[dict] | None = None  # env states from a checkpoint, applied when sampling starts
 
     # ----------------------------------------------------------------------------------------------- acting
     def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
@@ -126,6 +127,9 @@ class PolicyOptimizer:
             else:
                 self._sampler = Sampler(self.env_id, cfg.n_envs, seed, info.action_low, info.action_high,
                                         self.time_physics)
+            if self._sampler_state is not None:  # resuming: continue the saved episodes exactly
+                self._sampler.set_state(self._sampler_state)
+                self._sampler_state = None
         return self._sampler
 
     def learn(self, total_steps: int, callback: Callback | None = None) -> "PolicyOptimizer":
@@ -253,9 +257,10 @@ class PolicyOptimizer:
             "algo": self.algo, "env_id": self.env_id, "seed": self.seed, "config": self.config.to_dict(),
             "versions": versions(), "iteration": self.iteration, "env_steps": self.env_steps,
             "policy": self.policy.state_dict(), "value": self.value.state_dict(),
-            "normalizer": {k: torch.as_tensor(v) for k, v in self.normalizer.state_dict().items()},
+            "normalizer": _to_tensors(self.normalizer.state_dict()),
             "numpy_rng": self.rng.bit_generator.state,
             "torch_rng": self.torch_generator.get_state(),
+            "sampler": _to_tensors(self._sampler.get_state() if self._sampler is not None else self._sampler_state),
         }
 
     def save(self, path: str | Path) -> None:
@@ -285,14 +290,15 @@ class PolicyOptimizer:
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.policy.load_state_dict(state["policy"])
         self.value.load_state_dict(state["value"])
-        self.normalizer.load_state_dict({k: v.numpy() if isinstance(v, torch.Tensor) else v
-                                         for k, v in state["normalizer"].items()})
+        self.normalizer.load_state_dict(_from_tensors(state["normalizer"]))
         self.rng.bit_generator.state = state["numpy_rng"]
         self.torch_generator.set_state(state["torch_rng"])
         self.iteration, self.env_steps = int(state["iteration"]), int(state["env_steps"])
         if self._sampler is not None:
             self._sampler.close()
             self._sampler = None
+        saved = state.get("sampler")
+        self._sampler_state = _from_tensors(saved) if saved and len(saved) == self.config.n_envs else None
 
     def close(self) -> None:
         if self._sampler is not None:
@@ -327,3 +333,24 @@ class QNTRPO(PolicyOptimizer):
 
 
 ALGORITHMS: dict[str, type[PolicyOptimizer]] = {"trpo": TRPO, "qntrpo": QNTRPO}
+
+
+def _to_tensors(value: Any) -> Any:
+    """NumPy arrays to tensors, recursively, so that checkpoints load with ``weights_only=True``."""
+    if isinstance(value, np.ndarray):
+        return torch.from_numpy(value.copy())
+    if isinstance(value, dict):
+        return {k: _to_tensors(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_to_tensors(v) for v in value]
+    return value
+
+
+def _from_tensors(value: Any) -> Any:
+    if isinstance(value, torch.Tensor):
+        return value.numpy()
+    if isinstance(value, dict):
+        return {k: _from_tensors(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_from_tensors(v) for v in value]
+    return value

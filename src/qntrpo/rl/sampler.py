@@ -150,6 +150,55 @@ class BehaviourPolicy:
         return out + np.exp(self.log_std) * noise
 
 
+def _time_limit(env):
+    while env is not None:
+        if hasattr(env, "_elapsed_steps"):
+            return env
+        env = getattr(env, "env", None)
+    return None
+
+
+def env_state(env) -> dict:
+    """What it takes to continue an env's episode exactly: the physics (MuJoCo's full integration state,
+    warm start included) or, for other envs, the pickled env; its RNG; its time-limit counter."""
+    import pickle
+
+    inner = env.unwrapped
+    limit = _time_limit(env)
+    state: dict = {"elapsed": None if limit is None else int(limit._elapsed_steps)}
+    model, data = getattr(inner, "model", None), getattr(inner, "data", None)
+    if model is not None and data is not None and type(data).__name__ == "MjData":
+        import mujoco
+
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        buffer = np.empty(mujoco.mj_stateSize(model, spec))
+        mujoco.mj_getState(model, data, buffer, spec)
+        state["mujoco"] = buffer
+        state["np_random"] = inner.np_random.bit_generator.state
+    else:
+        state["pickle"] = pickle.dumps(inner)
+    return state
+
+
+def restore_env_state(env, state: dict) -> None:
+    """Inverse of :func:`env_state` on an env of the same id that has been reset once."""
+    import pickle
+
+    limit = _time_limit(env)
+    if limit is not None and state["elapsed"] is not None:
+        limit._elapsed_steps = state["elapsed"]
+    inner = env.unwrapped
+    if "mujoco" in state:
+        import mujoco
+
+        mujoco.mj_setState(inner.model, inner.data, np.asarray(state["mujoco"], dtype=np.float64),
+                           mujoco.mjtState.mjSTATE_INTEGRATION)
+        mujoco.mj_forward(inner.model, inner.data)
+        inner.np_random.bit_generator.state = state["np_random"]
+    else:
+        inner.__dict__.update(pickle.loads(state["pickle"]).__dict__)
+
+
 def env_streams(seed: int, n_envs: int) -> tuple[list[int], list[np.random.Generator]]:
     """Per-env reset seeds and action-noise generators, derived from ``seed`` by env index."""
     children = np.random.SeedSequence(seed).spawn(n_envs)
@@ -242,6 +291,19 @@ class EnvGroup:
                      episode_returns=returns, episode_lengths=lengths, episode_ends=ends, env_seconds=env_seconds,
                      physics_seconds=self.physics_seconds - physics_before)
 
+    def get_state(self) -> list[dict]:
+        """Per env: its state, its noise generator, the current observation and the episode so far."""
+        return [{"env": env_state(env), "rng": rng.bit_generator.state, "obs": self._obs[i].copy(),
+                 "ep_return": float(self._ep_return[i]), "ep_length": int(self._ep_length[i])}
+                for i, (env, rng) in enumerate(zip(self.envs, self.rngs))]
+
+    def set_state(self, states: list[dict]) -> None:
+        for i, (env, rng, state) in enumerate(zip(self.envs, self.rngs, states)):
+            restore_env_state(env, state["env"])
+            rng.bit_generator.state = state["rng"]
+            self._obs[i] = state["obs"]
+            self._ep_return[i], self._ep_length[i] = state["ep_return"], state["ep_length"]
+
     def close(self) -> None:
         for env in self.envs:
             env.close()
@@ -266,6 +328,12 @@ class Sampler:
         """Run ``steps_per_env`` steps of every env; the normaliser is applied, not updated."""
         return Batch.concatenate([self.group.collect(policy, normalizer, steps_per_env)])
 
+    def get_state(self) -> list[dict]:
+        return self.group.get_state()
+
+    def set_state(self, states: list[dict]) -> None:
+        self.group.set_state(states)
+
     def close(self) -> None:
         self.group.close()
 
@@ -289,8 +357,14 @@ def _worker(conn, env_id: str, indices: list[int], n_envs: int, seed: int, low, 
             group.close()
             return
         try:
-            policy, normalizer, steps = payload
-            conn.send(("batch", group.collect(policy, normalizer, steps)))
+            if command == "get_state":
+                conn.send(("state", group.get_state()))
+            elif command == "set_state":
+                group.set_state(payload)
+                conn.send(("ok", None))
+            else:
+                policy, normalizer, steps = payload
+                conn.send(("batch", group.collect(policy, normalizer, steps)))
         except SamplerError as exc:
             conn.send(("error", str(exc)))
         except Exception:  # noqa: BLE001
@@ -314,6 +388,7 @@ class ParallelSampler:
         # only NumPy and the environments, never torch, so torch's threads in the parent do not matter.
         context = mp.get_context("fork")
         chunks = [list(c) for c in np.array_split(np.arange(n_envs), n_workers) if len(c)]
+        self.chunks = chunks
         self.workers, self.conns = [], []
         for chunk in chunks:
             parent, child = context.Pipe()
@@ -342,6 +417,19 @@ class ParallelSampler:
         for conn in self.conns:
             conn.send(("collect", (policy, normalizer, steps_per_env)))
         return Batch.concatenate([self._receive(conn, "batch") for conn in self.conns])
+
+    def get_state(self) -> list[dict]:
+        for conn in self.conns:
+            conn.send(("get_state", None))
+        return [state for conn in self.conns for state in self._receive(conn, "state")]
+
+    def set_state(self, states: list[dict]) -> None:
+        offset = 0
+        for conn, chunk in zip(self.conns, self.chunks):
+            conn.send(("set_state", states[offset:offset + len(chunk)]))
+            offset += len(chunk)
+        for conn in self.conns:
+            self._receive(conn, "ok")
 
     def close(self) -> None:
         for conn, proc in zip(self.conns, self.workers):
