@@ -15,7 +15,7 @@ from qntrpo.experiments.spec import load_spec
 from qntrpo.io import CheckpointError
 from qntrpo.rl.config import CommonConfig, ConfigError, QNTRPOConfig, TRPOConfig, flag
 
-from conftest import UNSUPPORTED
+from qntrpo_test_envs import UNSUPPORTED
 
 HYPER = {f.name: (f, cls) for cls in (TRPOConfig, QNTRPOConfig) for f in fields(cls)}
 NON_FINITE = st.sampled_from(["nan", "inf", "-inf", "NaN", "1e999"])

@@ -328,3 +328,31 @@ def test_metric_initial_hessian_makes_the_first_step_the_natural_gradient_step()
 def test_invalid_options_are_refused_with_the_field_named(kwargs, field):
     with pytest.raises(ValueError, match=field):
         QNTRMOptions(**kwargs)
+
+
+def test_singular_metric_is_made_definite_by_damping():
+    n = 5
+    a = spd(n, seed=19)
+    res = minimize_qntrm(quadratic(a, torch.ones(n)), torch.zeros(n), lambda x: (lambda v: torch.zeros_like(v)),
+                         QNTRMOptions(damping=0.1))
+    assert res.n_accepted >= 1 and res.fun < 0 and bool(torch.isfinite(res.x).all())
+
+
+def test_indefinite_metric_never_yields_a_corrupt_iterate():
+    n = 4
+    indefinite = torch.diag(torch.tensor([1.0, -2.0, 1.0, -0.5]))
+    f0 = quadratic(torch.eye(n), torch.ones(n))
+    res = minimize_qntrm(f0, torch.zeros(n), lambda x: (lambda v: indefinite @ v),
+                         QNTRMOptions(damping=0.0, max_iter=6))
+    assert bool(torch.isfinite(res.x).all())
+    assert res.fun <= f0(torch.zeros(n))[0]
+    assert all(r.accepted or r.reason for r in res.history if r.step_metric_norm_sq == 0.0)
+
+
+def test_unconverged_cg_still_gives_descent():
+    n = 30
+    a = spd(n, cond=1e3, seed=20)
+    metric = spd(n, cond=1e3, seed=21)
+    res = minimize_qntrm(quadratic(a, torch.ones(n)), torch.zeros(n), lambda x: (lambda v: metric @ v),
+                         QNTRMOptions(cg_max_iter=1, max_iter=10))
+    assert res.n_accepted >= 1 and res.fun < 0

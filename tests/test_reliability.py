@@ -19,12 +19,15 @@ QNTRPO_BIN = str(Path(sys.executable).parent / "qntrpo")
 TIME_COLUMNS = {"time_total", "time_sampling", "time_advantages", "time_value", "time_policy", "time_env"}
 
 
+TEST_ENV_PATH = {**os.environ, "PYTHONPATH": str(Path(__file__).parent)}
+
+
 def train(out, algo="qntrpo", steps=2048, extra=(), env_id="CartPole-v1", check=True, **popen):
     args = [QNTRPO_BIN, "train", "--env", env_id, "--algo", algo, "--total-steps", str(steps), "--batch-size", "512",
             "--n-envs", "4", "--checkpoint-every", "1", "--out", str(out), "--no-progress", *extra]
     if popen:
         return subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, **popen)
-    res = subprocess.run(args, capture_output=True, text=True, timeout=600)
+    res = subprocess.run(args, capture_output=True, text=True, timeout=600, env=TEST_ENV_PATH)
     if check:
         assert res.returncode == 0, res.stderr
     return res
@@ -65,3 +68,92 @@ def test_resume_from_a_checkpoint_is_identical_to_the_uninterrupted_run(tmp_path
     train(tmp_path / "split", algo, steps=1536, env_id=env_id)
     train(tmp_path / "split", algo, steps=3072, env_id=env_id, extra=("--resume",))
     assert_same_run(tmp_path / "whole", tmp_path / "split")
+
+
+@pytest.mark.slow
+def test_random_sigkills_lose_nothing_and_the_result_is_the_uninterrupted_one(tmp_path):
+    """SIGKILL a run at random moments — some while a checkpoint is being written (writes are slowed down
+    by the fault-injection hook) — resume it each time, and compare with a run that was never killed."""
+    steps = 512 * 12
+    train(tmp_path / "whole", "qntrpo", steps=steps)
+    out = tmp_path / "killed"
+    rng = random.Random(0)
+    env = dict(TEST_ENV_PATH, QNTRPO_FAULT_WRITE_DELAY="0.05")
+    kills = 0
+    for attempt in range(40):
+        proc = train(out, "qntrpo", steps=steps, extra=("--resume",) if (out / "config.json").exists() else (), env=env)
+        try:
+            proc.wait(timeout=rng.uniform(1.0, 4.0))
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGKILL)
+            proc.wait()
+            kills += 1
+            for path in (out / "checkpoints").glob("*.pt"):  # every checkpoint on disk loads
+                QNTRPO.load(path)
+            if (out / "progress.csv").exists():
+                progress = pd.read_csv(out / "progress.csv")
+                assert list(progress["iteration"]) == list(range(1, len(progress) + 1))
+                assert progress["env_steps"].is_monotonic_increasing
+            continue
+        assert proc.returncode == 0
+        break
+    assert kills >= 5, f"only {kills} kills landed; the run finished too fast to test anything"
+    assert (out / "model.pt").exists()
+    assert not list(out.rglob("*.tmp")), "a temporary file was left behind"
+    assert_same_run(tmp_path / "whole", out)
+
+
+@pytest.mark.slow
+def test_an_environment_that_raises_stops_the_run_with_a_clear_error_and_keeps_its_checkpoints(tmp_path):
+    res = train(tmp_path / "run", "trpo", steps=2048, env_id="qntrpo_test_envs:RaisingLate-v0", check=False)
+    assert res.returncode == 1
+    assert "RaisingLate-v0 raised in step: RuntimeError: simulator exploded" in res.stderr
+    assert "Traceback" not in res.stderr
+    assert sorted(p.name for p in (tmp_path / "run" / "checkpoints").iterdir()) == ["iter-000001.pt", "iter-000002.pt"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", ["qntrpo_test_envs:NaNReward-v0", "qntrpo_test_envs:NaNObservation-v0"])
+def test_non_finite_rewards_or_observations_drop_the_episode_and_training_goes_on(tmp_path, env_id):
+    res = train(tmp_path / "run", "qntrpo", steps=2048, env_id=env_id, check=False)
+    assert res.returncode == 0, res.stderr
+    progress = pd.read_csv(tmp_path / "run" / "progress.csv")
+    assert progress["dropped_episodes"].sum() > 0
+    assert progress["dropped_reason"].dropna().str.contains("non-finite").all()
+    state = torch.load(tmp_path / "run" / "model.pt", weights_only=True)
+    assert all(torch.isfinite(v).all() for v in state["policy"].values())
+    assert all(np.isfinite(np.asarray(v)).all() for v in state["normalizer"].values())
+
+
+def test_a_zero_gradient_leaves_the_policy_unchanged():
+    from qntrpo.optim import QNTRMOptions
+    from qntrpo.rl.steps import TRPOStepOptions, qntrpo_step, trpo_step
+    from test_rl import gaussian_problem
+
+    problem = gaussian_problem()
+    problem.advantages = torch.zeros_like(problem.advantages)  # L is constant: ∇f = 0
+    theta, info = trpo_step(problem, TRPOStepOptions())
+    assert torch.equal(theta, problem.theta_old) and not info["step_accepted"]
+    theta, info = qntrpo_step(problem, QNTRMOptions())
+    assert torch.equal(theta, problem.theta_old) and info["solver_status"] == "gtol" and not info["step_accepted"]
+
+
+@pytest.mark.slow
+def test_sampling_workers_exit_when_the_training_process_is_killed(tmp_path):
+    import psutil
+
+    proc = train(tmp_path / "run", "trpo", steps=512 * 200, env_id="Hopper-v5", extra=("--n-workers", "2"),
+                 env=TEST_ENV_PATH)
+    deadline = time.time() + 60
+    workers = []
+    while time.time() < deadline and len(workers) < 2:
+        try:
+            workers = psutil.Process(proc.pid).children()
+        except psutil.NoSuchProcess:
+            break
+        time.sleep(0.1)
+    assert len(workers) == 2
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    gone, alive = psutil.wait_procs(workers, timeout=10)
+    assert not alive, f"workers outlived their parent: {alive}"

@@ -24,6 +24,11 @@ class CheckpointError(ValueError):
     """A checkpoint is missing, corrupt, of a newer format, or does not match what was asked for."""
 
 
+# Fault injection for tests: seconds to wait between writing a temporary file and renaming it, to widen
+# the window in which a kill lands mid-write.
+_WRITE_DELAY = float(os.environ.get("QNTRPO_FAULT_WRITE_DELAY", "0") or 0)
+
+
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -33,6 +38,10 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
+        if _WRITE_DELAY:
+            import time
+
+            time.sleep(_WRITE_DELAY)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

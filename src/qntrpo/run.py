@@ -164,6 +164,8 @@ def _resume(run: RunDirectory, algo: str, env_id: str, seed: int, total_steps: i
         changed = sorted(k for k in config if config[k] != saved["hyperparameters"].get(k))
         raise ConfigError(f"cannot resume {run.path} with different hyperparameters ({', '.join(changed)}): "
                           f"give the same flags as the original run")
+    for stale in run.path.rglob(".*.tmp"):  # half-written files of a killed process; we hold the lock
+        stale.unlink(missing_ok=True)
     agent: PolicyOptimizer | None = None
     for path in reversed(run.checkpoints()):  # newest loadable checkpoint; a damaged newest one is skipped
         try:

@@ -98,10 +98,16 @@ class DoglegSubproblem:
         cg_iterations += cg.iterations
         g_u = float(torch.dot(grad, u))
         u_b_u = float(torch.dot(u, model.matvec(u)))
+        m_u = metric(u)
+        u_m_u = float(torch.dot(u, m_u))
+        if not (g_u > 0 and u_b_u > 0 and u_m_u > 0 and math.isfinite(g_u + u_b_u + u_m_u)):
+            # The metric (or B) is not positive definite along M⁻¹g in floating point: no usable gradient
+            # step. A zero step predicts no decrease, so QNTRM rejects it and shrinks the radius.
+            zero = torch.zeros_like(grad)
+            return DoglegStep(zero, GD, 0.0, False, 0.0, None, None, cg_iterations), None
         beta = g_u / u_b_u
         p_gd = -beta * u
-        m_u = metric(u)
-        c_gd = beta * beta * float(torch.dot(u, m_u))
+        c_gd = beta * beta * u_m_u
 
         if c_gd >= bound or not qn_usable:
             scale = math.sqrt(bound / c_gd) if c_gd >= bound else 1.0

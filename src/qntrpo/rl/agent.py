@@ -163,6 +163,8 @@ class PolicyOptimizer:
             "iteration": self.iteration,
             "env_steps": self.env_steps,
             "episodes": len(ep_returns),
+            "dropped_episodes": batch.dropped_episodes,
+            "dropped_reason": "; ".join(batch.dropped_reasons),
             "return_mean": float(np.mean(ep_returns)) if ep_returns else math.nan,
             "return_median": float(np.median(ep_returns)) if ep_returns else math.nan,
             "length_mean": float(np.mean(ep_lengths)) if ep_lengths else math.nan,
@@ -193,20 +195,23 @@ class PolicyOptimizer:
         batch = sampler.collect(BehaviourPolicy.from_module(self.policy), self.normalizer, self.steps_per_env)
         t_sampled = time.perf_counter()
 
-        # 2. Advantages, with the value function before this iteration's fit.
+        # 2. Advantages, with the value function before this iteration's fit. Steps of dropped episodes
+        # (non-finite rewards or observations) leave the batch here.
         advantages, returns, values = self._advantages(batch)
-        self.normalizer.update(batch.raw_obs)
+        keep = batch.valid.reshape(-1)
+        self.normalizer.update(batch.raw_obs.reshape(batch.size, -1)[keep])
         t_advantages = time.perf_counter()
 
-        obs = torch.as_tensor(batch.obs.reshape(-1, batch.obs.shape[-1]), dtype=DTYPE)
-        actions = torch.as_tensor(batch.actions.reshape(batch.size, -1).squeeze(-1) if self.env_info.discrete
-                                  else batch.actions.reshape(batch.size, -1), dtype=DTYPE)
-        adv = torch.as_tensor(advantages.reshape(-1), dtype=DTYPE)
+        obs = torch.as_tensor(batch.obs.reshape(batch.size, -1)[keep], dtype=DTYPE)
+        flat_actions = batch.actions.reshape(batch.size, -1)[keep]
+        actions = torch.as_tensor(flat_actions.squeeze(-1) if self.env_info.discrete else flat_actions, dtype=DTYPE)
+        returns = returns.reshape(-1)[keep]
+        adv = torch.as_tensor(advantages.reshape(-1)[keep], dtype=DTYPE)
         if cfg.normalize_advantages:
             adv = (adv - adv.mean()) / (adv.std() + 1e-8)
 
         # 3. Value fit on the GAE returns.
-        value_loss_before, value_loss = self._fit_value(obs, torch.as_tensor(returns.reshape(-1), dtype=DTYPE))
+        value_loss_before, value_loss = self._fit_value(obs, torch.as_tensor(returns, dtype=DTYPE))
         t_value = time.perf_counter()
 
         problem = SurrogateProblem(self.policy, obs, actions, adv, cfg.fisher_fraction, self.torch_generator,

@@ -26,6 +26,14 @@ def check_env_id(env_id: str) -> None:
     """Raise ConfigError for an id Gymnasium does not know, suggesting close names."""
     if not isinstance(env_id, str) or not env_id:
         raise ConfigError("env must be a Gymnasium environment id such as Hopper-v5")
+    if ":" in env_id:  # Gymnasium's "module:EnvId" form: importing the module registers the env
+        module, env_id = env_id.split(":", 1)
+        try:
+            import importlib
+
+            importlib.import_module(module)
+        except ImportError as exc:
+            raise ConfigError(f"cannot import module {module!r} for environment {env_id!r}: {exc}") from None
     if env_id in gym.envs.registry:
         return
     close = difflib.get_close_matches(env_id, list(gym.envs.registry), n=3, cutoff=0.6)

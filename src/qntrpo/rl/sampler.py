@@ -78,6 +78,9 @@ class Batch:
     episode_ends: list[tuple[int, int]] = field(default_factory=list)  # (step, env) where each episode ended
     env_seconds: float = 0.0  # wall time stepping and resetting envs (sampling minus the policy), summed over workers
     physics_seconds: float = 0.0  # wall time inside mujoco.mj_step (only when the sampler times physics)
+    valid: np.ndarray | None = None  # [T, E]: False for the steps of dropped episodes (all True if none)
+    dropped_episodes: int = 0
+    dropped_reasons: list[str] = field(default_factory=list)
 
     @property
     def size(self) -> int:
@@ -100,7 +103,9 @@ class Batch:
                       raw_obs=cat("raw_obs"), episode_returns=[r for *_, r, _ in ends],
                       episode_lengths=[n for *_, n in ends], episode_ends=[(t, e) for t, e, _, _ in ends],
                       env_seconds=sum(p.env_seconds for p in parts),
-                      physics_seconds=sum(p.physics_seconds for p in parts))
+                      physics_seconds=sum(p.physics_seconds for p in parts), valid=cat("valid"),
+                      dropped_episodes=sum(p.dropped_episodes for p in parts),
+                      dropped_reasons=sorted({r for p in parts for r in p.dropped_reasons}))
         return batch
 
 
@@ -249,8 +254,11 @@ class EnvGroup:
         raw_obs, obs, final_obs = np.empty((T, E, dim)), np.empty((T, E, dim)), np.zeros((T, E, dim))
         rewards = np.empty((T, E))
         terminated, truncated = np.zeros((T, E), dtype=bool), np.zeros((T, E), dtype=bool)
+        valid = np.ones((T, E), dtype=bool)
+        episode_start = np.zeros(E, dtype=np.int64)  # step of this batch where each env's episode began
         actions = None
         ends, returns, lengths = [], [], []
+        dropped, reasons = 0, set()
         physics_before = self.physics_seconds
         started = time.perf_counter()
         policy_seconds = 0.0
@@ -269,12 +277,23 @@ class EnvGroup:
             for i, env in enumerate(self.envs):
                 try:
                     o, reward, term, trunc, _ = env.step(env_action[i])
-                    if term or trunc:
-                        final_obs[t, i] = normalizer.normalize(np.asarray(o, dtype=np.float64))
+                    o = np.asarray(o, dtype=np.float64)
+                    broken = not (np.isfinite(reward) and np.isfinite(o).all())
+                    if term or trunc or broken:
+                        final_obs[t, i] = 0.0 if broken else normalizer.normalize(o)
                         o, _ = env.reset()
                 except Exception as exc:  # noqa: BLE001 - the env's own failure, reported with its cause
                     raise SamplerError(f"environment {self.env_id} raised in step: {type(exc).__name__}: {exc}") from exc
                 current[i] = o
+                if broken:
+                    # Drop the episode: its steps in this batch leave the update, and it ends here.
+                    reasons.add("non-finite reward" if not np.isfinite(reward) else "non-finite observation")
+                    valid[episode_start[i]:t + 1, i] = False
+                    rewards[t, i], terminated[t, i], truncated[t, i] = 0.0, True, False
+                    dropped += 1
+                    self._ep_return[i], self._ep_length[i] = 0.0, 0
+                    episode_start[i] = t + 1
+                    continue
                 rewards[t, i], terminated[t, i], truncated[t, i] = reward, term, trunc
                 self._ep_return[i] += reward
                 self._ep_length[i] += 1
@@ -284,12 +303,14 @@ class EnvGroup:
                     lengths.append(int(self._ep_length[i]))
                     self._ep_return[i] = 0.0
                     self._ep_length[i] = 0
+                    episode_start[i] = t + 1
         self._obs = current
         env_seconds = time.perf_counter() - started - policy_seconds
         return Batch(obs=obs, actions=actions, rewards=rewards, terminated=terminated, truncated=truncated,
                      final_obs=final_obs, last_obs=normalizer.normalize(current), raw_obs=raw_obs,
                      episode_returns=returns, episode_lengths=lengths, episode_ends=ends, env_seconds=env_seconds,
-                     physics_seconds=self.physics_seconds - physics_before)
+                     physics_seconds=self.physics_seconds - physics_before, valid=valid,
+                     dropped_episodes=dropped, dropped_reasons=sorted(reasons))
 
     def get_state(self) -> list[dict]:
         """Per env: its state, its noise generator, the current observation and the episode so far."""

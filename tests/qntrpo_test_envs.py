@@ -1,0 +1,96 @@
+"""Test environments, registered on import. CLI subprocesses reach them as ``qntrpo_test_envs:<id>``
+(Gymnasium imports the module named before the colon), with this directory on PYTHONPATH."""
+
+import gymnasium as gym
+
+# A CartPole whose episodes are cut by a short time limit, to exercise truncation handling.
+if "ShortCartPole-v1" not in gym.envs.registry:
+    gym.register("ShortCartPole-v1", entry_point="gymnasium.envs.classic_control:CartPoleEnv", max_episode_steps=12)
+
+
+class _SpaceEnv(gym.Env):
+    """A trivial env with the given spaces, to check that unsupported ones are refused."""
+
+    def __init__(self, observation_space, action_space):
+        self.observation_space, self.action_space = observation_space, action_space
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return self.observation_space.sample(), {}
+
+    def step(self, action):
+        return self.observation_space.sample(), 0.0, True, False, {}
+
+
+_BOX = gym.spaces.Box(-1.0, 1.0, (3,))
+UNSUPPORTED = {
+    "DictObs-v0": (gym.spaces.Dict({"a": _BOX}), gym.spaces.Discrete(2)),
+    "TupleObs-v0": (gym.spaces.Tuple((_BOX, _BOX)), gym.spaces.Discrete(2)),
+    "ImageObs-v0": (gym.spaces.Box(0, 255, (16, 16, 3), dtype="uint8"), gym.spaces.Discrete(2)),
+    "MultiDiscreteAct-v0": (_BOX, gym.spaces.MultiDiscrete([2, 3])),
+    "TupleAct-v0": (_BOX, gym.spaces.Tuple((gym.spaces.Discrete(2), gym.spaces.Discrete(2)))),
+}
+for _name, (_obs, _act) in UNSUPPORTED.items():
+    if _name not in gym.envs.registry:
+        gym.register(_name, entry_point=_SpaceEnv, kwargs={"observation_space": _obs, "action_space": _act})
+
+
+class _RaisingEnv(_SpaceEnv):
+    """Raises in its 5th step: an environment that crashes mid-episode."""
+
+    def __init__(self):
+        super().__init__(_BOX, gym.spaces.Discrete(2))
+        self.steps = 0
+
+    def step(self, action):
+        self.steps += 1
+        if self.steps == 5:
+            raise RuntimeError("simulator exploded")
+        return self.observation_space.sample(), 0.0, False, False, {}
+
+
+if "RaisingStep-v0" not in gym.envs.registry:
+    gym.register("RaisingStep-v0", entry_point=_RaisingEnv)
+
+
+class _ScriptedEnv(_SpaceEnv):
+    """Episodes of 20 steps; ``fault(step_index)`` may return a reward, an observation or raise."""
+
+    def __init__(self, fault=None, reward=1.0):
+        super().__init__(_BOX, gym.spaces.Discrete(2))
+        self.fault, self.reward, self.t, self.total = fault, reward, 0, 0
+
+    def reset(self, *, seed=None, options=None):
+        self.t = 0
+        return super().reset(seed=seed, options=options)
+
+    def step(self, action):
+        self.t += 1
+        self.total += 1
+        obs, reward = self.observation_space.sample(), self.reward
+        if self.fault is not None:
+            obs, reward = self.fault(self.total, obs, reward)
+        return obs, reward, self.t >= 20, False, {}
+
+
+def _raise_late(total, obs, reward):
+    if total == 300:  # in the third iteration of batch 512 over 4 envs (128 steps per env each)
+        raise RuntimeError("simulator exploded")
+    return obs, reward
+
+
+def _nan_reward(total, obs, reward):
+    return obs, (float("nan") if total % 97 == 0 else reward)
+
+
+def _nan_obs(total, obs, reward):
+    if total % 89 == 0:
+        obs = obs.copy()
+        obs[0] = float("nan")
+    return obs, reward
+
+
+for _name, _kwargs in {"RaisingLate-v0": {"fault": _raise_late}, "NaNReward-v0": {"fault": _nan_reward},
+                       "NaNObservation-v0": {"fault": _nan_obs}}.items():
+    if _name not in gym.envs.registry:
+        gym.register(_name, entry_point=_ScriptedEnv, kwargs=_kwargs)
