@@ -160,3 +160,21 @@ def test_ray_sweep_survives_a_killed_worker(tmp_path, ray_cluster):
     check_complete(out, steps=256 * 12)
     logs = [p.read_text() for p in (out / "logs").glob("*.log")]
     assert any("--resume" in log for log in logs), "the killed run was not resumed from its checkpoint"
+
+
+@pytest.mark.slow
+def test_the_sb3_peer_runs_in_the_same_sweep_and_report(tmp_path):
+    pytest.importorskip("sb3_contrib")
+    spec = tmp_path / "peer.yaml"
+    spec.write_text("envs: [CartPole-v1]\nalgos: [trpo, sb3-trpo]\nseeds: [0]\ntotal_steps: 4096\n"
+                    "batch_size: 1024\nn_envs: 2\neval_episodes: 1\nbudgets: [2048]\n")
+    out = tmp_path / "sweep"
+    res = subprocess.run([QNTRPO_BIN, "sweep", str(spec), "--out", str(out), "--report", str(tmp_path / "report")],
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stdout + res.stderr
+    peer = out / "CartPole-v1" / "sb3-trpo" / "seed-0"
+    progress = pd.read_csv(peer / "progress.csv")
+    assert list(progress["env_steps"]) == [2048, 4096]  # rl-zoo: 2 envs × 1024 steps per iteration
+    assert (peer / "model.zip").exists()
+    report = (tmp_path / "report" / "report.md").read_text()
+    assert "| sb3-trpo | 1/1 |" in report and "| trpo | 1/1 |" in report

@@ -23,7 +23,7 @@ An env's overrides may nest a mapping under an algorithm label, for that pair on
     envs:
       CartPole-v1: {total_steps: 80000, qntrpo: {final_kl_limit: 0.05}}
 
-Precedence: top level < env < algo < env.algo. Each cell runs as ``qntrpo train`` into ``DIR/<env>/<label>/seed-<s>/``.
+Precedence: top level < env < algo < env.algo. ``skip: [label, ...]`` under an env leaves those cells out. Each cell runs as ``qntrpo train`` into ``DIR/<env>/<label>/seed-<s>/``.
 Report settings: ``budgets`` (env steps at which to read the return, default 250k/500k/1M),
 ``thresholds`` (env → return, for steps-to-threshold) and ``eval_episodes`` (default 10).
 """
@@ -127,18 +127,26 @@ def load_spec(path: str | Path) -> Spec:
     cells = []
     for env, env_over in envs.items():
         check_env_id(env)
-        _check_keys(env_over, f"envs.{env}", hyper | CELL_KEYS | set(algos))
+        _check_keys(env_over, f"envs.{env}", hyper | CELL_KEYS | set(algos) | {"skip"})
+        skip = env_over.pop("skip", [])
+        if not isinstance(skip, list) or any(label not in algos for label in skip):
+            raise ConfigError(f"spec envs.{env}.skip must list algorithm labels of this spec, got {skip!r}")
         pair_overrides = {k: env_over.pop(k) for k in list(env_over) if k in algos}
         for label, over in pair_overrides.items():
             if not isinstance(over, dict):
                 raise ConfigError(f"spec envs.{env}.{label} must be a mapping of overrides, got {over!r}")
             _check_keys(over, f"envs.{env}.{label}", hyper | CELL_KEYS)
         for label, algo_over in algos.items():
+            if label in skip:
+                continue
             algo = algo_over.get("algo", label)
             if algo not in CONFIGS and algo not in PEER_ALGOS:
                 raise ConfigError(f"algos.{label}: unknown algorithm {algo!r}; choose from "
                                   f"{', '.join([*CONFIGS, *PEER_ALGOS])} (or set its algo key)")
-            _check_keys(algo_over, f"algos.{label}", hyper | CELL_KEYS | {"algo"})
+            from .peer import ZOO_MUJOCO
+
+            peer_keys = set(ZOO_MUJOCO) if algo in PEER_ALGOS else set()
+            _check_keys(algo_over, f"algos.{label}", hyper | CELL_KEYS | {"algo"} | peer_keys)
             merged = {**top, **env_over, **{k: v for k, v in algo_over.items() if k != "algo"},
                       **pair_overrides.get(label, {})}
             total = merged.pop("total_steps", None)
@@ -148,8 +156,8 @@ def load_spec(path: str | Path) -> Spec:
                 accepted = set(CONFIGS[algo].field_names())
                 params = {k: v for k, v in merged.items() if k in accepted}
                 CONFIGS[algo].from_dict(params)
-            else:
-                params = {k: v for k, v in merged.items() if k in ("batch_size", "n_envs")}
+            else:  # a peer keeps its own (rl-zoo) settings; only its label's own keys override them
+                params = {k: v for k, v in algo_over.items() if k in peer_keys}
             for seed in seeds:
                 cells.append(Cell(env, label, algo, seed, total, params))
     budgets = raw.get("budgets", [250_000, 500_000, 1_000_000])

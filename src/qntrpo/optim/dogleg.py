@@ -82,8 +82,13 @@ class DoglegSubproblem:
         metric: MatVec,
         bound: float,
         warm_start: torch.Tensor | None = None,
-    ) -> tuple[DoglegStep, torch.Tensor]:
-        """Return the dogleg step for ΔᵀMΔ ≤ ``bound`` and M⁻¹g (reusable as the next warm start)."""
+        known: tuple[torch.Tensor, torch.Tensor] | None = None,
+    ) -> tuple[DoglegStep, tuple[torch.Tensor, torch.Tensor] | None]:
+        """Return the dogleg step for ΔᵀMΔ ≤ ``bound`` and (M⁻¹g, M·M⁻¹g) if computed.
+
+        ``warm_start`` starts CG for M⁻¹g there; ``known`` = (M⁻¹g, M·M⁻¹g) for this very g and M (after a
+        rejected step neither changes) skips the solve.
+        """
         cg_iterations = 0
         p_qn = -model.solve(grad)
         qn_usable = bool(torch.isfinite(p_qn).all()) and float(torch.dot(grad, p_qn)) < 0.0
@@ -93,12 +98,15 @@ class DoglegSubproblem:
             if c_qn <= bound:
                 return self._finish(p_qn, QN, c_qn, grad, model, bound, None, None, cg_iterations), None
 
-        cg = conjugate_gradient(metric, grad, max_iter=self.cg_max_iter, tol=self.cg_tol, x0=warm_start)
-        u = cg.x
-        cg_iterations += cg.iterations
+        if known is not None:
+            u, m_u = known
+        else:
+            cg = conjugate_gradient(metric, grad, max_iter=self.cg_max_iter, tol=self.cg_tol, x0=warm_start)
+            u = cg.x
+            cg_iterations += cg.iterations
+            m_u = metric(u)
         g_u = float(torch.dot(grad, u))
         u_b_u = float(torch.dot(u, model.matvec(u)))
-        m_u = metric(u)
         u_m_u = float(torch.dot(u, m_u))
         if not (g_u > 0 and u_b_u > 0 and u_m_u > 0 and math.isfinite(g_u + u_b_u + u_m_u)):
             # The metric (or B) is not positive definite along M⁻¹g in floating point: no usable gradient
@@ -112,7 +120,7 @@ class DoglegSubproblem:
         if c_gd >= bound or not qn_usable:
             scale = math.sqrt(bound / c_gd) if c_gd >= bound else 1.0
             step = scale * p_gd
-            return self._finish(step, GD, scale * scale * c_gd, grad, model, bound, beta, None, cg_iterations), u
+            return self._finish(step, GD, scale * scale * c_gd, grad, model, bound, beta, None, cg_iterations), (u, m_u)
 
         d = p_qn - p_gd
         m_d = m_qn + beta * m_u  # M d = M Δ_QN − M Δ_GD, with M Δ_GD = −β M u
@@ -125,7 +133,7 @@ class DoglegSubproblem:
         tau = min(max(tau, 0.0), 1.0)
         step = p_gd + tau * d
         c_step = c_gd + tau * b + tau * tau * a  # = bound by construction, from the products already made
-        return self._finish(step, DOGLEG, c_step, grad, model, bound, beta, tau, cg_iterations), u
+        return self._finish(step, DOGLEG, c_step, grad, model, bound, beta, tau, cg_iterations), (u, m_u)
 
     def _finish(
         self,

@@ -258,15 +258,17 @@ def minimize_qntrm(
 
     radius = opts.initial_radius
     warm_start = None
+    known = None  # (M⁻¹g, M·M⁻¹g) while g and M stay the same (after a rejection)
     cg_iterations = 0
     for k in range(opts.max_iter):
         grad_norm = float(torch.linalg.vector_norm(g))
         if grad_norm <= opts.gtol:
             result.status = "gtol"
             break
-        step, u = dogleg.solve(g, model, metric, opts.bound(radius), warm_start=warm_start)
+        step, solved = dogleg.solve(g, model, metric, opts.bound(radius), warm_start=warm_start, known=known)
         cg_iterations += step.cg_iterations
-        warm_start = u if u is not None else warm_start
+        if solved is not None:
+            warm_start, known = solved[0], solved
         x_trial = x + step.step
         f_trial, g_trial = fun_and_grad(x_trial)
         n_fun += 1
@@ -300,6 +302,7 @@ def minimize_qntrm(
         if accepted:
             x, f, g = x_trial, f_trial, g_trial
             metric = _CountingMetric(metric_at(x), opts.damping, products)
+            known = None
         result.nit = k + 1
 
     result.x, result.fun, result.grad, result.radius = x, f, g, radius
