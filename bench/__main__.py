@@ -246,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--envs", nargs="+", default=ENVS)
     parser.add_argument("--iterations", type=int, default=3, help="timed iterations per algorithm and env")
     parser.add_argument("--skip", default="", help=f"comma-separated parts to skip: {', '.join(PARTS)}")
-    parser.add_argument("--peer-steps", type=int, default=45000)
+    parser.add_argument("--peer-steps", type=int, default=150000, help="env steps of the sb3-contrib comparison")
     parser.add_argument("--memory-steps", type=int, default=45000)
     args = parser.parse_args(argv)
     import torch
