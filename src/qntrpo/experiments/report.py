@@ -76,9 +76,10 @@ def group_metrics(runs: list[RunDirectory], budgets: list[int], threshold: float
     start = max(c["env_steps"].min() for c in curves)
     grid = np.linspace(start, end, 200) if end > start else np.array([end])
     auc = [float(np.mean(np.interp(grid, c["env_steps"], c["return_mean"]))) for c in curves]
+    totals = [int(p["env_steps"].max()) for p in progress]  # batches with no finished episode count too
     at_budget = {}
     for b in budgets:
-        if all(c["env_steps"].max() >= b for c in curves):
+        if all(total >= b for total in totals):
             at_budget[b] = [float(np.interp(b, c["env_steps"], c["return_mean"])) for c in curves]
     reached = []
     if threshold is not None:
@@ -91,7 +92,7 @@ def group_metrics(runs: list[RunDirectory], budgets: list[int], threshold: float
     per_million = [float(p["time_total"].sum() / p["env_steps"].max() * 1e6) for p in progress if "time_total" in p]
     return {"seeds": len(runs), "complete": len(finals), "final": finals, "auc": auc, "at_budget": at_budget,
             "reached": reached, "time_per_iteration": per_iter, "time_per_million": per_million,
-            "steps": [int(c["env_steps"].max()) for c in curves]}
+            "steps": totals}
 
 
 def build_report(root: str | Path, out: str | Path, budgets: list[int] | None = None,
