@@ -20,7 +20,6 @@ Writes ``bench/results/NAME.json`` and ``bench/results/NAME.md``.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import subprocess
@@ -33,8 +32,8 @@ import numpy as np
 
 RESULTS = Path(__file__).resolve().parent / "results"
 ENVS = ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5", "Humanoid-v5"]
-SETTINGS = {"batch_size": 15000, "n_envs": 8, "n_workers": 2, "fisher_fraction": 0.2, "fisher_precision": "float32"}
-PARTS = ("solvers", "sampling", "peer", "memory")
+SETTINGS = {"batch_size": 15000, "n_envs": 8, "n_workers": 2, "fisher_fraction": 0.1, "fisher_precision": "float32"}
+PARTS = ("solvers", "speedups", "sampling", "peer", "memory")
 
 
 def machine() -> dict:
@@ -106,6 +105,46 @@ def solvers(env_id: str, iterations: int) -> dict:
     out["sampling"] = {"steps_per_s": batch_steps / sampling,
                        "physics_only_steps_per_s_per_core": batch_steps / physics,
                        "efficiency_per_core": (batch_steps / sampling) / (workers * batch_steps / physics)}
+    return out
+
+
+SPEEDUP_VARIANTS = [  # (name, analytic Fisher, Fisher dtype, Fisher fraction), each one speed-up further
+    ("double back-propagation, float64, full batch", False, "float64", 1.0),
+    ("analytic Gauss-Newton, float64, full batch", True, "float64", 1.0),
+    ("analytic, float32, full batch", True, "float32", 1.0),
+    ("analytic, float32, 1/5 of the batch", True, "float32", 0.2),
+    ("analytic, float32, 1/10 of the batch", True, "float32", 0.1),
+]
+
+
+def speedups(env_id: str, repeats: int) -> dict:
+    """Before and after each speed-up of the Fisher-vector product: the QNTRPO and TRPO policy steps on one
+    and the same batch, timed under each variant (the median of ``repeats`` solves)."""
+    import torch
+
+    from qntrpo import QNTRPO
+    from qntrpo.rl.objective import SurrogateProblem
+    from qntrpo.rl.steps import TRPOStepOptions, qntrpo_step, trpo_step
+
+    agent = QNTRPO(env_id, seed=0, **SETTINGS)
+    agent.train_iteration()  # a policy that has moved once, and a fitted value function
+    _, problem, _ = agent.collect_problem()
+    agent.close()
+    out = {}
+    for name, analytic, dtype, fraction in SPEEDUP_VARIANTS:
+        times = {"qntrpo": [], "trpo": []}
+        for _ in range(repeats):
+            for algo in times:
+                p = SurrogateProblem(agent.policy, problem.obs, problem.actions, problem.advantages, fraction,
+                                     torch.Generator().manual_seed(0), analytic=analytic,
+                                     fisher_dtype=getattr(torch, dtype))
+                started = time.perf_counter()
+                if algo == "qntrpo":
+                    qntrpo_step(p, agent.config.qntrm_options())
+                else:
+                    trpo_step(p, TRPOStepOptions(damping=agent.config.cg_damping))
+                times[algo].append(time.perf_counter() - started)
+        out[name] = {algo: float(np.median(t)) for algo, t in times.items()}
     return out
 
 
@@ -218,6 +257,14 @@ def markdown(results: dict) -> str:
             s = r["sampling"]
             lines.append(f"| {env} | {s['steps_per_s']:.0f} | {s['physics_only_steps_per_s_per_core']:.0f} | "
                          f"{s['efficiency_per_core']:.2f} |")
+    if "speedups" in results:
+        for env, variants in results["speedups"].items():
+            base = next(iter(variants.values()))
+            lines += ["", f"## Speed-ups of the policy step, before and after, on one {env} batch of 15000", "",
+                      "| Fisher-vector product | QNTRPO step (s) | speed-up | TRPO step (s) | speed-up |", "|---|---|---|---|---|"]
+            for name, t in variants.items():
+                lines.append(f"| {name} | {t['qntrpo']:.3f} | {base['qntrpo'] / t['qntrpo']:.1f}x | {t['trpo']:.3f} | "
+                             f"{base['trpo'] / t['trpo']:.1f}x |")
     if "sampling" in results:
         lines += ["", "## 2. Sampling: 1 worker vs 2 workers (8 envs, same policy and seeds)", "",
                   "| env | 1 worker steps/s | physics-only per core | efficiency (target ≥ 0.70) | 2 workers steps/s | "
@@ -269,6 +316,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"solvers: {env}", flush=True)
             results["solvers"][env] = solvers(env, args.iterations)
             save()
+    if "speedups" not in skip:
+        print("speedups: Hopper-v5", flush=True)
+        results["speedups"] = {"Hopper-v5": speedups("Hopper-v5", 3)}
+        save()
     if "sampling" not in skip:
         results["sampling"] = {}
         for env in args.envs:

@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 import torch
 
-from qntrpo import QNTRPO, TRPO
+from qntrpo import QNTRPO
 
 QNTRPO_BIN = str(Path(sys.executable).parent / "qntrpo")
 TIME_COLUMNS = {"time_total", "time_sampling", "time_advantages", "time_value", "time_policy", "time_env"}

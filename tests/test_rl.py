@@ -1,6 +1,5 @@
 """The RL engine: distributions, Fisher products, GAE, the sampler's episode edges, and the two policy steps."""
 
-import math
 
 import numpy as np
 import pytest

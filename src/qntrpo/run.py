@@ -21,7 +21,7 @@ from typing import Any, Callable
 
 import pandas as pd
 
-from .io import CheckpointError, atomic_write_json, atomic_write_text, load_checkpoint
+from .io import CheckpointError, atomic_write_json, atomic_write_text
 from .rl.agent import ALGORITHMS, PolicyOptimizer, versions
 from .rl.config import CONFIGS, ConfigError
 

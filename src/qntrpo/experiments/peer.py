@@ -57,10 +57,10 @@ def _save_state(model, vecnorm, directory: Path, stem: str) -> None:
     import io as _io
     import pickle
 
-    buffer = _io.BytesIO()
-    model.save(buffer)
     from ..io import atomic_write_bytes
 
+    buffer = _io.BytesIO()
+    model.save(buffer)
     atomic_write_bytes(directory / f"{stem}.zip", buffer.getvalue())
     atomic_write_bytes(directory / f"{stem}-vecnormalize.pkl", pickle.dumps(vecnorm))
 
@@ -71,12 +71,18 @@ def evaluate_peer(run_dir: str | Path, episodes: int, seed: int = 1_000_003) -> 
 
     from sb3_contrib import TRPO as SB3TRPO
 
-    import gymnasium as gym
-
     run_dir = Path(run_dir)
     env_id = json.loads((run_dir / "config.json").read_text())["env_id"]
     vecnorm = pickle.loads((run_dir / "model-vecnormalize.pkl").read_bytes())
     model = SB3TRPO.load(run_dir / "model.zip", device="cpu")
+    return deterministic_returns(model, vecnorm, env_id, episodes, seed)
+
+
+def deterministic_returns(model, vecnorm, env_id: str, episodes: int, seed: int) -> list[float]:
+    """Returns of ``episodes`` episodes of the model's deterministic action, observations normalised by
+    ``vecnorm``'s statistics (not updated)."""
+    import gymnasium as gym
+
     env = gym.make(env_id)
     returns = []
     for episode in range(episodes):
@@ -174,7 +180,8 @@ def main(argv: list[str] | None = None) -> int:
             row, self.pending = self.pending, None
             row["time_total"] = time.perf_counter() - self.started
             if row["iteration"] % args.eval_every == 0:
-                row["eval_return"] = _evaluate_live(self.model, train_env, args.env, args.eval_episodes, args.seed)
+                row["eval_return"] = float(np.mean(deterministic_returns(self.model, train_env, args.env,
+                                                                         args.eval_episodes, args.seed + 10_000)))
             rows.append(row)
             atomic_write_text(run.progress_path, _csv(rows))
             if row["iteration"] % args.checkpoint_every == 0:
@@ -186,24 +193,6 @@ def main(argv: list[str] | None = None) -> int:
         model.learn(remaining, callback=ProgressWriter(), reset_num_timesteps=not args.resume)
     _save_state(model, train_env, run.path, "model")
     return 0
-
-
-def _evaluate_live(model, train_env, env_id: str, episodes: int, seed: int) -> float:
-    import gymnasium as gym
-
-    env = gym.make(env_id)
-    total_returns = []
-    for episode in range(episodes):
-        obs, _ = env.reset(seed=seed + 10_000 + episode)
-        total, done = 0.0, False
-        while not done:
-            action, _ = model.predict(train_env.normalize_obs(obs[None]), deterministic=True)
-            obs, reward, terminated, truncated, _ = env.step(action[0])
-            total += float(reward)
-            done = terminated or truncated
-        total_returns.append(total)
-    env.close()
-    return float(np.mean(total_returns))
 
 
 def _csv(rows: list[dict[str, Any]]) -> str:

@@ -22,7 +22,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from ..io import atomic_write_json, atomic_write_text
 from ..rl.config import ConfigError

@@ -119,7 +119,7 @@ class PolicyOptimizer:
     def _ensure_sampler(self) -> Sampler | ParallelSampler:
         if self._sampler is None:
             info, cfg = self.env_info, self.config
-            # A resumed run starts fresh episodes with a seed that depends on where it resumes.
+            # Fresh episodes, seeded by where the run is; a checkpoint's env states replace them just below.
             seed = self.seed + 7919 * self.iteration
             if cfg.n_workers > 1:
                 self._sampler = ParallelSampler(self.env_id, cfg.n_envs, seed, cfg.n_workers,
