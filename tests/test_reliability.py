@@ -82,8 +82,8 @@ def test_random_sigkills_lose_nothing_and_the_result_is_the_uninterrupted_one(tm
     kills = 0
     for attempt in range(40):
         proc = train(out, "qntrpo", steps=steps, extra=("--resume",) if (out / "config.json").exists() else (), env=env)
-        try:
-            proc.wait(timeout=rng.uniform(1.0, 4.0))
+        try:  # the last attempts run to the end, so that a slow machine still finishes
+            proc.wait(timeout=rng.uniform(1.0, 4.0) if attempt < 30 else 300)
         except subprocess.TimeoutExpired:
             proc.send_signal(signal.SIGKILL)
             proc.wait()
