@@ -109,7 +109,7 @@ def solvers(env_id: str, iterations: int) -> dict:
 
 
 SPEEDUP_VARIANTS = [  # (name, analytic Fisher, Fisher dtype, Fisher fraction), each one speed-up further
-    ("double back-propagation, float64, full batch", False, "float64", 1.0),
+    ("autograd (torch.func jvp + vjp), float64, full batch", False, "float64", 1.0),
     ("analytic Gauss-Newton, float64, full batch", True, "float64", 1.0),
     ("analytic, float32, full batch", True, "float32", 1.0),
     ("analytic, float32, 1/5 of the batch", True, "float32", 0.2),
