@@ -97,6 +97,7 @@ def test_random_sigkills_lose_nothing_and_the_result_is_the_uninterrupted_one(tm
             continue
         assert proc.returncode == 0
         break
+    print(f"SIGKILLs injected and survived: {kills}")
     assert kills >= 5, f"only {kills} kills landed; the run finished too fast to test anything"
     assert (out / "model.pt").exists()
     assert not list(out.rglob("*.tmp")), "a temporary file was left behind"
