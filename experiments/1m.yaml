@@ -1,7 +1,8 @@
 # A 1M-step version of the paper's experiment that fits a 2-core machine: Hopper, Walker2d and
 # HalfCheetah with QNTRPO, TRPO and sb3-contrib's TRPO (rl-zoo hyperparameters); Humanoid with QNTRPO
 # and TRPO. Batch 5000 instead of 15000 gives 200 iterations in 1M steps; TRPO and QNTRPO share every
-# setting. Fisher products on a fifth of the batch in float32 (experiments/speedups.yaml).
+# setting but QNTRPO's final KL check. Fisher products on a fifth of the batch in float32
+# (experiments/speedups.yaml).
 # Reproduce: qntrpo sweep experiments/1m.yaml --out runs/1m --report docs/results/1m
 envs:
   Hopper-v5: {}
@@ -14,6 +15,7 @@ total_steps: 1000000
 batch_size: 5000
 fisher_fraction: 0.2
 fisher_precision: float32
+final_kl_limit: 0.05   # QNTRPO only: best on Hopper in experiments/ablation-kl.yaml (docs/design.md)
 thresholds: {Hopper-v5: 1500, Walker2d-v5: 1500, HalfCheetah-v5: 1500, Humanoid-v5: 1000}
 budgets: [250000, 500000, 1000000]
 eval_episodes: 10
