@@ -33,7 +33,7 @@ import numpy as np
 RESULTS = Path(__file__).resolve().parent / "results"
 ENVS = ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5", "Humanoid-v5"]
 SETTINGS = {"batch_size": 15000, "n_envs": 8, "n_workers": 2, "fisher_fraction": 0.1, "fisher_precision": "float32"}
-PARTS = ("solvers", "speedups", "sampling", "peer", "memory")
+PARTS = ("solvers", "speedups", "envloop", "sampling", "peer", "memory")
 
 
 def machine() -> dict:
@@ -146,6 +146,41 @@ def speedups(env_id: str, repeats: int) -> dict:
                 times[algo].append(time.perf_counter() - started)
         out[name] = {algo: float(np.median(t)) for algo, t in times.items()}
     return out
+
+
+def env_loop(env_id: str, steps: int) -> dict:
+    """Env steps per second of gymnasium's SyncVectorEnv (SAME_STEP autoreset) and of qntrpo's plain
+    same-step loop (EnvGroup, env checker off), 8 envs, the same random actions, one process."""
+    import gymnasium as gym
+    from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+    from qntrpo.rl.envs import inspect_env
+    from qntrpo.rl.sampler import EnvGroup, RunningMeanStd
+
+    info = inspect_env(env_id)
+    actions = np.random.default_rng(0).uniform(info.action_low, info.action_high, (steps, 8, info.act_dim))
+    vector = SyncVectorEnv([lambda: gym.make(env_id) for _ in range(8)], autoreset_mode=AutoresetMode.SAME_STEP)
+    vector.reset(seed=list(range(8)))
+    started = time.perf_counter()
+    for t in range(steps):
+        vector.step(actions[t])
+    vector_rate = 8 * steps / (time.perf_counter() - started)
+    vector.close()
+
+    class Replay:  # the same actions, through EnvGroup's policy interface
+        t = 0
+
+        def act(self, obs, rngs):
+            self.t += 1
+            return actions[self.t - 1]
+
+    group = EnvGroup(env_id, list(range(8)), 8, 0, info.action_low, info.action_high)
+    started = time.perf_counter()
+    group.collect(Replay(), RunningMeanStd(info.obs_dim), steps)
+    loop_rate = 8 * steps / (time.perf_counter() - started)
+    group.close()
+    return {"sync_vector_env_steps_per_s": vector_rate, "plain_loop_steps_per_s": loop_rate,
+            "speedup": loop_rate / vector_rate}
 
 
 def sampling_scaling(env_id: str, steps_per_env: int) -> dict:
@@ -265,6 +300,12 @@ def markdown(results: dict) -> str:
             for name, t in variants.items():
                 lines.append(f"| {name} | {t['qntrpo']:.3f} | {base['qntrpo'] / t['qntrpo']:.1f}x | {t['trpo']:.3f} | "
                              f"{base['trpo'] / t['trpo']:.1f}x |")
+    if "envloop" in results:
+        lines += ["", "## Stepping envs: SyncVectorEnv (SAME_STEP) vs qntrpo's plain same-step loop, 8 envs, one process", "",
+                  "| env | SyncVectorEnv steps/s | plain loop steps/s | speed-up |", "|---|---|---|---|"]
+        for env, r in results["envloop"].items():
+            lines.append(f"| {env} | {r['sync_vector_env_steps_per_s']:.0f} | {r['plain_loop_steps_per_s']:.0f} | "
+                         f"{r['speedup']:.2f}x |")
     if "sampling" in results:
         lines += ["", "## 2. Sampling: 1 worker vs 2 workers (8 envs, same policy and seeds)", "",
                   "| env | 1 worker steps/s | physics-only per core | efficiency (target ≥ 0.70) | 2 workers steps/s | "
@@ -319,6 +360,12 @@ def main(argv: list[str] | None = None) -> int:
     if "speedups" not in skip:
         print("speedups: Hopper-v5", flush=True)
         results["speedups"] = {"Hopper-v5": speedups("Hopper-v5", 3)}
+        save()
+    if "envloop" not in skip:
+        results["envloop"] = {}
+        for env in args.envs:
+            print(f"envloop: {env}", flush=True)
+            results["envloop"][env] = env_loop(env, 3000)
         save()
     if "sampling" not in skip:
         results["sampling"] = {}

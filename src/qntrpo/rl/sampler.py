@@ -7,9 +7,10 @@ time-limit truncation is bootstrapped from that final observation; a termination
 over from one batch to the next.
 
 The environments of a group are stepped in a plain loop rather than through
-:class:`gymnasium.vector.SyncVectorEnv`: the same semantics without merging every step's info dicts,
-which measured 14% more env steps per second on Hopper-v5 (``bench/``). The env checker wrapper is off
-for the same reason (``make_env``).
+:class:`gymnasium.vector.SyncVectorEnv`, with the same semantics: the loop is where an episode with a
+non-finite reward or observation is dropped and where an env's exception is reported with its id. It is
+not faster: ``bench/results/envloop.md`` measured 0.87–1.16× SyncVectorEnv's rate, normalisation and
+checks included on our side.
 """
 
 from __future__ import annotations
