@@ -24,6 +24,10 @@ from .objective import SurrogateProblem
 
 @dataclass(frozen=True)
 class TRPOStepOptions:
+    """TRPO's step: KL bound ``max_kl`` (δ), damping λ of F + λI, ``cg_max_iter`` CG iterations, and a line
+    search of ``line_search_steps`` fractions shrinking by ``line_search_shrink``, accepting a fraction whose
+    improvement is positive, at least ``accept_ratio`` × the linear prediction, with KL ≤ ``kl_tolerance`` · δ."""
+
     max_kl: float = 0.01
     damping: float = 0.1
     cg_max_iter: int = 10
