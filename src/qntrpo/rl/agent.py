@@ -26,12 +26,11 @@ from ..io import CheckpointError, load_checkpoint, save_checkpoint
 from .config import CommonConfig, ConfigError, QNTRPOConfig, TRPOConfig
 from .envs import EnvInfo, inspect_env, make_env
 from .objective import FlatParameters, SurrogateProblem
-from .policies import CategoricalPolicy, GaussianPolicy, ValueFunction
+from .policies import DTYPE, CategoricalPolicy, GaussianPolicy, ValueFunction
 from .sampler import (Batch, BehaviourPolicy, IdentityNormalizer, ParallelSampler, RunningMeanStd, Sampler,
                       compute_gae)
 from .steps import TRPOStepOptions, qntrpo_step, trpo_step
 
-DTYPE = torch.float64
 Callback = Callable[[dict[str, Any]], None]
 
 
@@ -85,10 +84,13 @@ class PolicyOptimizer:
     # ----------------------------------------------------------------------------------------------- acting
     def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
         """Actions for raw observations ([D] or [N, D]); Box actions are clipped to the action bounds."""
+        return self._predict(BehaviourPolicy.from_module(self.policy), obs, deterministic)
+
+    def _predict(self, behaviour: BehaviourPolicy, obs: np.ndarray, deterministic: bool) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float64)
         single = obs.ndim == 1
         norm = self.normalizer.normalize(obs.reshape(-1, self.env_info.obs_dim))
-        action = BehaviourPolicy.from_module(self.policy).act(norm, [self.rng] * norm.shape[0], deterministic)
+        action = behaviour.act(norm, [self.rng] * norm.shape[0], deterministic)
         if not self.env_info.discrete:
             action = np.clip(action, self.env_info.action_low, self.env_info.action_high)
         return action[0] if single else action
@@ -96,6 +98,7 @@ class PolicyOptimizer:
     def evaluate(self, episodes: int = 10, seed: int | None = None, deterministic: bool = True) -> list[float]:
         """Returns of ``episodes`` full episodes on a fresh environment (normaliser frozen)."""
         env = make_env(self.env_id)
+        behaviour = BehaviourPolicy.from_module(self.policy)  # the weights once, not at every step
         base = (self.seed + 1_000_003) if seed is None else seed
         returns = []
         try:
@@ -103,7 +106,7 @@ class PolicyOptimizer:
                 obs, _ = env.reset(seed=base + episode)
                 total, done = 0.0, False
                 while not done:
-                    obs, reward, terminated, truncated, _ = env.step(self.predict(obs, deterministic))
+                    obs, reward, terminated, truncated, _ = env.step(self._predict(behaviour, obs, deterministic))
                     total += float(reward)
                     done = terminated or truncated
                 returns.append(total)

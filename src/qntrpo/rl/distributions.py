@@ -52,10 +52,6 @@ class DiagGaussian:
         mean, log_std = params
         return mean + torch.exp(log_std) * noise
 
-    @staticmethod
-    def mode(params: tuple[torch.Tensor, ...]) -> torch.Tensor:
-        return params[0]
-
 
 class Categorical:
     """Softmax over ``logits``."""
@@ -83,14 +79,3 @@ class Categorical:
         (d_logits,) = tangent
         pd = p * d_logits
         return ((pd - p * pd.sum(-1, keepdim=True)) / n,)
-
-    @staticmethod
-    def sample_from_uniform(params: tuple[torch.Tensor, ...], uniform: torch.Tensor) -> torch.Tensor:
-        """Inverse-CDF sampling from uniform [0, 1) draws (one per row)."""
-        cdf = torch.cumsum(torch.softmax(params[0], -1), -1)
-        idx = torch.searchsorted(cdf, uniform.unsqueeze(-1)).squeeze(-1)
-        return idx.clamp_(max=params[0].shape[-1] - 1)
-
-    @staticmethod
-    def mode(params: tuple[torch.Tensor, ...]) -> torch.Tensor:
-        return params[0].argmax(-1)
