@@ -100,6 +100,13 @@ def test_local_sweep_is_resumable_and_reports(tmp_path):
     report = (tmp_path / "report" / "report.md").read_text()
     assert "| trpo | 2/2 |" in report and "| qntrpo-kl | 2/2 |" in report
     assert (tmp_path / "report" / "CartPole-v1.png").exists()
+    # The spec edited between two invocations: its cells no longer match their finished directories.
+    spec.write_text(spec.read_text().replace("max_radius: 0.02", "max_radius: 0.05"))
+    before = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}
+    res = subprocess.run([QNTRPO_BIN, "sweep", str(spec), "--out", str(out)], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert "2 run directories" in res.stderr and "qntrpo-kl/seed-0 (max_radius)" in res.stderr and "new --out" in res.stderr
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()} == before
 
 
 def free_port():

@@ -202,13 +202,14 @@ def _sweep(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from .experiments.spec import load_spec
-    from .experiments.sweep import run_local, run_ray, summarize
+    from .experiments.sweep import check_existing, run_local, run_ray, summarize
     from .io import atomic_write_text
 
     spec = load_spec(args.spec)
     workers = _int("--workers", args.workers, 1) if args.workers is not None else (os.cpu_count() or 1)
     retries = _int("--retries", args.retries, 0)
     root = Path(args.out).resolve()
+    check_existing(spec.cells, root)
     root.mkdir(parents=True, exist_ok=True)
     atomic_write_text(root / "spec.yaml", Path(args.spec).read_text())
 

@@ -3,7 +3,9 @@
 A cell whose run directory holds ``model.pt`` is finished and skipped; one with a ``config.json`` but no
 ``model.pt`` is resumed from its newest checkpoint (``--resume``); a cell whose process dies (killed, out
 of memory, a lost Ray worker) is retried from its checkpoint up to ``retries`` times. A refusal of the
-cell's input (exit status 2) is not retried. Process output goes to ``DIR/logs/<env>-<label>-seed-<s>.log``.
+cell's input (exit status 2) is not retried. Before any cell starts, every run directory already present
+must have been started with the cell's algorithm, seed and hyperparameters (``check_existing``): a spec
+edited between two invocations would otherwise mix two settings under one label. Process output goes to ``DIR/logs/<env>-<label>-seed-<s>.log``.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from ..processes import die_with_parent
-from ..rl.config import CONFIGS, flag
+from ..rl.config import CONFIGS, ConfigError, flag
 from ..run import RunDirectory
 from .spec import Cell, Spec
 
@@ -51,6 +53,40 @@ def train_command(cell: Cell, root: Path) -> list[str]:
     if resume:
         cmd.append("--resume")
     return cmd
+
+
+def _differences(cell: Cell, saved: dict[str, Any]) -> list[str]:
+    """The settings of ``cell`` that a run directory's saved ``config.json`` disagrees with."""
+    changed = [key for key, given in (("algo", cell.algo), ("env_id", cell.env), ("seed", cell.seed))
+               if saved.get(key) != given]
+    stored = saved.get("hyperparameters") or {}
+    if cell.algo in CONFIGS:
+        wanted = CONFIGS[cell.algo].from_dict(cell.hyperparameters).to_dict()
+    else:
+        from .peer import zoo_hyperparameters
+
+        wanted = {**zoo_hyperparameters(cell.env), **cell.hyperparameters}
+    return changed + sorted(key for key in wanted if stored.get(key) != wanted[key])
+
+
+def check_existing(cells: list[Cell], root: Path) -> None:
+    """Refuse to sweep into run directories that were started with other settings than their cells'.
+
+    Raises ``ConfigError`` naming each such directory and the settings that differ. Longer or shorter
+    ``total_steps`` is not a difference: a finished run is kept, an unfinished one is resumed to the new
+    budget.
+    """
+    problems = []
+    for cell in cells:
+        run = RunDirectory(cell.path(root))
+        if not run.config_path.exists():
+            continue
+        changed = _differences(cell, run.read_config())
+        if changed:
+            problems.append(f"{run.path} ({', '.join(changed)})")
+    if problems:
+        raise ConfigError(f"{len(problems)} run directories were started with other settings than the spec gives: "
+                          + "; ".join(problems) + ". Sweep into a new --out, or move those directories away")
 
 
 def run_cell(cell: Cell, root: Path, retries: int = 2, env: dict[str, str] | None = None) -> CellOutcome:
