@@ -52,7 +52,6 @@ def solvers(env_id: str, iterations: int) -> dict:
     import torch
 
     from qntrpo import QNTRPO, TRPO
-    from qntrpo.rl.objective import FlatParameters
     from qntrpo.rl.steps import TRPOStepOptions, qntrpo_step, trpo_step
 
     q, t = QNTRPO(env_id, seed=0, **SETTINGS), TRPO(env_id, seed=0, **SETTINGS)
@@ -72,17 +71,14 @@ def solvers(env_id: str, iterations: int) -> dict:
         started = time.perf_counter()
         theta_q, info_q = qntrpo_step(problem, q.config.qntrm_options(), q.config.final_kl_limit)
         time_qntrpo_step = time.perf_counter() - started
-        FlatParameters.assign(q.policy, theta_q)
-        q.iteration += 1
-        q.env_steps += batch.size
-        row_q = {**info, "time_policy": time_qntrpo_step,
-                 "time_total": info["time_sampling"] + info["time_advantages"] + info["time_value"] + time_qntrpo_step,
+        n_fvp, n_fun = problem.n_fvp, problem.n_fun  # before the entropy evaluation in finish_iteration
+        row_q = {**q.finish_iteration(batch, problem, info, theta_q, info_q, time_qntrpo_step),
                  "physics_seconds": batch.physics_seconds, "env_seconds": batch.env_seconds, "steps": batch.size}
         if i == 0:
             continue
         rows["qntrpo"].append(row_q)
         rows["trpo"].append(row_t)
-        steps["qntrpo"].append({"time": time_qntrpo_step, "fisher_products": problem.n_fvp, "fun_evaluations": problem.n_fun,
+        steps["qntrpo"].append({"time": time_qntrpo_step, "fisher_products": n_fvp, "fun_evaluations": n_fun,
                                 "cg_iterations": info_q["cg_iterations"], "inner_accepted": info_q["inner_accepted"]})
         steps["trpo"].append({"time": time_trpo_step, "fisher_products": twin.n_fvp, "fun_evaluations": twin.n_fun,
                               "cg_iterations": info_t["cg_iterations"]})

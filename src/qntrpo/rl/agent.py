@@ -153,12 +153,17 @@ class PolicyOptimizer:
         batch, problem, info = self.collect_problem()
 
         # 4. Policy step: the one place where TRPO and QNTRPO differ.
-        t_value = time.perf_counter()
+        started = time.perf_counter()
         theta, step_info = self.policy_step(problem)
+        return self.finish_iteration(batch, problem, info, theta, step_info, time.perf_counter() - started)
+
+    def finish_iteration(self, batch: Batch, problem: SurrogateProblem, info: dict[str, float], theta: torch.Tensor,
+                         step_info: dict[str, Any], time_policy: float) -> dict[str, Any]:
+        """Take the policy step ``theta`` that solved ``problem`` (from ``collect_problem``), advance the
+        iteration and env-step counters, and return the iteration's log row. ``time_policy`` (s) is the time
+        the step took; ``train_iteration`` is ``collect_problem`` + ``policy_step`` + this."""
         FlatParameters.assign(self.policy, theta)
         entropy = problem.entropy(theta)
-        t_policy = time.perf_counter()
-
         self.iteration += 1
         self.env_steps += batch.size
         ep_returns, ep_lengths = batch.episode_returns, batch.episode_lengths
@@ -172,11 +177,11 @@ class PolicyOptimizer:
             "return_median": float(np.median(ep_returns)) if ep_returns else math.nan,
             "length_mean": float(np.mean(ep_lengths)) if ep_lengths else math.nan,
             "length_median": float(np.median(ep_lengths)) if ep_lengths else math.nan,
-            "time_total": info["time_sampling"] + info["time_advantages"] + info["time_value"] + t_policy - t_value,
+            "time_total": info["time_sampling"] + info["time_advantages"] + info["time_value"] + time_policy,
             "time_sampling": info["time_sampling"],
             "time_advantages": info["time_advantages"],
             "time_value": info["time_value"],
-            "time_policy": t_policy - t_value,
+            "time_policy": time_policy,
             "time_env": batch.env_seconds,
             "entropy": entropy,
             "value_loss_before": info["value_loss_before"],
