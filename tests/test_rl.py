@@ -105,6 +105,44 @@ def test_surrogate_gradient_is_fresh_at_each_point():
     assert problem.kl(problem.theta_old) == pytest.approx(0.0, abs=1e-14)
 
 
+def test_clipped_surrogate_agrees_near_theta_old_and_is_the_pessimistic_closed_form_far_away():
+    plain = gaussian_problem()
+    clipped = SurrogateProblem(plain.policy, plain.obs, plain.actions, plain.advantages, clip=0.2)
+    f0, g0 = plain.loss_and_grad(plain.theta_old)
+    f1, g1 = clipped.loss_and_grad(clipped.theta_old)  # every ratio is 1: nothing is clipped
+    assert f1 == pytest.approx(f0, abs=1e-15) and torch.allclose(g1, g0, rtol=0, atol=1e-15)
+    theta = plain.theta_old + 0.3 * torch.randn(plain.theta_old.shape, generator=torch.Generator().manual_seed(1), dtype=DT)
+    with torch.no_grad():
+        r = torch.exp(plain.dist.log_prob(plain._dist_params(theta, plain.obs), plain.actions) - plain.old_log_prob)
+    adv = plain.advantages.numpy()
+    r = r.numpy()
+    assert np.mean(np.abs(r - 1) > 0.2) > 0.3  # the point is far enough for the clip to matter
+    expected = -np.mean(np.minimum(r * adv, np.clip(r, 0.8, 1.2) * adv))
+    assert clipped.loss(theta) == pytest.approx(expected, rel=1e-12)
+    assert clipped.loss(theta) >= plain.loss(theta)  # pessimistic: never credits more than mean(rÂ)
+    # A sample whose ratio is already past the clip in its advantage's favour contributes no gradient.
+    favoured = ((r > 1.2) & (adv > 0)) | ((r < 0.8) & (adv < 0))
+    assert favoured.any()
+    _, g_all = clipped.loss_and_grad(theta)
+    rows = torch.as_tensor(~favoured)
+    rest = SurrogateProblem(clipped.policy, clipped.obs[rows], clipped.actions[rows], clipped.advantages[rows], clip=0.2)
+    _, g_rest = rest.loss_and_grad(theta)
+    torch.testing.assert_close(g_all, g_rest * rows.sum() / len(rows))
+
+
+def test_step_statistics_of_a_trpo_step_agree_with_the_problem():
+    from qntrpo.experiments.ratios import step_statistics
+
+    problem = gaussian_problem()
+    theta, _ = trpo_step(problem, TRPOStepOptions(max_kl=0.01))
+    stats = step_statistics(problem, theta)
+    assert stats["surrogate_gain"] == pytest.approx(problem.loss(problem.theta_old) - problem.loss(theta), rel=1e-10)
+    assert stats["kl_mean"] == pytest.approx(problem.kl(theta), rel=1e-10)
+    assert stats["kl_mean"] <= stats["kl_p99"] <= stats["kl_max"] and stats["ratio_max"] > 1
+    assert stats["entropy_change"] == pytest.approx(problem.entropy(theta) - problem.entropy(problem.theta_old), abs=1e-12)
+    assert 0 < stats["top10_share"] <= 1
+
+
 def naive_gae(rewards, values, next_values, terminated, done, gamma, lam):
     T, E = rewards.shape
     adv = np.zeros((T, E))

@@ -160,8 +160,10 @@ def _resume(run: RunDirectory, algo: str, env_id: str, seed: int, total_steps: i
         if saved.get(key) != given:
             raise ConfigError(f"cannot resume {run.path}: it was started with {key}={saved.get(key)!r}, not {given!r}")
     config = CONFIGS[algo].from_dict(hyperparameters).to_dict()
-    if config != saved.get("hyperparameters"):
-        changed = sorted(k for k in config if config[k] != saved["hyperparameters"].get(k))
+    # Through from_dict, a setting added to qntrpo after the run started reads as its default.
+    started_with = CONFIGS[algo].from_dict(saved.get("hyperparameters") or {}).to_dict()
+    if config != started_with:
+        changed = sorted(k for k in config if config[k] != started_with.get(k))
         raise ConfigError(f"cannot resume {run.path} with different hyperparameters ({', '.join(changed)}): "
                           f"give the same flags as the original run")
     for stale in run.path.rglob(".*.tmp"):  # half-written files of a killed process; we hold the lock

@@ -62,6 +62,8 @@ def _differences(cell: Cell, saved: dict[str, Any]) -> list[str]:
     stored = saved.get("hyperparameters") or {}
     if cell.algo in CONFIGS:
         wanted = CONFIGS[cell.algo].from_dict(cell.hyperparameters).to_dict()
+        if saved.get("algo") == cell.algo:  # a setting added to qntrpo after the run started reads as its default
+            stored = CONFIGS[cell.algo].from_dict(stored).to_dict()
     else:
         from .peer import zoo_hyperparameters
 

@@ -43,6 +43,9 @@ class CommonConfig:
     fisher_fraction: float = field(default=1.0, metadata=_meta("fraction of the batch used for Fisher-vector products, (0, 1]", fraction=True))
     fisher_precision: str = field(default="float32", metadata=_meta("arithmetic of Fisher-vector products: float32 (about twice as fast) or float64",
                                                                       choices=("float64", "float32")))
+    surrogate_clip: float | None = field(default=None, metadata=_meta(
+        "if set, ε of a pessimistic clipped surrogate mean(min(rÂ, clip(r, 1±ε)Â)) in place of mean(rÂ); "
+        "none = off (the paper)", positive=True, optional=True))
     checkpoint_every: int = field(default=10, metadata=_meta("iterations between checkpoints in a run directory", min=1))
 
     @property

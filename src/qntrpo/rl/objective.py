@@ -55,11 +55,15 @@ class SurrogateProblem:
         generator: RNG for the Fisher sub-sample.
         analytic: use the hand-written Fisher product when the policy supports it (default True).
         fisher_dtype: arithmetic precision of the analytic Fisher product (default float64).
+        clip: if set, ε of the clipped surrogate L = mean(min(r·Â, clip(r, 1−ε, 1+ε)·Â)), r = π_θ/π_old.
+            It equals the plain surrogate and its gradient near θ_old (|r − 1| ≤ ε) but gains nothing from
+            pushing a sample's ratio further, which a solver taking several exact steps on one batch (QNTRM)
+            otherwise exploits on a few samples. None (default): the paper's mean(r·Â).
     """
 
     def __init__(self, policy: nn.Module, obs: torch.Tensor, actions: torch.Tensor, advantages: torch.Tensor,
                  fisher_fraction: float = 1.0, generator: torch.Generator | None = None, analytic: bool = True,
-                 fisher_dtype: torch.dtype = torch.float64):
+                 fisher_dtype: torch.dtype = torch.float64, clip: float | None = None):
         self.policy, self.dist = policy, policy.distribution
         self.flat = FlatParameters(policy)
         self.theta_old = FlatParameters.flatten(policy)
@@ -76,13 +80,18 @@ class SurrogateProblem:
         self.n_fun = self.n_fvp = 0
         self.analytic = analytic and supports_analytic_fisher(policy)
         self.fisher_dtype = fisher_dtype
+        self.clip = clip
 
     def _dist_params(self, theta: torch.Tensor, obs: torch.Tensor) -> tuple[torch.Tensor, ...]:
         return functional_call(self.policy, self.flat.unflatten(theta), (obs,))
 
     def _loss(self, theta: torch.Tensor) -> torch.Tensor:
         log_prob = self.dist.log_prob(self._dist_params(theta, self.obs), self.actions)
-        return -(torch.exp(log_prob - self.old_log_prob) * self.advantages).mean()
+        ratio = torch.exp(log_prob - self.old_log_prob)
+        if self.clip is None:
+            return -(ratio * self.advantages).mean()
+        clipped = ratio.clamp(1.0 - self.clip, 1.0 + self.clip)
+        return -torch.minimum(ratio * self.advantages, clipped * self.advantages).mean()
 
     def loss(self, theta: torch.Tensor) -> float:
         """f(θ) = −L(θ)."""

@@ -1,0 +1,122 @@
+"""What one policy step does to the importance ratios r = π_θ/π_old of its batch, for TRPO and QNTRPO variants.
+
+    python -m qntrpo.experiments.ratios --env Walker2d-v5 --iterations 50 --batches 5 --out docs/results/ratios
+
+A QNTRPO agent with experiments/1m.yaml's settings trains for ``--iterations``; then, on each of ``--batches``
+further batches, every variant below takes its step from the same θ_old on the same batch (and the same
+Fisher sub-sample), and the agent goes on with its own step. Per variant, averaged over the batches:
+
+* surrogate gain L(θ) − L(θ_old) of the plain surrogate L = mean(r·Â);
+* the share of that gain carried by the 10 samples that gain most, Σ_top10 (r_i − 1)Â_i / Σ_i (r_i − 1)Â_i;
+* mean, 99th percentile and largest KL(π_old ‖ π_θ) over the batch's states, and the largest ratio;
+* the change of the policy's mean entropy.
+
+A solver that improves L by moving the policy a lot at a few samples, while the mean KL stays inside the
+trust region, shows a large gain with a large top-10 share and a large maximum ratio.
+Writes ``OUT/ratios.md`` and ``OUT/ratios.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from ..io import atomic_write_json, atomic_write_text
+
+SETTINGS = {"batch_size": 5000, "fisher_fraction": 0.2, "fisher_precision": "float32", "final_kl_limit": 0.05}
+VARIANTS = [  # (name, solver, final KL limit, surrogate clip ε)
+    ("TRPO (δ = 0.01)", "trpo", None, None),
+    ("QNTRPO, paper (no final check)", "qntrpo", None, None),
+    ("QNTRPO, final KL check 0.05", "qntrpo", 0.05, None),
+    ("QNTRPO, final KL check 0.01", "qntrpo", 0.01, None),
+    ("QNTRPO, final KL check 0.05, clipped surrogate ε = 0.2", "qntrpo", 0.05, 0.2),
+]
+TOP = 10
+
+
+def step_statistics(problem, theta: torch.Tensor) -> dict[str, float]:
+    """How the step θ_old → θ moves the ratios, KLs and entropy of ``problem``'s batch."""
+    dist = problem.dist
+    with torch.no_grad():
+        new = problem._dist_params(theta, problem.obs)
+        kl = dist.kl(problem.old_params, new)
+        ratio = torch.exp(dist.log_prob(new, problem.actions) - problem.old_log_prob)
+        gain = (ratio - 1.0) * problem.advantages
+        entropy_change = dist.entropy(new).mean() - dist.entropy(problem.old_params).mean()
+    return {"surrogate_gain": float(gain.mean()),
+            "top10_share": float(torch.topk(gain, TOP).values.sum() / gain.sum()),
+            "kl_mean": float(kl.mean()), "kl_p99": float(torch.quantile(kl, 0.99)), "kl_max": float(kl.max()),
+            "ratio_max": float(ratio.max()), "entropy_change": float(entropy_change)}
+
+
+def compare_steps(agent, batches: int) -> dict[str, dict[str, float]]:
+    """Every variant's step on each of ``batches`` batches of ``agent``; the agent then takes its own step."""
+    from ..rl.objective import SurrogateProblem
+    from ..rl.steps import TRPOStepOptions, qntrpo_step, trpo_step
+
+    rows: dict[str, list[dict[str, float]]] = {name: [] for name, *_ in VARIANTS}
+    for _ in range(batches):
+        batch, problem, info = agent.collect_problem()
+        for name, solver, limit, clip in VARIANTS:
+            variant = SurrogateProblem(problem.policy, problem.obs, problem.actions, problem.advantages,
+                                       fisher_dtype=problem.fisher_dtype, clip=clip)
+            variant.fisher_obs = problem.fisher_obs
+            if solver == "trpo":
+                theta, _ = trpo_step(variant, TRPOStepOptions(max_kl=0.01, damping=agent.config.cg_damping,
+                                                              cg_max_iter=agent.config.cg_iterations))
+            else:
+                theta, _ = qntrpo_step(variant, agent.config.qntrm_options(), limit)
+            rows[name].append(step_statistics(problem, theta))
+        theta, step_info = agent.policy_step(problem)
+        agent.finish_iteration(batch, problem, info, theta, step_info, 0.0)
+    return {name: {key: float(np.mean([r[key] for r in rs])) for key in rs[0]} for name, rs in rows.items()}
+
+
+def markdown(result: dict[str, Any], command: str) -> str:
+    lines = [f"# Importance ratios after one policy step: {result['env']}", "",
+             f"Produced by `{command}`.", "",
+             f"A QNTRPO agent ({', '.join(f'{k} {v}' for k, v in SETTINGS.items())}) trained for "
+             f"{result['iterations']} iterations; then each variant stepped from the same θ_old on the same batch, "
+             f"for {result['batches']} batches of {SETTINGS['batch_size']} steps. Means over the batches.", "",
+             "| step | surrogate gain | top-10 share of the gain | KL mean | KL p99 | KL max | largest ratio | entropy change |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name, s in result["variants"].items():
+        lines.append(f"| {name} | {s['surrogate_gain']:.4f} | {s['top10_share']:.2f} | {s['kl_mean']:.4f} | "
+                     f"{s['kl_p99']:.3f} | {s['kl_max']:.2f} | {s['ratio_max']:.1f} | {s['entropy_change']:+.4f} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m qntrpo.experiments.ratios", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--env", default="Walker2d-v5")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--iterations", type=int, default=50, help="QNTRPO iterations before the comparison")
+    parser.add_argument("--batches", type=int, default=5, help="batches on which the steps are compared")
+    parser.add_argument("--out", required=True, help="directory for ratios.md and ratios.json")
+    args = parser.parse_args(argv)
+    from ..rl.agent import QNTRPO
+
+    torch.set_num_threads(1)
+    agent = QNTRPO(args.env, seed=args.seed, **SETTINGS)
+    for _ in range(args.iterations):
+        agent.train_iteration()
+    result = {"env": args.env, "seed": args.seed, "iterations": args.iterations, "batches": args.batches,
+              "settings": SETTINGS, "variants": compare_steps(agent, args.batches)}
+    agent.close()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    command = "python -m qntrpo.experiments.ratios " + " ".join(sys.argv[1:] if argv is None else argv)
+    atomic_write_json(out / "ratios.json", result)
+    atomic_write_text(out / "ratios.md", markdown(result, command))
+    print(markdown(result, command))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
