@@ -57,6 +57,10 @@ def test_resume_continues_without_counting_an_iteration_twice(tmp_path):
     common = ["--env", "CartPole-v1", "--algo", "trpo", "--batch-size", 256, "--n-envs", 2, "--out", out,
               "--checkpoint-every", 1, "--no-progress"]
     assert qntrpo("train", "--total-steps", 512, *common).returncode == 0
+    # As a run started before a setting existed: it resumes with the setting at its default.
+    config = json.loads((out / "config.json").read_text())
+    del config["hyperparameters"]["surrogate_clip"]
+    (out / "config.json").write_text(json.dumps(config))
     res = qntrpo("train", "--total-steps", 1024, "--resume", *common)
     assert res.returncode == 0, res.stderr
     progress = pd.read_csv(out / "progress.csv")
