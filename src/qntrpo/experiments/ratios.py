@@ -19,6 +19,7 @@ Writes ``OUT/ratios.md`` and ``OUT/ratios.json``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -30,12 +31,13 @@ import torch
 from ..io import atomic_write_json, atomic_write_text
 
 SETTINGS = {"batch_size": 5000, "fisher_fraction": 0.2, "fisher_precision": "float32", "final_kl_limit": 0.05}
-VARIANTS = [  # (name, solver, final KL limit, surrogate clip ε)
-    ("TRPO (δ = 0.01)", "trpo", None, None),
-    ("QNTRPO, paper (no final check)", "qntrpo", None, None),
-    ("QNTRPO, final KL check 0.05", "qntrpo", 0.05, None),
-    ("QNTRPO, final KL check 0.01", "qntrpo", 0.01, None),
-    ("QNTRPO, final KL check 0.05, clipped surrogate ε = 0.2", "qntrpo", 0.05, 0.2),
+VARIANTS = [  # (name, solver, final KL limit, surrogate clip ε, B₀)
+    ("TRPO (δ = 0.01)", "trpo", None, None, None),
+    ("QNTRPO, paper (no final check)", "qntrpo", None, None, "identity"),
+    ("QNTRPO, final KL check 0.05", "qntrpo", 0.05, None, "identity"),
+    ("QNTRPO, final KL check 0.01", "qntrpo", 0.01, None, "identity"),
+    ("QNTRPO, final KL check 0.05, clipped surrogate ε = 0.2", "qntrpo", 0.05, 0.2, "identity"),
+    ("QNTRPO, final KL check 0.05, B₀ = Fisher", "qntrpo", 0.05, None, "fisher"),
 ]
 TOP = 10
 
@@ -63,7 +65,7 @@ def compare_steps(agent, batches: int) -> dict[str, dict[str, float]]:
     rows: dict[str, list[dict[str, float]]] = {name: [] for name, *_ in VARIANTS}
     for _ in range(batches):
         batch, problem, info = agent.collect_problem()
-        for name, solver, limit, clip in VARIANTS:
+        for name, solver, limit, clip, initial_hessian in VARIANTS:
             variant = SurrogateProblem(problem.policy, problem.obs, problem.actions, problem.advantages,
                                        fisher_dtype=problem.fisher_dtype, clip=clip)
             variant.fisher_obs = problem.fisher_obs
@@ -71,7 +73,8 @@ def compare_steps(agent, batches: int) -> dict[str, dict[str, float]]:
                 theta, _ = trpo_step(variant, TRPOStepOptions(max_kl=0.01, damping=agent.config.cg_damping,
                                                               cg_max_iter=agent.config.cg_iterations))
             else:
-                theta, _ = qntrpo_step(variant, agent.config.qntrm_options(), limit)
+                config = dataclasses.replace(agent.config, initial_hessian=initial_hessian)
+                theta, _ = qntrpo_step(variant, config.qntrm_options(), limit)
             rows[name].append(step_statistics(problem, theta))
         theta, step_info = agent.policy_step(problem)
         agent.finish_iteration(batch, problem, info, theta, step_info, 0.0)
