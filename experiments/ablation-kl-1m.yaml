@@ -1,6 +1,7 @@
 # Ablation of QNTRPO's final KL check at 1M steps, on the tasks where the check at 0.05 (experiments/1m.yaml)
-# plateaus: every setting of experiments/1m.yaml, the check at 0.01 (TRPO's own bound δ) and 0.02.
-# The 0.05 cells are those of experiments/1m.yaml.
+# plateaus: every setting of experiments/1m.yaml, the check at 0.01 (TRPO's own bound δ) and 0.02; and, as
+# the control for step size, TRPO with its bound at 0.05. The QNTRPO 0.05 and TRPO 0.01 cells are those of
+# experiments/1m.yaml.
 # Reproduce: qntrpo sweep experiments/ablation-kl-1m.yaml --out runs/ablation-kl-1m --report docs/results/ablation-kl-1m
 envs:
   Hopper-v5: {}
@@ -8,7 +9,8 @@ envs:
 algos:
   qntrpo-kl0.01: {algo: qntrpo, final_kl_limit: 0.01}
   qntrpo-kl0.02: {algo: qntrpo, final_kl_limit: 0.02}
-seeds: [0]
+  trpo-kl0.05: {algo: trpo, max_kl: 0.05}
+seeds: [0, 1]
 total_steps: 1000000
 batch_size: 5000
 fisher_fraction: 0.2

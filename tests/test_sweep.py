@@ -99,6 +99,10 @@ def test_local_sweep_is_resumable_and_reports(tmp_path):
     check_complete(out)
     report = (tmp_path / "report" / "report.md").read_text()
     assert "| trpo | 2/2 |" in report and "| qntrpo-kl | 2/2 |" in report
+    steps = report.split("QN steps")[1].splitlines()
+    qn_row = next(line for line in steps if line.startswith("| qntrpo-kl |")).split(" | ")
+    shares = [float(cell.split(" ± ")[0]) for cell in qn_row[3:6]]  # QN, dogleg, gradient steps
+    assert sum(shares) == pytest.approx(1.0, abs=0.02)
     assert (tmp_path / "report" / "CartPole-v1.png").exists()
     # The spec edited between two invocations: its cells no longer match their finished directories.
     spec.write_text(spec.read_text().replace("max_radius: 0.02", "max_radius: 0.05"))
@@ -185,3 +189,6 @@ def test_the_sb3_peer_runs_in_the_same_sweep_and_report(tmp_path):
     assert (peer / "model.zip").exists()
     report = (tmp_path / "report" / "report.md").read_text()
     assert "| sb3-trpo | 1/1 |" in report and "| trpo | 1/1 |" in report
+    # The policy-step table lists our TRPO (no inner steps) but not the peer, whose progress has no step details.
+    assert report.count("| sb3-trpo |") == 1 and report.count("| trpo |") == 2
+    assert "| trpo | " + "0.0" in report.split("QN steps")[1] and "| — | — | — | — |" in report

@@ -11,6 +11,11 @@ For every (env, label) group of runs under ``DIR/<env>/<label>/seed-<s>/``:
 * env steps to reach the env's threshold — the first iteration whose 5-iteration running mean of the
   batch return reaches it (median over the seeds that did, with their count);
 * wall time per iteration and per 1M env steps (mean over seeds).
+
+and, for qntrpo's own algorithms, what the policy steps did (means over iterations, then over seeds): the
+KL(π_old‖π_new) per iteration, the policy's entropy at the end, the share of QNTRM's inner steps that were
+quasi-Newton, dogleg and scaled-gradient steps, and the share of iterations whose step the final KL check
+shortened.
 """
 
 from __future__ import annotations
@@ -94,6 +99,28 @@ def group_metrics(runs: list[RunDirectory], budgets: list[int], threshold: float
             "steps": totals}
 
 
+STEP_KINDS = ("steps_qn", "steps_dogleg", "steps_gd")
+
+
+def step_metrics(runs: list[RunDirectory]) -> dict[str, list[float]] | None:
+    """Per seed: mean KL per iteration, last entropy, shares of inner-step kinds and of shortened steps."""
+    progress = [r.read_progress() for r in runs]
+    if not all({"kl", "entropy"} <= set(p.columns) for p in progress):
+        return None  # a peer's progress.csv has no step details
+    out: dict[str, list[float]] = {"kl": [], "entropy_end": [], "qn": [], "dogleg": [], "gd": [], "shortened": []}
+    for p in progress:
+        out["kl"].append(float(p["kl"].mean()))
+        out["entropy_end"].append(float(p["entropy"].dropna().iloc[-1]))
+        if set(STEP_KINDS) <= set(p.columns):
+            kinds = p[list(STEP_KINDS)].sum()
+            for key, kind in zip(("qn", "dogleg", "gd"), STEP_KINDS):
+                out[key].append(float(kinds[kind] / max(kinds.sum(), 1)))
+            reasons = p["step_reason"].fillna("").astype(str) if "step_reason" in p else None
+            if reasons is not None:
+                out["shortened"].append(float(reasons.str.contains("final KL check").mean()))
+    return out
+
+
 def build_report(root: str | Path, out: str | Path, budgets: list[int] | None = None,
                  thresholds: dict[str, float] | None = None, episodes: int = 10, command: str | None = None) -> Path:
     """Write ``out/report.md``, ``out/metrics.json`` and ``out/<env>.png``; return the Markdown path."""
@@ -136,6 +163,17 @@ def build_report(root: str | Path, out: str | Path, budgets: list[int] | None = 
                    _pm(m["time_per_iteration"], 2), _pm(m["time_per_million"], 0)]
             lines.append("| " + " | ".join(row) + " |")
         lines.append("")
+        steps = {label: step_metrics(groups[env][label]) for label in sorted(groups[env])}
+        steps = {label: m for label, m in steps.items() if m is not None}
+        if steps:
+            lines += ["What the policy steps did (per iteration, mean ± std over seeds; QNTRM's inner steps by kind):", "",
+                      "| algorithm | KL per iteration | entropy at the end | QN steps | dogleg steps | gradient steps "
+                      "| steps shortened by the final KL check |", "|---|---|---|---|---|---|---|"]
+            for label, m in steps.items():
+                metrics[env][label]["policy_steps"] = m
+                lines.append(f"| {label} | {_pm(m['kl'], 4)} | {_pm(m['entropy_end'], 2)} | {_pm(m['qn'], 2)} | "
+                             f"{_pm(m['dogleg'], 2)} | {_pm(m['gd'], 2)} | {_pm(m['shortened'], 2)} |")
+            lines.append("")
     atomic_write_json(out / "metrics.json", metrics)
     report = out / "report.md"
     atomic_write_text(report, "\n".join(lines) + "\n")
