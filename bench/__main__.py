@@ -62,7 +62,8 @@ def solvers(env_id: str, iterations: int) -> dict:
         row_t = t.train_iteration()
         batch, problem, info = q.collect_problem()
         twin = type(problem)(q.policy, problem.obs, problem.actions, problem.advantages, q.config.fisher_fraction,
-                             torch.Generator().manual_seed(i), fisher_dtype=problem.fisher_dtype, clip=problem.clip)
+                             torch.Generator().manual_seed(i), fisher_dtype=problem.fisher_dtype, clip=problem.clip,
+                             entropy_coef=problem.entropy_coef)
         twin.fisher_obs = problem.fisher_obs  # the same Fisher sub-sample: the comparison is exact
         started = time.perf_counter()
         theta_t, info_t = trpo_step(twin, TRPOStepOptions(max_kl=0.01, damping=q.config.cg_damping,

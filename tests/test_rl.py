@@ -130,6 +130,24 @@ def test_clipped_surrogate_agrees_near_theta_old_and_is_the_pessimistic_closed_f
     torch.testing.assert_close(g_all, g_rest * rows.sum() / len(rows))
 
 
+def test_entropy_bonus_adds_c_times_the_mean_entropy_and_its_log_std_gradient():
+    plain = gaussian_problem()
+    bonus = SurrogateProblem(plain.policy, plain.obs, plain.actions, plain.advantages, entropy_coef=0.3)
+    theta = plain.theta_old + 0.05
+    f0, g0 = plain.loss_and_grad(theta)
+    f1, g1 = bonus.loss_and_grad(theta)
+    assert f1 == pytest.approx(f0 - 0.3 * plain.entropy(theta), rel=1e-12)
+    # A diagonal Gaussian's entropy is Σ log σ_d + const: the bonus moves only the log-std gradient, by −c each.
+    names = [name for name, _ in plain.policy.named_parameters()]
+    sizes = [p.numel() for _, p in plain.policy.named_parameters()]
+    start = sum(sizes[:names.index("log_std")])
+    difference = g1 - g0
+    log_std = slice(start, start + sizes[names.index("log_std")])
+    torch.testing.assert_close(difference[log_std], torch.full_like(difference[log_std], -0.3))
+    difference[log_std] = 0
+    assert difference.abs().max() < 1e-12
+
+
 def test_step_statistics_of_a_trpo_step_agree_with_the_problem():
     from qntrpo.experiments.ratios import step_statistics
 

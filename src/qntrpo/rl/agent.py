@@ -223,7 +223,8 @@ class PolicyOptimizer:
         t_value = time.perf_counter()
 
         problem = SurrogateProblem(self.policy, obs, actions, adv, cfg.fisher_fraction, self.torch_generator,
-                                   fisher_dtype=getattr(torch, cfg.fisher_precision), clip=cfg.surrogate_clip)
+                                   fisher_dtype=getattr(torch, cfg.fisher_precision), clip=cfg.surrogate_clip,
+                                   entropy_coef=cfg.entropy_coef)
         info = {"time_sampling": t_sampled - t_start, "time_advantages": t_advantages - t_sampled,
                 "time_value": t_value - t_advantages, "value_loss_before": value_loss_before, "value_loss": value_loss}
         return batch, problem, info

@@ -46,6 +46,9 @@ class CommonConfig:
     surrogate_clip: float | None = field(default=None, metadata=_meta(
         "if set, ε of a pessimistic clipped surrogate mean(min(rÂ, clip(r, 1±ε)Â)) in place of mean(rÂ); "
         "none = off (the paper)", positive=True, optional=True))
+    entropy_coef: float = field(default=0.0, metadata=_meta(
+        "c ≥ 0 of an entropy bonus: the policy step maximises L + c·H̄(π_θ), H̄ the batch-mean policy entropy; "
+        "0 = off (the paper)", nonneg=True))
     checkpoint_every: int = field(default=10, metadata=_meta("iterations between checkpoints in a run directory", min=1))
 
     @property

@@ -59,11 +59,13 @@ class SurrogateProblem:
             It equals the plain surrogate and its gradient near θ_old (|r − 1| ≤ ε) but gains nothing from
             pushing a sample's ratio further, which a solver taking several exact steps on one batch (QNTRM)
             otherwise exploits on a few samples. None (default): the paper's mean(r·Â).
+        entropy_coef: c ≥ 0 of an entropy bonus: f = −(L + c·H̄(π_θ)), H̄ the batch-mean entropy. 0 (default):
+            the paper's f = −L.
     """
 
     def __init__(self, policy: nn.Module, obs: torch.Tensor, actions: torch.Tensor, advantages: torch.Tensor,
                  fisher_fraction: float = 1.0, generator: torch.Generator | None = None, analytic: bool = True,
-                 fisher_dtype: torch.dtype = torch.float64, clip: float | None = None):
+                 fisher_dtype: torch.dtype = torch.float64, clip: float | None = None, entropy_coef: float = 0.0):
         self.policy, self.dist = policy, policy.distribution
         self.flat = FlatParameters(policy)
         self.theta_old = FlatParameters.flatten(policy)
@@ -80,18 +82,22 @@ class SurrogateProblem:
         self.n_fun = self.n_fvp = 0
         self.analytic = analytic and supports_analytic_fisher(policy)
         self.fisher_dtype = fisher_dtype
-        self.clip = clip
+        self.clip, self.entropy_coef = clip, entropy_coef
 
     def _dist_params(self, theta: torch.Tensor, obs: torch.Tensor) -> tuple[torch.Tensor, ...]:
         return functional_call(self.policy, self.flat.unflatten(theta), (obs,))
 
     def _loss(self, theta: torch.Tensor) -> torch.Tensor:
-        log_prob = self.dist.log_prob(self._dist_params(theta, self.obs), self.actions)
-        ratio = torch.exp(log_prob - self.old_log_prob)
+        params = self._dist_params(theta, self.obs)
+        ratio = torch.exp(self.dist.log_prob(params, self.actions) - self.old_log_prob)
         if self.clip is None:
-            return -(ratio * self.advantages).mean()
-        clipped = ratio.clamp(1.0 - self.clip, 1.0 + self.clip)
-        return -torch.minimum(ratio * self.advantages, clipped * self.advantages).mean()
+            loss = -(ratio * self.advantages).mean()
+        else:
+            clipped = ratio.clamp(1.0 - self.clip, 1.0 + self.clip)
+            loss = -torch.minimum(ratio * self.advantages, clipped * self.advantages).mean()
+        if self.entropy_coef:
+            loss = loss - self.entropy_coef * self.dist.entropy(params).mean()
+        return loss
 
     def loss(self, theta: torch.Tensor) -> float:
         """f(θ) = −L(θ)."""
