@@ -31,14 +31,15 @@ import torch
 from ..io import atomic_write_json, atomic_write_text
 
 SETTINGS = {"batch_size": 5000, "fisher_fraction": 0.2, "fisher_precision": "float32", "final_kl_limit": 0.05}
-VARIANTS = [  # (name, solver, final KL limit, surrogate clip ε, B₀)
-    ("TRPO (δ = 0.01)", "trpo", None, None, None),
-    ("QNTRPO, paper (no final check)", "qntrpo", None, None, "identity"),
-    ("QNTRPO, final KL check 0.05", "qntrpo", 0.05, None, "identity"),
-    ("QNTRPO, final KL check 0.01", "qntrpo", 0.01, None, "identity"),
-    ("QNTRPO, final KL check 0.05, clipped surrogate ε = 0.2", "qntrpo", 0.05, 0.2, "identity"),
-    ("QNTRPO, final KL check 0.05, B₀ = Fisher", "qntrpo", 0.05, None, "fisher"),
-]
+VARIANTS = {  # name → (solver, settings that differ from the agent's)
+    "TRPO (δ = 0.01)": ("trpo", {}),
+    "QNTRPO, paper (no final check)": ("qntrpo", {"final_kl_limit": None}),
+    "QNTRPO, final KL check 0.05": ("qntrpo", {}),
+    "QNTRPO, final KL check 0.01": ("qntrpo", {"final_kl_limit": 0.01}),
+    "QNTRPO, final KL check 0.05, B₀ = Fisher": ("qntrpo", {"initial_hessian": "fisher"}),
+    "QNTRPO, final KL check 0.05, clipped surrogate ε = 0.2": ("qntrpo", {"surrogate_clip": 0.2}),
+    "QNTRPO, final KL check 0.05, entropy bonus c = 0.01": ("qntrpo", {"entropy_coef": 0.01}),
+}
 TOP = 10
 
 
@@ -62,20 +63,22 @@ def compare_steps(agent, batches: int) -> dict[str, dict[str, float]]:
     from ..rl.objective import SurrogateProblem
     from ..rl.steps import TRPOStepOptions, qntrpo_step, trpo_step
 
-    rows: dict[str, list[dict[str, float]]] = {name: [] for name, *_ in VARIANTS}
+    rows: dict[str, list[dict[str, float]]] = {name: [] for name in VARIANTS}
     for _ in range(batches):
         batch, problem, info = agent.collect_problem()
-        for name, solver, limit, clip, initial_hessian in VARIANTS:
+        for name, (solver, changes) in VARIANTS.items():
+            config = dataclasses.replace(agent.config, **changes)
             variant = SurrogateProblem(problem.policy, problem.obs, problem.actions, problem.advantages,
-                                       fisher_dtype=problem.fisher_dtype, clip=clip)
+                                       fisher_dtype=problem.fisher_dtype, clip=config.surrogate_clip,
+                                       entropy_coef=config.entropy_coef)
             variant.fisher_obs = problem.fisher_obs
             if solver == "trpo":
-                theta, _ = trpo_step(variant, TRPOStepOptions(max_kl=0.01, damping=agent.config.cg_damping,
-                                                              cg_max_iter=agent.config.cg_iterations))
+                theta, info_step = trpo_step(variant, TRPOStepOptions(max_kl=0.01, damping=config.cg_damping,
+                                                                      cg_max_iter=config.cg_iterations))
             else:
-                config = dataclasses.replace(agent.config, initial_hessian=initial_hessian)
-                theta, _ = qntrpo_step(variant, config.qntrm_options(), limit)
-            rows[name].append(step_statistics(problem, theta))
+                theta, info_step = qntrpo_step(variant, config.qntrm_options(), config.final_kl_limit)
+            kinds = {kind: float(info_step.get(kind, np.nan)) for kind in ("steps_qn", "steps_dogleg", "steps_gd")}
+            rows[name].append({**step_statistics(problem, theta), **kinds})
         theta, step_info = agent.policy_step(problem)
         agent.finish_iteration(batch, problem, info, theta, step_info, 0.0)
     return {name: {key: float(np.mean([r[key] for r in rs])) for key in rs[0]} for name, rs in rows.items()}
@@ -87,11 +90,13 @@ def markdown(result: dict[str, Any], command: str) -> str:
              f"A QNTRPO agent ({', '.join(f'{k} {v}' for k, v in SETTINGS.items())}) trained for "
              f"{result['iterations']} iterations; then each variant stepped from the same θ_old on the same batch, "
              f"for {result['batches']} batches of {SETTINGS['batch_size']} steps. Means over the batches.", "",
-             "| step | surrogate gain | top-10 share of the gain | KL mean | KL p99 | KL max | largest ratio | entropy change |",
-             "|---|---|---|---|---|---|---|---|"]
+             "| step | surrogate gain | top-10 share of the gain | KL mean | KL p99 | KL max | largest ratio | "
+             "entropy change | inner steps QN / dogleg / gradient |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for name, s in result["variants"].items():
+        kinds = "—" if np.isnan(s["steps_qn"]) else f"{s['steps_qn']:.1f} / {s['steps_dogleg']:.1f} / {s['steps_gd']:.1f}"
         lines.append(f"| {name} | {s['surrogate_gain']:.4f} | {s['top10_share']:.2f} | {s['kl_mean']:.4f} | "
-                     f"{s['kl_p99']:.3f} | {s['kl_max']:.2f} | {s['ratio_max']:.1f} | {s['entropy_change']:+.4f} |")
+                     f"{s['kl_p99']:.3f} | {s['kl_max']:.2f} | {s['ratio_max']:.1f} | {s['entropy_change']:+.4f} | {kinds} |")
     return "\n".join(lines) + "\n"
 
 
