@@ -7,7 +7,7 @@ envs:
 algos:
   qntrpo-b15000: {algo: qntrpo, final_kl_limit: 0.05}
   trpo-b15000: {algo: trpo}
-seeds: [0]
+seeds: [0, 1, 2]
 total_steps: 1000000
 batch_size: 15000
 fisher_fraction: 0.2

@@ -5,7 +5,7 @@
 # Reproduce: qntrpo sweep experiments/ablation-kl-1m.yaml --out runs/ablation-kl-1m --report docs/results/ablation-kl-1m
 envs:
   Hopper-v5: {}
-  Walker2d-v5: {}
+  Walker2d-v5: {skip: [trpo-kl0.05]}   # the step-size control on Hopper only, for time
 algos:
   qntrpo-kl0.01: {algo: qntrpo, final_kl_limit: 0.01}
   qntrpo-kl0.02: {algo: qntrpo, final_kl_limit: 0.02}
