@@ -4,6 +4,8 @@
 # setting but QNTRPO's final KL check. Fisher products on a fifth of the batch in float32
 # (experiments/speedups.yaml).
 # Reproduce: qntrpo sweep experiments/1m.yaml --out runs/1m --report docs/results/1m
+# At this batch QNTRPO stalls as its entropy collapses; at the paper's 15000 it beats TRPO with the same
+# settings (experiments/ablation-batch-1m.yaml; docs/design.md, "What QNTRPO's policy step does").
 envs:
   Hopper-v5: {}
   Walker2d-v5: {}
