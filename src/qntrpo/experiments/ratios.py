@@ -1,6 +1,6 @@
 """What one policy step does to the importance ratios r = π_θ/π_old of its batch, for TRPO and QNTRPO variants.
 
-    python -m qntrpo.experiments.ratios --env Walker2d-v5 --iterations 50 --batches 5 --out docs/results/ratios
+    python -m qntrpo.experiments.ratios --env Walker2d-v5 --iterations 60 --batches 3 --out docs/results/ratios
 
 A QNTRPO agent with experiments/1m.yaml's settings trains for ``--iterations``; then, on each of ``--batches``
 further batches, every variant below takes its step from the same θ_old on the same batch (and the same
@@ -9,7 +9,8 @@ Fisher sub-sample), and the agent goes on with its own step. Per variant, averag
 * surrogate gain L(θ) − L(θ_old) of the plain surrogate L = mean(r·Â);
 * the share of that gain carried by the 10 samples that gain most, Σ_top10 (r_i − 1)Â_i / Σ_i (r_i − 1)Â_i;
 * mean, 99th percentile and largest KL(π_old ‖ π_θ) over the batch's states, and the largest ratio;
-* the change of the policy's mean entropy.
+* the change of the policy's mean entropy;
+* for QNTRPO, how many of QNTRM's inner steps were quasi-Newton, dogleg and scaled-gradient steps.
 
 A solver that improves L by moving the policy a lot at a few samples, while the mean KL stays inside the
 trust region, shows a large gain with a large top-10 share and a large maximum ratio.
@@ -20,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 from pathlib import Path
 from typing import Any
