@@ -4,6 +4,7 @@
 envs:
   Hopper-v5: {}
   Walker2d-v5: {}
+  HalfCheetah-v5: {}
 algos:
   qntrpo-b15000: {algo: qntrpo, final_kl_limit: 0.05}
   trpo-b15000: {algo: trpo}
@@ -12,6 +13,6 @@ total_steps: 1000000
 batch_size: 15000
 fisher_fraction: 0.2
 fisher_precision: float32
-thresholds: {Hopper-v5: 1500, Walker2d-v5: 1500}
+thresholds: {Hopper-v5: 1500, Walker2d-v5: 1500, HalfCheetah-v5: 1500}
 budgets: [250000, 500000, 1000000]
 eval_episodes: 10
