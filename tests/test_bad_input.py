@@ -122,6 +122,8 @@ def test_invalid_spec_values_are_refused_naming_the_field(tmp_path, case):
         parsed = value
     if isinstance(parsed, float) and math.isfinite(parsed) and HYPER[name][0].metadata.get("choices"):
         parsed = value
+    if parsed is None and HYPER[name][0].metadata.get("optional"):
+        parsed = value  # YAML reads "#…" as null, a valid "none" for an optional field: keep the string
     spec = tmp_path / "spec.yaml"
     spec.write_text(yaml.safe_dump({"envs": ["CartPole-v1"], "algos": [algo], "seeds": [0], "total_steps": 100,
                                     name: parsed}))
