@@ -49,8 +49,6 @@ def machine() -> dict:
 
 def solvers(env_id: str, iterations: int) -> dict:
     """Whole iterations of QNTRPO and TRPO alternately, and both policy steps on QNTRPO's batches."""
-    import torch
-
     from qntrpo import QNTRPO, TRPO
     from qntrpo.rl.steps import TRPOStepOptions, qntrpo_step, trpo_step
 
@@ -61,10 +59,7 @@ def solvers(env_id: str, iterations: int) -> dict:
     for i in range(iterations + 1):  # the first iteration of each warms up (process start, first L-BFGS)
         row_t = t.train_iteration()
         batch, problem, info = q.collect_problem()
-        twin = type(problem)(q.policy, problem.obs, problem.actions, problem.advantages, q.config.fisher_fraction,
-                             torch.Generator().manual_seed(i), fisher_dtype=problem.fisher_dtype, clip=problem.clip,
-                             entropy_coef=problem.entropy_coef)
-        twin.fisher_obs = problem.fisher_obs  # the same Fisher sub-sample: the comparison is exact
+        twin = problem.twin(problem.clip, problem.entropy_coef)  # the same Fisher sub-sample: the comparison is exact
         started = time.perf_counter()
         theta_t, info_t = trpo_step(twin, TRPOStepOptions(max_kl=0.01, damping=q.config.cg_damping,
                                                           cg_max_iter=q.config.cg_iterations))

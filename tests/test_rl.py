@@ -130,6 +130,19 @@ def test_clipped_surrogate_agrees_near_theta_old_and_is_the_pessimistic_closed_f
     torch.testing.assert_close(g_all, g_rest * rows.sum() / len(rows))
 
 
+def test_a_twin_is_the_same_problem_with_its_own_options_and_counters():
+    problem = gaussian_problem(fisher_fraction=0.25, generator=torch.Generator().manual_seed(3))
+    problem.loss(problem.theta_old)
+    twin = problem.twin(clip=0.2)
+    assert twin.fisher_obs is problem.fisher_obs and twin.n_fun == twin.n_fvp == 0
+    assert twin.clip == 0.2 and problem.clip is None
+    v = torch.randn(problem.theta_old.shape, generator=torch.Generator().manual_seed(4), dtype=DT)
+    torch.testing.assert_close(twin.fisher_at(twin.theta_old)(v), problem.fisher_at(problem.theta_old)(v))
+    theta = problem.theta_old + 0.3
+    reference = SurrogateProblem(problem.policy, problem.obs, problem.actions, problem.advantages, clip=0.2)
+    assert twin.loss(theta) == reference.loss(theta) != problem.loss(theta)
+
+
 def test_entropy_bonus_adds_c_times_the_mean_entropy_and_its_log_std_gradient():
     plain = gaussian_problem()
     bonus = SurrogateProblem(plain.policy, plain.obs, plain.actions, plain.advantages, entropy_coef=0.3)

@@ -153,17 +153,22 @@ def prepare_run(out: str | Path, algo: str, env_id: str, seed: int, total_steps:
     return agent, run, []
 
 
+def changed_hyperparameters(algo: str, given: dict[str, Any], saved: dict[str, Any]) -> list[str]:
+    """The hyperparameters of ``algo`` in which ``given`` (as a run would be started now) and a run's saved
+    ones differ. Both are read through the config, so a setting added to qntrpo after the run started
+    counts as its default."""
+    config, started_with = (CONFIGS[algo].from_dict(values).to_dict() for values in (given, saved))
+    return sorted(key for key in config if config[key] != started_with.get(key))
+
+
 def _resume(run: RunDirectory, algo: str, env_id: str, seed: int, total_steps: int,
             hyperparameters: dict[str, Any]) -> tuple[PolicyOptimizer, RunDirectory, list[dict[str, Any]]]:
     saved = run.read_config()
     for key, given in (("algo", algo), ("env_id", env_id), ("seed", seed)):
         if saved.get(key) != given:
             raise ConfigError(f"cannot resume {run.path}: it was started with {key}={saved.get(key)!r}, not {given!r}")
-    config = CONFIGS[algo].from_dict(hyperparameters).to_dict()
-    # Through from_dict, a setting added to qntrpo after the run started reads as its default.
-    started_with = CONFIGS[algo].from_dict(saved.get("hyperparameters") or {}).to_dict()
-    if config != started_with:
-        changed = sorted(k for k in config if config[k] != started_with.get(k))
+    changed = changed_hyperparameters(algo, hyperparameters, saved.get("hyperparameters") or {})
+    if changed:
         raise ConfigError(f"cannot resume {run.path} with different hyperparameters ({', '.join(changed)}): "
                           f"give the same flags as the original run")
     for stale in run.path.rglob(".*.tmp"):  # half-written files of a killed process; we hold the lock

@@ -60,7 +60,6 @@ def step_statistics(problem, theta: torch.Tensor) -> dict[str, float]:
 
 def compare_steps(agent, batches: int) -> dict[str, dict[str, float]]:
     """Every variant's step on each of ``batches`` batches of ``agent``; the agent then takes its own step."""
-    from ..rl.objective import SurrogateProblem
     from ..rl.steps import TRPOStepOptions, qntrpo_step, trpo_step
 
     rows: dict[str, list[dict[str, float]]] = {name: [] for name in VARIANTS}
@@ -68,10 +67,7 @@ def compare_steps(agent, batches: int) -> dict[str, dict[str, float]]:
         batch, problem, info = agent.collect_problem()
         for name, (solver, changes) in VARIANTS.items():
             config = dataclasses.replace(agent.config, **changes)
-            variant = SurrogateProblem(problem.policy, problem.obs, problem.actions, problem.advantages,
-                                       fisher_dtype=problem.fisher_dtype, clip=config.surrogate_clip,
-                                       entropy_coef=config.entropy_coef)
-            variant.fisher_obs = problem.fisher_obs
+            variant = problem.twin(config.surrogate_clip, config.entropy_coef)
             if solver == "trpo":
                 theta, info_step = trpo_step(variant, TRPOStepOptions(max_kl=0.01, damping=config.cg_damping,
                                                                       cg_max_iter=config.cg_iterations))

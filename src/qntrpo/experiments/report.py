@@ -115,8 +115,8 @@ def step_metrics(runs: list[RunDirectory]) -> dict[str, list[float]] | None:
             kinds = p[list(STEP_KINDS)].sum()
             for key, kind in zip(("qn", "dogleg", "gd"), STEP_KINDS):
                 out[key].append(float(kinds[kind] / max(kinds.sum(), 1)))
-            reasons = p["step_reason"].fillna("").astype(str) if "step_reason" in p else None
-            if reasons is not None:
+            if "step_reason" in p:
+                reasons = p["step_reason"].fillna("").astype(str)
                 out["shortened"].append(float(reasons.str.contains("final KL check").mean()))
     return out
 

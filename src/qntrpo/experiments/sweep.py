@@ -5,7 +5,8 @@ A cell whose run directory holds ``model.pt`` is finished and skipped; one with 
 of memory, a lost Ray worker) is retried from its checkpoint up to ``retries`` times. A refusal of the
 cell's input (exit status 2) is not retried. Before any cell starts, every run directory already present
 must have been started with the cell's algorithm, seed and hyperparameters (``check_existing``): a spec
-edited between two invocations would otherwise mix two settings under one label. Process output goes to ``DIR/logs/<env>-<label>-seed-<s>.log``.
+edited between two invocations would otherwise mix two settings under one label. Process output goes to
+``DIR/logs/<env>-<label>-seed-<s>.log``.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from typing import Any, Callable
 
 from ..processes import die_with_parent
 from ..rl.config import CONFIGS, ConfigError, flag
-from ..run import RunDirectory
+from ..run import RunDirectory, changed_hyperparameters
 from .spec import Cell, Spec
 
 USAGE_ERROR = 2
@@ -61,13 +62,12 @@ def _differences(cell: Cell, saved: dict[str, Any]) -> list[str]:
                if saved.get(key) != given]
     stored = saved.get("hyperparameters") or {}
     if cell.algo in CONFIGS:
-        wanted = CONFIGS[cell.algo].from_dict(cell.hyperparameters).to_dict()
-        if saved.get("algo") == cell.algo:  # a setting added to qntrpo after the run started reads as its default
-            stored = CONFIGS[cell.algo].from_dict(stored).to_dict()
-    else:
-        from .peer import zoo_hyperparameters
+        if saved.get("algo") != cell.algo:  # another algorithm's settings cannot be read as this one's
+            return changed
+        return changed_hyperparameters(cell.algo, cell.hyperparameters, stored)
+    from .peer import zoo_hyperparameters
 
-        wanted = {**zoo_hyperparameters(cell.env), **cell.hyperparameters}
+    wanted = {**zoo_hyperparameters(cell.env), **cell.hyperparameters}
     return changed + sorted(key for key in wanted if stored.get(key) != wanted[key])
 
 

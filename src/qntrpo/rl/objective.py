@@ -16,6 +16,8 @@ gradient at a trial point never comes from a graph built elsewhere.
 
 from __future__ import annotations
 
+import copy
+
 from typing import Callable
 
 import torch
@@ -83,6 +85,14 @@ class SurrogateProblem:
         self.analytic = analytic and supports_analytic_fisher(policy)
         self.fisher_dtype = fisher_dtype
         self.clip, self.entropy_coef = clip, entropy_coef
+
+    def twin(self, clip: float | None = None, entropy_coef: float = 0.0) -> "SurrogateProblem":
+        """The same batch, θ_old and Fisher sub-sample, with fresh counters and the given surrogate options:
+        two solvers (or two objectives) compared on exactly one problem."""
+        other = copy.copy(self)  # the tensors are shared; none of them is changed in place
+        other.n_fun = other.n_fvp = 0
+        other.clip, other.entropy_coef = clip, entropy_coef
+        return other
 
     def _dist_params(self, theta: torch.Tensor, obs: torch.Tensor) -> tuple[torch.Tensor, ...]:
         return functional_call(self.policy, self.flat.unflatten(theta), (obs,))
