@@ -1,33 +1,48 @@
-# Two entry points: `make run` (the main job: a real training run and its learning curve)
-# and `make test` (the test suite). Both create .venv on first use and are fast afterwards.
+# Entry points: `make run` (the main job: a real training run and its learning curve), `make test` (the
+# test suite) and `make check` (lint, format and type checks). Each creates .venv on first use and
+# installs only what it needs; with .venv up to date they start at once.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
-STAMP := $(VENV)/.installed
 RUN_DIR ?= runs/hopper-qntrpo
 RUN_STEPS ?= 300000
 
-.PHONY: run test install bench clean
+.PHONY: run test check bench clean
 
-install: $(STAMP)
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
 
-$(STAMP): pyproject.toml
-	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+# One stamp per set of extras: `make run` installs the package alone, `make test` adds what the tests use
+# (pytest and hypothesis, sb3-contrib for the peer, Ray for the cluster tests), `make check` the linters.
+$(VENV)/.installed-run: pyproject.toml | $(BIN)/python
+	$(BIN)/pip install --quiet -e .
+	touch $@
+
+$(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 	$(BIN)/pip install --quiet -e '.[test,sb3,ray]'
-	touch $(STAMP)
+	touch $@
 
-bench: $(STAMP)
-	$(BIN)/python -m bench --name local
+$(VENV)/.installed-check: pyproject.toml | $(BIN)/python
+	$(BIN)/pip install --quiet -e '.[dev]'
+	touch $@
 
-run: $(STAMP)
+run: $(VENV)/.installed-run
 	$(BIN)/qntrpo train --env Hopper-v5 --algo qntrpo --total-steps $(RUN_STEPS) --seed 0 \
 		--batch-size 5000 --n-workers 2 --fisher-fraction 0.2 --out $(RUN_DIR) --overwrite
 	$(BIN)/qntrpo evaluate $(RUN_DIR) --episodes 5
 	$(BIN)/qntrpo plot $(RUN_DIR) --out $(RUN_DIR)/learning-curve.png
 	@echo "learning curve: $(RUN_DIR)/learning-curve.png"
 
-test: $(STAMP)
+test: $(VENV)/.installed-test
 	$(BIN)/python -m pytest -q
+
+check: $(VENV)/.installed-check
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/mypy
+
+bench: $(VENV)/.installed-test
+	$(BIN)/python -m bench --name local
 
 clean:
 	rm -rf $(VENV) runs

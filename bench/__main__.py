@@ -2,7 +2,7 @@
 
     python -m bench [--name NAME] [--envs Hopper-v5 ...] [--iterations 3] [--skip peer,memory]
 
-Everything is measured side by side in one run and reported as ratios, because this machine is noisy:
+Everything is measured side by side in one run and reported as ratios, because a shared machine is noisy:
 
 1. per env, a QNTRPO agent and a TRPO agent (same code, same settings, batch 15000) train alternately,
    iteration by iteration; the wall time per iteration and its split (sampling / advantages / value fit /
@@ -41,43 +41,75 @@ def machine() -> dict:
 
     from qntrpo.rl.agent import versions
 
-    cpu = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
-                if line.startswith("model name")), platform.processor())
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform(),
-            "torch_threads": torch.get_num_threads(), **versions()}
+    cpu = next(
+        (
+            line.split(":", 1)[1].strip()
+            for line in Path("/proc/cpuinfo").read_text().splitlines()
+            if line.startswith("model name")
+        ),
+        platform.processor(),
+    )
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "torch_threads": torch.get_num_threads(),
+        **versions(),
+    }
 
 
 def solvers(env_id: str, iterations: int) -> dict:
     """Whole iterations of QNTRPO and TRPO alternately, and both policy steps on QNTRPO's batches."""
     from qntrpo import QNTRPO, TRPO
-    from qntrpo.rl.steps import TRPOStepOptions, qntrpo_step, trpo_step
+    from qntrpo.rl.steps import trpo_step
 
-    q, t = QNTRPO(env_id, seed=0, **SETTINGS), TRPO(env_id, seed=0, **SETTINGS)
+    t = TRPO(env_id, seed=0, **SETTINGS)
+    trpo_options = t.config.trpo_options()
+
+    class TimedQNTRPO(QNTRPO):
+        """QNTRPO whose policy step also times TRPO's step on the same problem (the same Fisher sub-sample)."""
+
+        def policy_step(self, problem):
+            twin = problem.twin(problem.clip, problem.entropy_coef)
+            started = time.perf_counter()
+            trpo = trpo_step(twin, trpo_options)
+            time_trpo = time.perf_counter() - started
+            started = time.perf_counter()
+            step = super().policy_step(problem)
+            self.timed = {
+                "qntrpo": {
+                    "time": time.perf_counter() - started,
+                    "fisher_products": problem.n_fvp,
+                    "fun_evaluations": problem.n_fun,
+                    "cg_iterations": step.cg_iterations,
+                    "inner_accepted": step.details.inner_accepted,
+                },
+                "trpo": {
+                    "time": time_trpo,
+                    "fisher_products": twin.n_fvp,
+                    "fun_evaluations": twin.n_fun,
+                    "cg_iterations": trpo.cg_iterations,
+                },
+            }
+            return step
+
+    q = TimedQNTRPO(env_id, seed=0, **SETTINGS)
     q.time_physics = True
     rows = {"qntrpo": [], "trpo": []}
     steps = {"qntrpo": [], "trpo": []}
     for i in range(iterations + 1):  # the first iteration of each warms up (process start, first L-BFGS)
-        row_t = t.train_iteration()
-        batch, problem, info = q.collect_problem()
-        twin = problem.twin(problem.clip, problem.entropy_coef)  # the same Fisher sub-sample: the comparison is exact
-        started = time.perf_counter()
-        theta_t, info_t = trpo_step(twin, TRPOStepOptions(max_kl=0.01, damping=q.config.cg_damping,
-                                                          cg_max_iter=q.config.cg_iterations))
-        time_trpo_step = time.perf_counter() - started
-        started = time.perf_counter()
-        theta_q, info_q = qntrpo_step(problem, q.config.qntrm_options(), q.config.final_kl_limit)
-        time_qntrpo_step = time.perf_counter() - started
-        n_fvp, n_fun = problem.n_fvp, problem.n_fun  # before the entropy evaluation in finish_iteration
-        row_q = {**q.finish_iteration(batch, problem, info, theta_q, info_q, time_qntrpo_step),
-                 "physics_seconds": batch.physics_seconds, "env_seconds": batch.env_seconds, "steps": batch.size}
+        row_t = t.train_iteration().row("trpo")
+        done = q.train_iteration()
+        row_q = {**done.row("qntrpo"), "physics_seconds": done.batch.physics_seconds, "steps": done.batch.size}
+        row_q["time_total"] -= q.timed["trpo"]["time"]  # the TRPO step timed inside it is not QNTRPO's cost
+        row_q["time_policy"] = q.timed["qntrpo"]["time"]
         if i == 0:
             continue
         rows["qntrpo"].append(row_q)
         rows["trpo"].append(row_t)
-        steps["qntrpo"].append({"time": time_qntrpo_step, "fisher_products": n_fvp, "fun_evaluations": n_fun,
-                                "cg_iterations": info_q["cg_iterations"], "inner_accepted": info_q["inner_accepted"]})
-        steps["trpo"].append({"time": time_trpo_step, "fisher_products": twin.n_fvp, "fun_evaluations": twin.n_fun,
-                              "cg_iterations": info_t["cg_iterations"]})
+        for algo in steps:
+            steps[algo].append(q.timed[algo])
     q.close()
     t.close()
 
@@ -94,9 +126,11 @@ def solvers(env_id: str, iterations: int) -> dict:
     sampling = mean(rows["qntrpo"], "time_sampling")
     physics = mean(rows["qntrpo"], "physics_seconds")
     batch_steps = mean(rows["qntrpo"], "steps")
-    out["sampling"] = {"steps_per_s": batch_steps / sampling,
-                       "physics_only_steps_per_s_per_core": batch_steps / physics,
-                       "efficiency_per_core": (batch_steps / sampling) / (workers * batch_steps / physics)}
+    out["sampling"] = {
+        "steps_per_s": batch_steps / sampling,
+        "physics_only_steps_per_s_per_core": batch_steps / physics,
+        "efficiency_per_core": (batch_steps / sampling) / (workers * batch_steps / physics),
+    }
     return out
 
 
@@ -114,29 +148,50 @@ def speedups(env_id: str, repeats: int) -> dict:
     and the same batch, timed under each variant (the median of ``repeats`` solves)."""
     import torch
 
-    from qntrpo import QNTRPO
+    from qntrpo import QNTRPO, TRPOConfig
     from qntrpo.rl.objective import SurrogateProblem
-    from qntrpo.rl.steps import TRPOStepOptions, qntrpo_step, trpo_step
+    from qntrpo.rl.steps import qntrpo_step, trpo_step
 
-    agent = QNTRPO(env_id, seed=0, **SETTINGS)
-    agent.train_iteration()  # a policy that has moved once, and a fitted value function
-    _, problem, _ = agent.collect_problem()
+    out: dict = {}
+
+    def time_variants(agent: QNTRPO, problem: SurrogateProblem) -> None:
+        trpo_options = TRPOConfig(
+            cg_damping=agent.config.cg_damping, cg_iterations=agent.config.cg_iterations
+        ).trpo_options()
+        for name, analytic, dtype, fraction in SPEEDUP_VARIANTS:
+            times = {"qntrpo": [], "trpo": []}
+            for _ in range(repeats):
+                for algo in times:
+                    p = SurrogateProblem(
+                        agent.policy,
+                        problem.obs,
+                        problem.actions,
+                        problem.advantages,
+                        fraction,
+                        torch.Generator().manual_seed(0),
+                        analytic=analytic,
+                        fisher_dtype=getattr(torch, dtype),
+                    )
+                    started = time.perf_counter()
+                    if algo == "qntrpo":
+                        qntrpo_step(p, agent.config.qntrm_options())
+                    else:
+                        trpo_step(p, trpo_options)
+                    times[algo].append(time.perf_counter() - started)
+            out[name] = {algo: float(np.median(t)) for algo, t in times.items()}
+
+    class Probe(QNTRPO):
+        """Times every variant on its second batch, from the policy that has moved once and a fitted V."""
+
+        def policy_step(self, problem):
+            if self.iteration == 1:
+                time_variants(self, problem)
+            return super().policy_step(problem)
+
+    agent = Probe(env_id, seed=0, **SETTINGS)
+    for _ in range(2):
+        agent.train_iteration()
     agent.close()
-    out = {}
-    for name, analytic, dtype, fraction in SPEEDUP_VARIANTS:
-        times = {"qntrpo": [], "trpo": []}
-        for _ in range(repeats):
-            for algo in times:
-                p = SurrogateProblem(agent.policy, problem.obs, problem.actions, problem.advantages, fraction,
-                                     torch.Generator().manual_seed(0), analytic=analytic,
-                                     fisher_dtype=getattr(torch, dtype))
-                started = time.perf_counter()
-                if algo == "qntrpo":
-                    qntrpo_step(p, agent.config.qntrm_options())
-                else:
-                    trpo_step(p, TRPOStepOptions(damping=agent.config.cg_damping))
-                times[algo].append(time.perf_counter() - started)
-        out[name] = {algo: float(np.median(t)) for algo, t in times.items()}
     return out
 
 
@@ -147,7 +202,8 @@ def env_loop(env_id: str, steps: int) -> dict:
     from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
     from qntrpo.rl.envs import inspect_env
-    from qntrpo.rl.sampler import EnvGroup, RunningMeanStd
+    from qntrpo.rl.normalizers import RunningMeanStd
+    from qntrpo.rl.sampler import EnvGroup
 
     info = inspect_env(env_id)
     actions = np.random.default_rng(0).uniform(info.action_low, info.action_high, (steps, 8, info.act_dim))
@@ -171,30 +227,39 @@ def env_loop(env_id: str, steps: int) -> dict:
     group.collect(Replay(), RunningMeanStd(info.obs_dim), steps)
     loop_rate = 8 * steps / (time.perf_counter() - started)
     group.close()
-    return {"sync_vector_env_steps_per_s": vector_rate, "plain_loop_steps_per_s": loop_rate,
-            "speedup": loop_rate / vector_rate}
+    return {
+        "sync_vector_env_steps_per_s": vector_rate,
+        "plain_loop_steps_per_s": loop_rate,
+        "speedup": loop_rate / vector_rate,
+    }
 
 
 def sampling_scaling(env_id: str, steps_per_env: int) -> dict:
     """Env steps per second of 1 worker (in process) and of 2 worker processes, same policy and seeds."""
     from qntrpo.rl.envs import inspect_env
+    from qntrpo.rl.normalizers import RunningMeanStd
     from qntrpo.rl.policies import GaussianPolicy
-    from qntrpo.rl.sampler import BehaviourPolicy, ParallelSampler, RunningMeanStd, Sampler
+    from qntrpo.rl.sampler import BehaviourPolicy, ParallelSampler, Sampler
 
     info = inspect_env(env_id)
     policy = BehaviourPolicy.from_module(GaussianPolicy(info.obs_dim, info.act_dim))
     normalizer = RunningMeanStd(info.obs_dim)
     out = {}
     for workers in (1, 2):
-        sampler = (Sampler(env_id, 8, 0, info.action_low, info.action_high, time_physics=True) if workers == 1
-                   else ParallelSampler(env_id, 8, 0, workers, info.action_low, info.action_high, time_physics=True))
+        sampler = (
+            Sampler(env_id, 8, 0, info.action_low, info.action_high, time_physics=True)
+            if workers == 1
+            else ParallelSampler(env_id, 8, 0, workers, info.action_low, info.action_high, time_physics=True)
+        )
         sampler.collect(policy, normalizer, 50)  # warm-up
         started = time.perf_counter()
         batch = sampler.collect(policy, normalizer, steps_per_env)
         elapsed = time.perf_counter() - started
         sampler.close()
-        out[f"{workers}_worker"] = {"steps_per_s": batch.size / elapsed,
-                                    "physics_only_steps_per_s_per_core": batch.size / batch.physics_seconds}
+        out[f"{workers}_worker"] = {
+            "steps_per_s": batch.size / elapsed,
+            "physics_only_steps_per_s_per_core": batch.size / batch.physics_seconds,
+        }
     one = out["1_worker"]
     out["efficiency_1_worker"] = one["steps_per_s"] / one["physics_only_steps_per_s_per_core"]
     out["scaling_2_vs_1"] = out["2_worker"]["steps_per_s"] / one["steps_per_s"]
@@ -205,11 +270,35 @@ def peer(steps: int) -> dict:
     """Wall time of sb3-contrib TRPO and of qntrpo QNTRPO for the same env steps on Hopper-v5."""
     with tempfile.TemporaryDirectory() as tmp:
         commands = {
-            "sb3_trpo": [sys.executable, "-m", "qntrpo.experiments.peer", "--env", "Hopper-v5", "--total-steps",
-                         str(steps), "--out", f"{tmp}/sb3", "--eval-every", "1000000"],
-            "qntrpo": [sys.executable, "-m", "qntrpo.cli", "train", "--env", "Hopper-v5", "--algo", "qntrpo",
-                       "--total-steps", str(steps), "--out", f"{tmp}/q", "--no-progress",
-                       *[x for k, v in SETTINGS.items() for x in ("--" + k.replace("_", "-"), str(v))]],
+            "sb3_trpo": [
+                sys.executable,
+                "-m",
+                "qntrpo.experiments.peer",
+                "--env",
+                "Hopper-v5",
+                "--total-steps",
+                str(steps),
+                "--out",
+                f"{tmp}/sb3",
+                "--eval-every",
+                "1000000",
+            ],
+            "qntrpo": [
+                sys.executable,
+                "-m",
+                "qntrpo.cli",
+                "train",
+                "--env",
+                "Hopper-v5",
+                "--algo",
+                "qntrpo",
+                "--total-steps",
+                str(steps),
+                "--out",
+                f"{tmp}/q",
+                "--no-progress",
+                *[x for k, v in SETTINGS.items() for x in ("--" + k.replace("_", "-"), str(v))],
+            ],
         }
         out = {"env_steps": steps, "commands": {k: " ".join(v[1:]) for k, v in commands.items()}}
         for name, command in commands.items():
@@ -225,9 +314,22 @@ def memory(steps: int) -> dict:
     import psutil
 
     with tempfile.TemporaryDirectory() as tmp:
-        command = [sys.executable, "-m", "qntrpo.cli", "train", "--env", "Humanoid-v5", "--algo", "qntrpo",
-                   "--total-steps", str(steps), "--out", f"{tmp}/h", "--no-progress",
-                   *[x for k, v in SETTINGS.items() for x in ("--" + k.replace("_", "-"), str(v))]]
+        command = [
+            sys.executable,
+            "-m",
+            "qntrpo.cli",
+            "train",
+            "--env",
+            "Humanoid-v5",
+            "--algo",
+            "qntrpo",
+            "--total-steps",
+            str(steps),
+            "--out",
+            f"{tmp}/h",
+            "--no-progress",
+            *[x for k, v in SETTINGS.items() for x in ("--" + k.replace("_", "-"), str(v))],
+        ]
         proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp)
         root = psutil.Process(proc.pid)
         peak_total = peak_main = 0
@@ -241,26 +343,42 @@ def memory(steps: int) -> dict:
             time.sleep(0.1)
         if proc.wait() != 0:
             raise RuntimeError("the Humanoid-v5 memory run failed")
-    return {"env_steps": steps, "peak_rss_main_mb": peak_main / 2**20, "peak_rss_total_mb": peak_total / 2**20,
-            "command": " ".join(command[1:])}
+    return {
+        "env_steps": steps,
+        "peak_rss_main_mb": peak_main / 2**20,
+        "peak_rss_total_mb": peak_total / 2**20,
+        "command": " ".join(command[1:]),
+    }
 
 
-PAPER_TABLE2 = {"Humanoid-v5": (9.68, 91.99), "HalfCheetah-v5": (3.19, 54.66), "Hopper-v5": (3.79, 30.02),
-                "Walker2d-v5": (4.29, 37.98)}
+PAPER_TABLE2 = {
+    "Humanoid-v5": (9.68, 91.99),
+    "HalfCheetah-v5": (3.19, 54.66),
+    "Hopper-v5": (3.79, 30.02),
+    "Walker2d-v5": (4.29, 37.98),
+}
 
 
 def markdown(results: dict) -> str:
     m = results["machine"]
-    lines = [f"# Benchmark `{results['name']}`", "",
-             f"Command: `{results['command']}`  ", f"Machine: {m['cpu']}, {m['cores']} cores; Python {m['python']}, "
-             f"torch {m['torch']}, gymnasium {m['gymnasium']}, mujoco {m['mujoco']}, qntrpo {m['qntrpo']}  ",
-             f"Settings: {', '.join(f'{k}={v}' for k, v in SETTINGS.items())}; {results['iterations']} timed "
-             f"iterations per algorithm after one warm-up.", ""]
+    lines = [
+        f"# Benchmark `{results['name']}`",
+        "",
+        f"Command: `{results['command']}`  ",
+        f"Machine: {m['cpu']}, {m['cores']} cores; Python {m['python']}, "
+        f"torch {m['torch']}, gymnasium {m['gymnasium']}, mujoco {m['mujoco']}, qntrpo {m['qntrpo']}  ",
+        f"Settings: {', '.join(f'{k}={v}' for k, v in SETTINGS.items())}; {results['iterations']} timed "
+        f"iterations per algorithm after one warm-up.",
+        "",
+    ]
     if "solvers" in results:
-        lines += ["## 1. QNTRPO vs TRPO, same code and batch 15000", "",
-                  "| env | s/iter QNTRPO | s/iter TRPO | ratio (target ≤ 1.25) | policy step QNTRPO | policy step TRPO | "
-                  "step ratio | FVPs/step Q / T | f evals/step Q / T | CG its/step Q / T | paper's ratio (Table 2) |",
-                  "|" + "---|" * 11]
+        lines += [
+            "## 1. QNTRPO vs TRPO, same code and batch 15000",
+            "",
+            "| env | s/iter QNTRPO | s/iter TRPO | ratio (target ≤ 1.25) | policy step QNTRPO | policy step TRPO | "
+            "step ratio | FVPs/step Q / T | f evals/step Q / T | CG its/step Q / T | paper's ratio (Table 2) |",
+            "|" + "---|" * 11,
+        ]
         for env, r in results["solvers"].items():
             q, t = r["qntrpo"], r["trpo"]
             paper = PAPER_TABLE2.get(env)
@@ -270,53 +388,101 @@ def markdown(results: dict) -> str:
                 f"{q['step']['fisher_products']:.0f} / {t['step']['fisher_products']:.0f} | "
                 f"{q['step']['fun_evaluations']:.0f} / {t['step']['fun_evaluations']:.0f} | "
                 f"{q['step']['cg_iterations']:.0f} / {t['step']['cg_iterations']:.0f} | "
-                f"{paper[1] / paper[0]:.1f} ({paper[1]:.1f} s / {paper[0]:.2f} s) |" if paper else "—")
-        lines += ["", "Time split per iteration (s): sampling / advantages / value fit / policy step", "",
-                  "| env | QNTRPO | TRPO |", "|---|---|---|"]
+                f"{paper[1] / paper[0]:.1f} ({paper[1]:.1f} s / {paper[0]:.2f} s) |"
+                if paper
+                else "—"
+            )
+        lines += [
+            "",
+            "Time split per iteration (s): sampling / advantages / value fit / policy step",
+            "",
+            "| env | QNTRPO | TRPO |",
+            "|---|---|---|",
+        ]
         for env, r in results["solvers"].items():
+
             def split(x):
-                return " / ".join(f"{x[k]:.2f}" for k in ("time_sampling", "time_advantages", "time_value", "time_policy"))
+                return " / ".join(
+                    f"{x[k]:.2f}" for k in ("time_sampling", "time_advantages", "time_value", "time_policy")
+                )
+
             lines.append(f"| {env} | {split(r['qntrpo'])} | {split(r['trpo'])} |")
-        lines += ["", "Sampling during training (2 workers): env steps/s and per-core efficiency against the "
-                  "time inside mujoco.mj_step of the same trajectories (target ≥ 0.70)", "",
-                  "| env | steps/s | physics-only steps/s per core | efficiency per core |", "|---|---|---|---|"]
+        lines += [
+            "",
+            "Sampling during training (2 workers): env steps/s and per-core efficiency against the "
+            "time inside mujoco.mj_step of the same trajectories (target ≥ 0.70)",
+            "",
+            "| env | steps/s | physics-only steps/s per core | efficiency per core |",
+            "|---|---|---|---|",
+        ]
         for env, r in results["solvers"].items():
             s = r["sampling"]
-            lines.append(f"| {env} | {s['steps_per_s']:.0f} | {s['physics_only_steps_per_s_per_core']:.0f} | "
-                         f"{s['efficiency_per_core']:.2f} |")
+            lines.append(
+                f"| {env} | {s['steps_per_s']:.0f} | {s['physics_only_steps_per_s_per_core']:.0f} | "
+                f"{s['efficiency_per_core']:.2f} |"
+            )
     if "speedups" in results:
         for env, variants in results["speedups"].items():
             base = next(iter(variants.values()))
-            lines += ["", f"## Speed-ups of the policy step, before and after, on one {env} batch of 15000", "",
-                      "| Fisher-vector product | QNTRPO step (s) | speed-up | TRPO step (s) | speed-up |", "|---|---|---|---|---|"]
+            lines += [
+                "",
+                f"## Speed-ups of the policy step, before and after, on one {env} batch of 15000",
+                "",
+                "| Fisher-vector product | QNTRPO step (s) | speed-up | TRPO step (s) | speed-up |",
+                "|---|---|---|---|---|",
+            ]
             for name, t in variants.items():
-                lines.append(f"| {name} | {t['qntrpo']:.3f} | {base['qntrpo'] / t['qntrpo']:.1f}x | {t['trpo']:.3f} | "
-                             f"{base['trpo'] / t['trpo']:.1f}x |")
+                lines.append(
+                    f"| {name} | {t['qntrpo']:.3f} | {base['qntrpo'] / t['qntrpo']:.1f}x | {t['trpo']:.3f} | "
+                    f"{base['trpo'] / t['trpo']:.1f}x |"
+                )
     if "envloop" in results:
-        lines += ["", "## Stepping envs: SyncVectorEnv (SAME_STEP) vs qntrpo's plain same-step loop, 8 envs, one process", "",
-                  "| env | SyncVectorEnv steps/s | plain loop steps/s | speed-up |", "|---|---|---|---|"]
+        lines += [
+            "",
+            "## Stepping envs: SyncVectorEnv (SAME_STEP) vs qntrpo's plain same-step loop, 8 envs, one process",
+            "",
+            "| env | SyncVectorEnv steps/s | plain loop steps/s | speed-up |",
+            "|---|---|---|---|",
+        ]
         for env, r in results["envloop"].items():
-            lines.append(f"| {env} | {r['sync_vector_env_steps_per_s']:.0f} | {r['plain_loop_steps_per_s']:.0f} | "
-                         f"{r['speedup']:.2f}x |")
+            lines.append(
+                f"| {env} | {r['sync_vector_env_steps_per_s']:.0f} | {r['plain_loop_steps_per_s']:.0f} | "
+                f"{r['speedup']:.2f}x |"
+            )
     if "sampling" in results:
-        lines += ["", "## 2. Sampling: 1 worker vs 2 workers (8 envs, same policy and seeds)", "",
-                  "| env | 1 worker steps/s | physics-only per core | efficiency (target ≥ 0.70) | 2 workers steps/s | "
-                  "scaling (target ≥ 1.6) |", "|---|---|---|---|---|---|"]
+        lines += [
+            "",
+            "## 2. Sampling: 1 worker vs 2 workers (8 envs, same policy and seeds)",
+            "",
+            "| env | 1 worker steps/s | physics-only per core | efficiency (target ≥ 0.70) | 2 workers steps/s | "
+            "scaling (target ≥ 1.6) |",
+            "|---|---|---|---|---|---|",
+        ]
         for env, r in results["sampling"].items():
             one, two = r["1_worker"], r["2_worker"]
-            lines.append(f"| {env} | {one['steps_per_s']:.0f} | {one['physics_only_steps_per_s_per_core']:.0f} | "
-                         f"{r['efficiency_1_worker']:.2f} | {two['steps_per_s']:.0f} | {r['scaling_2_vs_1']:.2f} |")
+            lines.append(
+                f"| {env} | {one['steps_per_s']:.0f} | {one['physics_only_steps_per_s_per_core']:.0f} | "
+                f"{r['efficiency_1_worker']:.2f} | {two['steps_per_s']:.0f} | {r['scaling_2_vs_1']:.2f} |"
+            )
     if "peer" in results:
         p = results["peer"]
-        lines += ["", "## 3. End to end against sb3-contrib TRPO (rl-zoo hyperparameters), Hopper-v5", "",
-                  f"{p['env_steps']} env steps: sb3-contrib TRPO {p['sb3_trpo_seconds']:.1f} s, qntrpo QNTRPO "
-                  f"{p['qntrpo_seconds']:.1f} s: **{p['speedup']:.1f}x** faster (target ≥ 4x).",
-                  f"Commands: `{p['commands']['sb3_trpo']}` and `{p['commands']['qntrpo']}`."]
+        lines += [
+            "",
+            "## 3. End to end against sb3-contrib TRPO (rl-zoo hyperparameters), Hopper-v5",
+            "",
+            f"{p['env_steps']} env steps: sb3-contrib TRPO {p['sb3_trpo_seconds']:.1f} s, qntrpo QNTRPO "
+            f"{p['qntrpo_seconds']:.1f} s: **{p['speedup']:.1f}x** faster (target ≥ 4x).",
+            f"Commands: `{p['commands']['sb3_trpo']}` and `{p['commands']['qntrpo']}`.",
+        ]
     if "memory" in results:
         mm = results["memory"]
-        lines += ["", "## 4. Memory, Humanoid-v5 QNTRPO at batch 15000", "",
-                  f"Peak RSS over {mm['env_steps']} env steps: **{mm['peak_rss_total_mb']:.0f} MB** for the main process "
-                  f"and its workers together ({mm['peak_rss_main_mb']:.0f} MB main process; target ≤ 1536 MB)."]
+        lines += [
+            "",
+            "## 4. Memory, Humanoid-v5 QNTRPO at batch 15000",
+            "",
+            f"Peak RSS over {mm['env_steps']} env steps: **{mm['peak_rss_total_mb']:.0f} MB** for the main process "
+            f"and its workers together ({mm['peak_rss_main_mb']:.0f} MB main process; target ≤ 1536 MB).",
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -341,8 +507,13 @@ def main(argv: list[str] | None = None) -> int:
         atomic_write_json(RESULTS / f"{args.name}.json", results)
         atomic_write_text(RESULTS / f"{args.name}.md", markdown(results))
 
-    results = {"name": args.name, "command": "python -m bench " + " ".join(argv if argv is not None else sys.argv[1:]),
-               "machine": machine(), "settings": SETTINGS, "iterations": args.iterations}
+    results = {
+        "name": args.name,
+        "command": "python -m bench " + " ".join(argv if argv is not None else sys.argv[1:]),
+        "machine": machine(),
+        "settings": SETTINGS,
+        "iterations": args.iterations,
+    }
     if "solvers" not in skip:
         results["solvers"] = {}
         for env in args.envs:

@@ -10,7 +10,7 @@ envs:
   Hopper-v5: {}
   Walker2d-v5: {}
   HalfCheetah-v5: {}
-  Humanoid-v5: {skip: [sb3-trpo], total_steps: 500000}   # what fits on this machine beside the rest in one session
+  Humanoid-v5: {skip: [sb3-trpo], total_steps: 500000}   # what fit on 2 cores beside the rest in one session
 algos: [qntrpo, trpo, sb3-trpo]
 seeds: 3
 total_steps: 1000000

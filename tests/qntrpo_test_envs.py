@@ -90,7 +90,10 @@ def _nan_obs(total, obs, reward):
     return obs, reward
 
 
-for _name, _kwargs in {"RaisingLate-v0": {"fault": _raise_late}, "NaNReward-v0": {"fault": _nan_reward},
-                       "NaNObservation-v0": {"fault": _nan_obs}}.items():
+for _name, _kwargs in {
+    "RaisingLate-v0": {"fault": _raise_late},
+    "NaNReward-v0": {"fault": _nan_reward},
+    "NaNObservation-v0": {"fault": _nan_obs},
+}.items():
     if _name not in gym.envs.registry:
         gym.register(_name, entry_point=_ScriptedEnv, kwargs=_kwargs)

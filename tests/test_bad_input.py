@@ -11,10 +11,9 @@ from hypothesis import strategies as st
 
 from qntrpo import QNTRPO, TRPO
 from qntrpo.cli import main
+from qntrpo.errors import CheckpointError, ConfigError, flag
 from qntrpo.experiments.spec import load_spec
-from qntrpo.io import CheckpointError
-from qntrpo.rl.config import CommonConfig, ConfigError, QNTRPOConfig, TRPOConfig, flag
-
+from qntrpo.rl.config import CommonConfig, QNTRPOConfig, TRPOConfig
 from qntrpo_test_envs import UNSUPPORTED
 
 HYPER = {f.name: (f, cls) for cls in (TRPOConfig, QNTRPOConfig) for f in fields(cls)}
@@ -33,8 +32,12 @@ def bad_values(f):
         return TEXT.filter(lambda t: t not in meta["choices"])
     if isinstance(default, int):
         low = meta.get("min", 1)
-        return st.one_of(TEXT, NON_FINITE, st.integers(-10**6, low - 1).map(str),
-                         st.floats(0.1, 100).filter(lambda x: not x.is_integer()).map(repr))
+        return st.one_of(
+            TEXT,
+            NON_FINITE,
+            st.integers(-(10**6), low - 1).map(str),
+            st.floats(0.1, 100).filter(lambda x: not x.is_integer()).map(repr),
+        )
     options = [TEXT, NON_FINITE]
     if meta.get("unit"):
         options.append(st.one_of(st.floats(1.0001, 1e6), st.floats(-1e6, -0.0001)).map(repr))
@@ -75,14 +78,27 @@ def assert_refused(capsys, argv, needle, out_dir):
 def test_invalid_hyperparameter_flags_are_refused_naming_the_field(tmp_path, capsys, case):
     algo, name, value = case
     out = tmp_path / "out"
-    argv = ["train", "--env", "CartPole-v1", "--algo", algo, "--total-steps", "100", "--out", str(out),
-            flag(name), value]
+    argv = [
+        "train",
+        "--env",
+        "CartPole-v1",
+        "--algo",
+        algo,
+        "--total-steps",
+        "100",
+        "--out",
+        str(out),
+        flag(name),
+        value,
+    ]
     assert_refused(capsys, argv, name, out)
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(flag_name=st.sampled_from(["--total-steps", "--seed", "--torch-threads"]),
-       value=st.one_of(TEXT, NON_FINITE, st.integers(-10**6, -1).map(str), st.just("1.5")))
+@given(
+    flag_name=st.sampled_from(["--total-steps", "--seed", "--torch-threads"]),
+    value=st.one_of(TEXT, NON_FINITE, st.integers(-(10**6), -1).map(str), st.just("1.5")),
+)
 def test_invalid_run_arguments_are_refused(tmp_path, capsys, flag_name, value):
     out = tmp_path / "out"
     args = {"--env": "CartPole-v1", "--algo": "trpo", "--total-steps": "100", "--out": str(out), flag_name: value}
@@ -98,16 +114,21 @@ def test_unknown_env_ids_are_refused(tmp_path, capsys, env_id):
     if env_id in gym.envs.registry:
         return
     out = tmp_path / "out"
-    assert_refused(capsys, ["train", f"--env={env_id}", "--algo", "qntrpo", "--total-steps", "100", "--out", str(out)],
-                   "environment id", out)
+    assert_refused(
+        capsys,
+        ["train", f"--env={env_id}", "--algo", "qntrpo", "--total-steps", "100", "--out", str(out)],
+        "environment id",
+        out,
+    )
 
 
 @pytest.mark.parametrize("env_id", sorted(UNSUPPORTED))
 def test_unsupported_spaces_are_refused(tmp_path, capsys, env_id):
     out = tmp_path / "out"
     needle = "action space" if "Act" in env_id else "observation space"
-    assert_refused(capsys, ["train", "--env", env_id, "--algo", "trpo", "--total-steps", "100", "--out", str(out)],
-                   needle, out)
+    assert_refused(
+        capsys, ["train", "--env", env_id, "--algo", "trpo", "--total-steps", "100", "--out", str(out)], needle, out
+    )
 
 
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -125,8 +146,9 @@ def test_invalid_spec_values_are_refused_naming_the_field(tmp_path, case):
     if parsed is None and HYPER[name][0].metadata.get("optional"):
         parsed = value  # YAML reads "#…" as null, a valid "none" for an optional field: keep the string
     spec = tmp_path / "spec.yaml"
-    spec.write_text(yaml.safe_dump({"envs": ["CartPole-v1"], "algos": [algo], "seeds": [0], "total_steps": 100,
-                                    name: parsed}))
+    spec.write_text(
+        yaml.safe_dump({"envs": ["CartPole-v1"], "algos": [algo], "seeds": [0], "total_steps": 100, name: parsed})
+    )
     with pytest.raises(ConfigError, match=name):
         load_spec(spec)
 
@@ -159,10 +181,55 @@ def test_damaged_and_mismatched_checkpoints_are_refused(tmp_path):
 
 def test_resuming_with_another_env_or_algorithm_is_refused(tmp_path, capsys):
     out = tmp_path / "run"
-    assert main(["train", "--env", "CartPole-v1", "--algo", "trpo", "--total-steps", "64", "--batch-size", "64",
-                 "--n-envs", "2", "--out", str(out), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--env",
+                "CartPole-v1",
+                "--algo",
+                "trpo",
+                "--total-steps",
+                "64",
+                "--batch-size",
+                "64",
+                "--n-envs",
+                "2",
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     for env_id, algo, needle in [("Acrobot-v1", "trpo", "env_id"), ("CartPole-v1", "qntrpo", "algo")]:
         code = main(["train", "--env", env_id, "--algo", algo, "--total-steps", "128", "--out", str(out), "--resume"])
         err = capsys.readouterr().err
         assert code == 2 and needle in err and len(err.strip().splitlines()) == 1
+
+
+def test_library_errors_name_keyword_arguments_and_the_cli_names_flags(capsys, tmp_path):
+    """One error, two audiences: from Python it names the keyword argument, from the command line the flag."""
+    with pytest.raises(ConfigError) as raised:
+        QNTRPO("CartPole-v1", initial_radius=0.5)
+    assert "initial_radius" in str(raised.value) and "--" not in str(raised.value)
+    assert raised.value.for_cli().startswith("--initial-radius must be ≤ --max-radius")
+    out = tmp_path / "never"
+    code = main(
+        [
+            "train",
+            "--env",
+            "CartPole-v1",
+            "--algo",
+            "qntrpo",
+            "--total-steps",
+            "100",
+            "--out",
+            str(out),
+            "--initial-radius",
+            "0.5",
+        ]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and "--initial-radius" in err and "initial_radius" not in err and not out.exists()

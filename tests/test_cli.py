@@ -21,8 +21,26 @@ def qntrpo(*args, timeout=600):
 @pytest.mark.slow
 def test_hopper_run_directory_evaluate_and_plot(tmp_path):
     out = tmp_path / "hopper"
-    res = qntrpo("train", "--env", "Hopper-v5", "--algo", "qntrpo", "--total-steps", 6000, "--seed", 1,
-                 "--batch-size", 2000, "--n-envs", 2, "--checkpoint-every", 2, "--out", out, "--no-progress")
+    res = qntrpo(
+        "train",
+        "--env",
+        "Hopper-v5",
+        "--algo",
+        "qntrpo",
+        "--total-steps",
+        6000,
+        "--seed",
+        1,
+        "--batch-size",
+        2000,
+        "--n-envs",
+        2,
+        "--checkpoint-every",
+        2,
+        "--out",
+        out,
+        "--no-progress",
+    )
     assert res.returncode == 0, res.stderr
     config = json.loads((out / "config.json").read_text())
     assert config["algo"] == "qntrpo" and config["env_id"] == "Hopper-v5" and config["seed"] == 1
@@ -31,10 +49,27 @@ def test_hopper_run_directory_evaluate_and_plot(tmp_path):
     progress = pd.read_csv(out / "progress.csv")
     assert list(progress["iteration"]) == [1, 2, 3]
     assert list(progress["env_steps"]) == [2000, 4000, 6000]
-    for column in ["return_mean", "return_median", "length_mean", "time_sampling", "time_advantages", "time_value",
-                   "time_policy", "surrogate_before", "surrogate_after", "kl", "entropy", "value_loss",
-                   "inner_accepted", "inner_rejected", "steps_qn", "steps_gd", "steps_dogleg", "final_radius",
-                   "bfgs_updates"]:
+    for column in [
+        "return_mean",
+        "return_median",
+        "length_mean",
+        "time_sampling",
+        "time_advantages",
+        "time_value",
+        "time_policy",
+        "surrogate_before",
+        "surrogate_after",
+        "kl",
+        "entropy",
+        "value_loss",
+        "inner_accepted",
+        "inner_rejected",
+        "steps_qn",
+        "steps_gd",
+        "steps_dogleg",
+        "final_radius",
+        "bfgs_updates",
+    ]:
         assert column in progress, column
     assert (progress["surrogate_after"] >= progress["surrogate_before"]).all()
     assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["iter-000002.pt", "iter-000003.pt"]
@@ -54,8 +89,21 @@ def test_hopper_run_directory_evaluate_and_plot(tmp_path):
 
 def test_resume_continues_without_counting_an_iteration_twice(tmp_path):
     out = tmp_path / "run"
-    common = ["--env", "CartPole-v1", "--algo", "trpo", "--batch-size", 256, "--n-envs", 2, "--out", out,
-              "--checkpoint-every", 1, "--no-progress"]
+    common = [
+        "--env",
+        "CartPole-v1",
+        "--algo",
+        "trpo",
+        "--batch-size",
+        256,
+        "--n-envs",
+        2,
+        "--out",
+        out,
+        "--checkpoint-every",
+        1,
+        "--no-progress",
+    ]
     assert qntrpo("train", "--total-steps", 512, *common).returncode == 0
     # As a run started before a setting existed: it resumes with the setting at its default.
     config = json.loads((out / "config.json").read_text())
@@ -72,8 +120,25 @@ def test_resume_continues_without_counting_an_iteration_twice(tmp_path):
 
 def test_a_killed_run_leaves_loadable_checkpoints_and_resumes(tmp_path):
     out = tmp_path / "run"
-    args = [QNTRPO_BIN, "train", "--env", "CartPole-v1", "--algo", "qntrpo", "--batch-size", "256", "--n-envs", "2",
-            "--total-steps", str(256 * 40), "--checkpoint-every", "1", "--out", str(out), "--no-progress"]
+    args = [
+        QNTRPO_BIN,
+        "train",
+        "--env",
+        "CartPole-v1",
+        "--algo",
+        "qntrpo",
+        "--batch-size",
+        "256",
+        "--n-envs",
+        "2",
+        "--total-steps",
+        str(256 * 40),
+        "--checkpoint-every",
+        "1",
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     while time.time() < deadline and len(list((out / "checkpoints").glob("*.pt"))) < 3:
@@ -85,7 +150,7 @@ def test_a_killed_run_leaves_loadable_checkpoints_and_resumes(tmp_path):
     for path in checkpoints:
         res = qntrpo("evaluate", path, "--episodes", 1, "--json")
         assert res.returncode == 0, res.stderr
-    res = subprocess.run(args + ["--resume"], capture_output=True, text=True, timeout=300)
+    res = subprocess.run([*args, "--resume"], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     progress = pd.read_csv(out / "progress.csv")
     assert list(progress["iteration"]) == list(range(1, 41))
@@ -95,16 +160,16 @@ def test_a_killed_run_leaves_loadable_checkpoints_and_resumes(tmp_path):
 BAD_TRAIN = [
     (["--env", "Hoper-v5"], "Hopper-v5"),
     (["--env", "Blackjack-v1"], "observation space"),
-    (["--accept-ratio", "0.8", "--expand-ratio", "0.75"], "accept_ratio"),
-    (["--expand-factor", "1"], "expand_factor"),
-    (["--max-radius", "0"], "max_radius"),
-    (["--max-radius", "nan"], "max_radius"),
-    (["--inner-iterations", "0"], "inner_iterations"),
-    (["--batch-size", "0"], "batch_size"),
-    (["--batch-size", "ten"], "batch_size"),
-    (["--gamma", "1.5"], "gamma"),
-    (["--gae-lambda", "-0.1"], "gae_lambda"),
-    (["--trust-region", "box"], "trust_region"),
+    (["--accept-ratio", "0.8", "--expand-ratio", "0.75"], "--accept-ratio"),
+    (["--expand-factor", "1"], "--expand-factor"),
+    (["--max-radius", "0"], "--max-radius"),
+    (["--max-radius", "nan"], "--max-radius"),
+    (["--inner-iterations", "0"], "--inner-iterations"),
+    (["--batch-size", "0"], "--batch-size"),
+    (["--batch-size", "ten"], "--batch-size"),
+    (["--gamma", "1.5"], "--gamma"),
+    (["--gae-lambda", "-0.1"], "--gae-lambda"),
+    (["--trust-region", "box"], "--trust-region"),
     (["--max-kl", "0.01"], "--max-kl applies to --algo trpo"),
     (["--total-steps", "-5"], "--total-steps"),
     (["--seed", "x"], "--seed"),
@@ -147,3 +212,29 @@ def test_missing_and_corrupt_checkpoints_are_refused(tmp_path):
     bad.write_bytes(b"\x00" * 100)
     res = qntrpo("evaluate", bad)
     assert res.returncode == 2 and "corrupt" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_readme_lists_the_progress_columns_and_a_run_writes_exactly_them(tmp_path):
+    from qntrpo.rl.progress import column_names, markdown_table
+
+    assert markdown_table() in (Path(__file__).parents[1] / "README.md").read_text()
+    for algo in ("trpo", "qntrpo"):
+        out = tmp_path / algo
+        res = qntrpo(
+            "train",
+            "--env",
+            "CartPole-v1",
+            "--algo",
+            algo,
+            "--total-steps",
+            128,
+            "--batch-size",
+            64,
+            "--n-envs",
+            2,
+            "--out",
+            out,
+            "--no-progress",
+        )
+        assert res.returncode == 0, res.stderr
+        assert list(pd.read_csv(out / "progress.csv").columns) == column_names(algo)

@@ -7,7 +7,7 @@ from qntrpo import QNTRPO, TRPO
 
 pytestmark = pytest.mark.slow
 
-# Budgets and thresholds from the issue: deterministic evaluation ≥ 475 (CartPole-v1, max 500) and ≥ 950
+# What counts as solved: deterministic evaluation ≥ 475 (CartPole-v1, max 500) and ≥ 950
 # (InvertedPendulum-v5, max 1000). Batch 2048 instead of the paper's 15000 keeps each run to seconds; the
 # Fisher products use a fifth of the batch. At this small batch QNTRPO's paper mode moves the policy by a
 # KL of about 0.2 per iteration and a late step can undo a solved policy, so the final KL check is on

@@ -1,5 +1,6 @@
 """The QNTRM solver on plain vectors: CG, compact BFGS, the dogleg branches and the trust-region loop."""
 
+import itertools
 import math
 
 import numpy as np
@@ -7,10 +8,14 @@ import pytest
 import torch
 
 from qntrpo.optim import (
-    CompactBFGS, DoglegSubproblem, OperatorHessian, QNTRMOptions, ScaledIdentity, conjugate_gradient,
+    CompactBFGS,
+    DoglegSubproblem,
+    OperatorHessian,
+    QNTRMOptions,
+    ScaledIdentity,
+    conjugate_gradient,
     minimize_qntrm,
 )
-
 
 
 @pytest.fixture(autouse=True)
@@ -146,6 +151,7 @@ def test_dogleg_segment_branch_takes_the_largest_root_on_the_boundary():
 def quadratic(a, b):
     def fun(x):
         return float(0.5 * x @ a @ x + b @ x), a @ x + b
+
     return fun
 
 
@@ -154,15 +160,27 @@ def test_qntrm_converges_on_a_convex_quadratic_in_few_iterations():
     a = spd(n, cond=100.0, seed=12)
     b = torch.linspace(-1, 1, n)
     x_star = -torch.linalg.solve(a, b)
-    opts = QNTRMOptions(max_iter=100, max_radius=100.0, initial_radius=1.0, constraint="norm",
-                        initial_hessian=1.0, damping=0.0, min_curvature=1e-12, gtol=1e-6)
-    res = minimize_qntrm(quadratic(a, b), torch.zeros(n), lambda x: (lambda v: v), opts)
+    opts = QNTRMOptions(
+        max_iter=100,
+        max_radius=100.0,
+        initial_radius=1.0,
+        constraint="norm",
+        initial_hessian=1.0,
+        damping=0.0,
+        min_curvature=1e-12,
+        gtol=1e-6,
+    )
+    res = minimize_qntrm(quadratic(a, b), torch.zeros(n), lambda x: lambda v: v, opts)
     assert res.status == "gtol"
     assert res.nit <= 3 * n  # condition number 100 from B₀ = I: a handful of sweeps, not hundreds
     torch.testing.assert_close(res.x, x_star, rtol=0, atol=1e-6)
     # With the exact Hessian as B₀ the first (full Newton) step solves it.
-    exact = minimize_qntrm(quadratic(a, b), torch.zeros(n), lambda x: (lambda v: a @ v),
-                           QNTRMOptions(max_iter=5, max_radius=100.0, initial_radius=100.0, damping=0.0, gtol=1e-9))
+    exact = minimize_qntrm(
+        quadratic(a, b),
+        torch.zeros(n),
+        lambda x: lambda v: a @ v,
+        QNTRMOptions(max_iter=5, max_radius=100.0, initial_radius=100.0, damping=0.0, gtol=1e-9),
+    )
     assert exact.history[0].kind == "QN" and exact.history[0].nu == pytest.approx(1.0)
     torch.testing.assert_close(exact.x, x_star, rtol=0, atol=1e-8)
 
@@ -175,9 +193,17 @@ def rosenbrock(x):
 
 
 def test_qntrm_reaches_the_rosenbrock_minimum_with_euclidean_metric():
-    opts = QNTRMOptions(max_iter=300, max_radius=1.0, initial_radius=0.1, constraint="norm",
-                        initial_hessian=1.0, damping=0.0, min_curvature=1e-12, gtol=1e-8)
-    res = minimize_qntrm(rosenbrock, torch.tensor([-1.2, 1.0]), lambda x: (lambda v: v), opts)
+    opts = QNTRMOptions(
+        max_iter=300,
+        max_radius=1.0,
+        initial_radius=0.1,
+        constraint="norm",
+        initial_hessian=1.0,
+        damping=0.0,
+        min_curvature=1e-12,
+        gtol=1e-8,
+    )
+    res = minimize_qntrm(rosenbrock, torch.tensor([-1.2, 1.0]), lambda x: lambda v: v, opts)
     torch.testing.assert_close(res.x, torch.tensor([1.0, 1.0]), rtol=0, atol=1e-5)
     assert res.fun < 1e-10
     assert res.kind_counts()["QN"] > 0 and res.n_accepted < res.nit  # both branches and rejections occurred
@@ -227,8 +253,9 @@ def test_every_step_respects_an_ill_conditioned_metric(constraint):
 def test_secant_pairs_use_fresh_gradients_at_the_trial_points():
     n = 6
     a, b = spd(n, cond=20.0, seed=15), torch.ones(n)
-    res = minimize_qntrm(quadratic(a, b), torch.zeros(n), lambda x: (lambda v: v),
-                         QNTRMOptions(damping=0.0, min_curvature=1e-12))
+    res = minimize_qntrm(
+        quadratic(a, b), torch.zeros(n), lambda x: lambda v: v, QNTRMOptions(damping=0.0, min_curvature=1e-12)
+    )
     assert res.model.num_pairs >= 3
     for s, y in zip(res.model.s, res.model.y):  # y = ∇f(x+s) − ∇f(x) = A s for a quadratic
         torch.testing.assert_close(y, a @ s, rtol=1e-10, atol=1e-12)
@@ -245,19 +272,23 @@ def test_a_rejected_step_is_never_applied_and_the_last_accepted_iterate_is_retur
         f, g = base(x)
         return (f + 1e3, g) if len(calls) > 2 else (f, g)
 
-    res = minimize_qntrm(fun, torch.zeros(n), lambda x: (lambda v: v), QNTRMOptions(max_iter=6, damping=0.0))
+    res = minimize_qntrm(fun, torch.zeros(n), lambda x: lambda v: v, QNTRMOptions(max_iter=6, damping=0.0))
     assert [r.accepted for r in res.history] == [True] + [False] * 5
     torch.testing.assert_close(res.x, calls[1])
     assert res.fun == pytest.approx(base(calls[1])[0])
     radii = [r.radius for r in res.history]
-    for before, after in zip(radii[1:], radii[2:]):
+    for before, after in itertools.pairwise(radii[1:]):
         assert after == pytest.approx(0.3 * before)
 
 
 def test_radius_grows_only_on_a_good_boundary_step_and_is_capped():
     n = 3
-    res = minimize_qntrm(quadratic(torch.eye(n), -10 * torch.ones(n)), torch.zeros(n),
-                         lambda x: (lambda v: v), QNTRMOptions(max_iter=6, damping=0.0, initial_radius=0.01))
+    res = minimize_qntrm(
+        quadratic(torch.eye(n), -10 * torch.ones(n)),
+        torch.zeros(n),
+        lambda x: lambda v: v,
+        QNTRMOptions(max_iter=6, damping=0.0, initial_radius=0.01),
+    )
     radii = [r.radius for r in res.history]
     assert radii[:4] == pytest.approx([0.01, 0.02, 0.04, 0.08])
     assert radii[4] == pytest.approx(0.1)  # min(δ̄, ω̄·δ)
@@ -276,7 +307,7 @@ def test_non_finite_trial_values_are_rejected_logged_and_the_solver_goes_on():
             return float("nan"), g * float("nan")
         return f, g
 
-    res = minimize_qntrm(fun, torch.zeros(n), lambda x: (lambda v: v), QNTRMOptions(max_iter=5, damping=0.0))
+    res = minimize_qntrm(fun, torch.zeros(n), lambda x: lambda v: v, QNTRMOptions(max_iter=5, damping=0.0))
     first = res.history[0]
     assert not first.accepted and not first.bfgs_updated and "non-finite" in first.reason
     assert res.n_accepted >= 1 and bool(torch.isfinite(res.x).all())
@@ -285,10 +316,10 @@ def test_non_finite_trial_values_are_rejected_logged_and_the_solver_goes_on():
 
 def test_zero_gradient_and_non_finite_start_leave_x0_untouched():
     x0 = torch.ones(3)
-    res = minimize_qntrm(lambda x: (0.0, torch.zeros(3)), x0, lambda x: (lambda v: v))
+    res = minimize_qntrm(lambda x: (0.0, torch.zeros(3)), x0, lambda x: lambda v: v)
     assert res.status == "gtol" and res.nit == 0
     torch.testing.assert_close(res.x, x0)
-    res = minimize_qntrm(lambda x: (float("inf"), torch.zeros(3)), x0, lambda x: (lambda v: v))
+    res = minimize_qntrm(lambda x: (float("inf"), torch.zeros(3)), x0, lambda x: lambda v: v)
     assert res.status == "nonfinite_start"
     torch.testing.assert_close(res.x, x0)
 
@@ -296,8 +327,12 @@ def test_zero_gradient_and_non_finite_start_leave_x0_untouched():
 def test_without_curvature_updates_the_solver_still_descends():
     n = 5
     a = spd(n, cond=10.0, seed=16)
-    res = minimize_qntrm(quadratic(a, torch.ones(n)), torch.zeros(n), lambda x: (lambda v: a @ v),
-                         QNTRMOptions(min_curvature=1e9, max_iter=10))
+    res = minimize_qntrm(
+        quadratic(a, torch.ones(n)),
+        torch.zeros(n),
+        lambda x: lambda v: a @ v,
+        QNTRMOptions(min_curvature=1e9, max_iter=10),
+    )
     assert res.n_bfgs_updates == 0
     assert res.n_accepted >= 1 and res.fun < 0
 
@@ -316,15 +351,18 @@ def test_metric_initial_hessian_makes_the_first_step_the_natural_gradient_step()
     torch.testing.assert_close(rec.fun_points[1], expected, rtol=1e-7, atol=1e-10)
 
 
-@pytest.mark.parametrize("kwargs, field", [
-    ({"accept_ratio": 0.8, "expand_ratio": 0.75}, "accept_ratio"),
-    ({"expand_factor": 1.0}, "expand_factor"),
-    ({"max_radius": 0.0}, "max_radius"),
-    ({"max_iter": 0}, "max_iter"),
-    ({"initial_radius": 0.5}, "initial_radius"),
-    ({"constraint": "box"}, "constraint"),
-    ({"shrink_factor": float("nan")}, "shrink_factor"),
-])
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        ({"accept_ratio": 0.8, "expand_ratio": 0.75}, "accept_ratio"),
+        ({"expand_factor": 1.0}, "expand_factor"),
+        ({"max_radius": 0.0}, "max_radius"),
+        ({"max_iter": 0}, "max_iter"),
+        ({"initial_radius": 0.5}, "initial_radius"),
+        ({"constraint": "box"}, "constraint"),
+        ({"shrink_factor": float("nan")}, "shrink_factor"),
+    ],
+)
 def test_invalid_options_are_refused_with_the_field_named(kwargs, field):
     with pytest.raises(ValueError, match=field):
         QNTRMOptions(**kwargs)
@@ -333,8 +371,9 @@ def test_invalid_options_are_refused_with_the_field_named(kwargs, field):
 def test_singular_metric_is_made_definite_by_damping():
     n = 5
     a = spd(n, seed=19)
-    res = minimize_qntrm(quadratic(a, torch.ones(n)), torch.zeros(n), lambda x: (lambda v: torch.zeros_like(v)),
-                         QNTRMOptions(damping=0.1))
+    res = minimize_qntrm(
+        quadratic(a, torch.ones(n)), torch.zeros(n), lambda x: lambda v: torch.zeros_like(v), QNTRMOptions(damping=0.1)
+    )
     assert res.n_accepted >= 1 and res.fun < 0 and bool(torch.isfinite(res.x).all())
 
 
@@ -342,8 +381,7 @@ def test_indefinite_metric_never_yields_a_corrupt_iterate():
     n = 4
     indefinite = torch.diag(torch.tensor([1.0, -2.0, 1.0, -0.5]))
     f0 = quadratic(torch.eye(n), torch.ones(n))
-    res = minimize_qntrm(f0, torch.zeros(n), lambda x: (lambda v: indefinite @ v),
-                         QNTRMOptions(damping=0.0, max_iter=6))
+    res = minimize_qntrm(f0, torch.zeros(n), lambda x: lambda v: indefinite @ v, QNTRMOptions(damping=0.0, max_iter=6))
     assert bool(torch.isfinite(res.x).all())
     assert res.fun <= f0(torch.zeros(n))[0]
     assert all(r.accepted or r.reason for r in res.history if r.step_metric_norm_sq == 0.0)
@@ -353,6 +391,22 @@ def test_unconverged_cg_still_gives_descent():
     n = 30
     a = spd(n, cond=1e3, seed=20)
     metric = spd(n, cond=1e3, seed=21)
-    res = minimize_qntrm(quadratic(a, torch.ones(n)), torch.zeros(n), lambda x: (lambda v: metric @ v),
-                         QNTRMOptions(cg_max_iter=1, max_iter=10))
+    res = minimize_qntrm(
+        quadratic(a, torch.ones(n)),
+        torch.zeros(n),
+        lambda x: lambda v: metric @ v,
+        QNTRMOptions(cg_max_iter=1, max_iter=10),
+    )
     assert res.n_accepted >= 1 and res.fun < 0
+
+
+def test_the_design_notes_name_table_is_the_config_to_solver_mapping():
+    from pathlib import Path
+
+    from qntrpo.rl.config import QNTRM_NAMES, QNTRPOConfig
+
+    text = (Path(__file__).parents[1] / "docs" / "design.md").read_text()
+    for name, solver in QNTRM_NAMES.items():
+        assert f"| `{name}` (`--{name.replace('_', '-')}`) | `{solver}` |" in text
+    options = QNTRPOConfig(inner_iterations=3, trust_region="kl", initial_hessian="fisher").qntrm_options()
+    assert (options.max_iter, options.constraint, options.initial_hessian) == (3, "kl", "metric")

@@ -23,8 +23,26 @@ TEST_ENV_PATH = {**os.environ, "PYTHONPATH": str(Path(__file__).parent)}
 
 
 def train(out, algo="qntrpo", steps=2048, extra=(), env_id="CartPole-v1", check=True, **popen):
-    args = [QNTRPO_BIN, "train", "--env", env_id, "--algo", algo, "--total-steps", str(steps), "--batch-size", "512",
-            "--n-envs", "4", "--checkpoint-every", "1", "--out", str(out), "--no-progress", *extra]
+    args = [
+        QNTRPO_BIN,
+        "train",
+        "--env",
+        env_id,
+        "--algo",
+        algo,
+        "--total-steps",
+        str(steps),
+        "--batch-size",
+        "512",
+        "--n-envs",
+        "4",
+        "--checkpoint-every",
+        "1",
+        "--out",
+        str(out),
+        "--no-progress",
+        *extra,
+    ]
     if popen:
         return subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, **popen)
     res = subprocess.run(args, capture_output=True, text=True, timeout=600, env=TEST_ENV_PATH)
@@ -133,18 +151,19 @@ def test_a_zero_gradient_leaves_the_policy_unchanged():
 
     problem = gaussian_problem()
     problem.advantages = torch.zeros_like(problem.advantages)  # L is constant: ∇f = 0
-    theta, info = trpo_step(problem, TRPOStepOptions())
-    assert torch.equal(theta, problem.theta_old) and not info["step_accepted"]
-    theta, info = qntrpo_step(problem, QNTRMOptions())
-    assert torch.equal(theta, problem.theta_old) and info["solver_status"] == "gtol" and not info["step_accepted"]
+    step = trpo_step(problem, TRPOStepOptions())
+    assert torch.equal(step.theta, problem.theta_old) and not step.accepted
+    step = qntrpo_step(problem, QNTRMOptions())
+    assert torch.equal(step.theta, problem.theta_old) and step.details.solver_status == "gtol" and not step.accepted
 
 
 @pytest.mark.slow
 def test_sampling_workers_exit_when_the_training_process_is_killed(tmp_path):
     import psutil
 
-    proc = train(tmp_path / "run", "trpo", steps=512 * 200, env_id="Hopper-v5", extra=("--n-workers", "2"),
-                 env=TEST_ENV_PATH)
+    proc = train(
+        tmp_path / "run", "trpo", steps=512 * 200, env_id="Hopper-v5", extra=("--n-workers", "2"), env=TEST_ENV_PATH
+    )
     deadline = time.time() + 60
     workers = []
     while time.time() < deadline and len(workers) < 2:
@@ -156,5 +175,5 @@ def test_sampling_workers_exit_when_the_training_process_is_killed(tmp_path):
     assert len(workers) == 2
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    gone, alive = psutil.wait_procs(workers, timeout=10)
+    _gone, alive = psutil.wait_procs(workers, timeout=10)
     assert not alive, f"workers outlived their parent: {alive}"

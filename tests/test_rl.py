@@ -1,16 +1,18 @@
 """The RL engine: distributions, Fisher products, GAE, the sampler's episode edges, and the two policy steps."""
 
-
 import numpy as np
 import pytest
 import torch
 
 from qntrpo import QNTRPO, TRPO
+from qntrpo.errors import SamplerError
 from qntrpo.optim import QNTRMOptions
+from qntrpo.rl.advantages import compute_gae
 from qntrpo.rl.distributions import Categorical, DiagGaussian
+from qntrpo.rl.normalizers import RunningMeanStd
 from qntrpo.rl.objective import SurrogateProblem
 from qntrpo.rl.policies import CategoricalPolicy, GaussianPolicy
-from qntrpo.rl.sampler import BehaviourPolicy, ParallelSampler, RunningMeanStd, Sampler, SamplerError, compute_gae
+from qntrpo.rl.sampler import BehaviourPolicy, ParallelSampler, Sampler
 from qntrpo.rl.steps import TRPOStepOptions, qntrpo_step, trpo_step
 
 DT = torch.float64
@@ -49,8 +51,9 @@ def test_distribution_formulas_match_torch_distributions():
     ref = torch.distributions.Normal(mean, log_std.exp())
     ref2 = torch.distributions.Normal(mean2, log_std2.exp())
     torch.testing.assert_close(DiagGaussian.log_prob((mean, log_std), a), ref.log_prob(a).sum(-1))
-    torch.testing.assert_close(DiagGaussian.kl((mean, log_std), (mean2, log_std2)),
-                               torch.distributions.kl_divergence(ref, ref2).sum(-1))
+    torch.testing.assert_close(
+        DiagGaussian.kl((mean, log_std), (mean2, log_std2)), torch.distributions.kl_divergence(ref, ref2).sum(-1)
+    )
     torch.testing.assert_close(DiagGaussian.entropy((mean, log_std)), ref.entropy().sum(-1))
     logits, logits2 = torch.randn(7, 4, dtype=DT), torch.randn(7, 4, dtype=DT)
     c, c2 = torch.distributions.Categorical(logits=logits), torch.distributions.Categorical(logits=logits2)
@@ -81,8 +84,14 @@ def test_analytic_fisher_equals_autodiff_and_the_kl_hessian(make):
 
 def test_subsampled_fisher_is_the_fisher_of_the_subsample():
     full = gaussian_problem(n=400)
-    sub = SurrogateProblem(full.policy, full.obs, full.actions, full.advantages, fisher_fraction=0.25,
-                           generator=torch.Generator().manual_seed(0))
+    sub = SurrogateProblem(
+        full.policy,
+        full.obs,
+        full.actions,
+        full.advantages,
+        fisher_fraction=0.25,
+        generator=torch.Generator().manual_seed(0),
+    )
     assert sub.fisher_obs.shape[0] == 100
     rows = [(full.obs == row).all(1).nonzero().item() for row in sub.fisher_obs]
     reference = SurrogateProblem(full.policy, full.obs[rows], full.actions[rows], full.advantages[rows])
@@ -111,7 +120,9 @@ def test_clipped_surrogate_agrees_near_theta_old_and_is_the_pessimistic_closed_f
     f0, g0 = plain.loss_and_grad(plain.theta_old)
     f1, g1 = clipped.loss_and_grad(clipped.theta_old)  # every ratio is 1: nothing is clipped
     assert f1 == pytest.approx(f0, abs=1e-15) and torch.allclose(g1, g0, rtol=0, atol=1e-15)
-    theta = plain.theta_old + 0.3 * torch.randn(plain.theta_old.shape, generator=torch.Generator().manual_seed(1), dtype=DT)
+    theta = plain.theta_old + 0.3 * torch.randn(
+        plain.theta_old.shape, generator=torch.Generator().manual_seed(1), dtype=DT
+    )
     with torch.no_grad():
         r = torch.exp(plain.dist.log_prob(plain._dist_params(theta, plain.obs), plain.actions) - plain.old_log_prob)
     adv = plain.advantages.numpy()
@@ -125,7 +136,9 @@ def test_clipped_surrogate_agrees_near_theta_old_and_is_the_pessimistic_closed_f
     assert favoured.any()
     _, g_all = clipped.loss_and_grad(theta)
     rows = torch.as_tensor(~favoured)
-    rest = SurrogateProblem(clipped.policy, clipped.obs[rows], clipped.actions[rows], clipped.advantages[rows], clip=0.2)
+    rest = SurrogateProblem(
+        clipped.policy, clipped.obs[rows], clipped.actions[rows], clipped.advantages[rows], clip=0.2
+    )
     _, g_rest = rest.loss_and_grad(theta)
     torch.testing.assert_close(g_all, g_rest * rows.sum() / len(rows))
 
@@ -153,7 +166,7 @@ def test_entropy_bonus_adds_c_times_the_mean_entropy_and_its_log_std_gradient():
     # A diagonal Gaussian's entropy is Σ log σ_d + const: the bonus moves only the log-std gradient, by −c each.
     names = [name for name, _ in plain.policy.named_parameters()]
     sizes = [p.numel() for _, p in plain.policy.named_parameters()]
-    start = sum(sizes[:names.index("log_std")])
+    start = sum(sizes[: names.index("log_std")])
     difference = g1 - g0
     log_std = slice(start, start + sizes[names.index("log_std")])
     torch.testing.assert_close(difference[log_std], torch.full_like(difference[log_std], -0.3))
@@ -165,12 +178,14 @@ def test_step_statistics_of_a_trpo_step_agree_with_the_problem():
     from qntrpo.experiments.ratios import step_statistics
 
     problem = gaussian_problem()
-    theta, _ = trpo_step(problem, TRPOStepOptions(max_kl=0.01))
+    theta = trpo_step(problem, TRPOStepOptions(max_kl=0.01)).theta
     stats = step_statistics(problem, theta)
     assert stats["surrogate_gain"] == pytest.approx(problem.loss(problem.theta_old) - problem.loss(theta), rel=1e-10)
     assert stats["kl_mean"] == pytest.approx(problem.kl(theta), rel=1e-10)
     assert stats["kl_mean"] <= stats["kl_p99"] <= stats["kl_max"] and stats["ratio_max"] > 1
-    assert stats["entropy_change"] == pytest.approx(problem.entropy(theta) - problem.entropy(problem.theta_old), abs=1e-12)
+    assert stats["entropy_change"] == pytest.approx(
+        problem.entropy(theta) - problem.entropy(problem.theta_old), abs=1e-12
+    )
     assert 0 < stats["top10_share"] <= 1
 
 
@@ -243,9 +258,13 @@ def hopper_policy():
     return BehaviourPolicy.from_module(perturbed(GaussianPolicy(11, 3, (16, 16)), scale=0.5))
 
 
-@pytest.mark.parametrize("env_id, policy", [("Hopper-v5", hopper_policy),
-                                            ("CartPole-v1", lambda: BehaviourPolicy.from_module(
-                                                perturbed(CategoricalPolicy(4, 2, (16, 16)), scale=2.0)))])
+@pytest.mark.parametrize(
+    "env_id, policy",
+    [
+        ("Hopper-v5", hopper_policy),
+        ("CartPole-v1", lambda: BehaviourPolicy.from_module(perturbed(CategoricalPolicy(4, 2, (16, 16)), scale=2.0))),
+    ],
+)
 def test_parallel_sampler_gives_the_serial_samplers_transitions(env_id, policy):
     behaviour = policy()
     dim = 11 if env_id == "Hopper-v5" else 4
@@ -254,8 +273,11 @@ def test_parallel_sampler_gives_the_serial_samplers_transitions(env_id, policy):
     low, high = (-np.ones(3), np.ones(3)) if env_id == "Hopper-v5" else (None, None)
 
     def run(seed, workers):
-        sampler = (Sampler(env_id, 4, seed, low, high) if workers == 1
-                   else ParallelSampler(env_id, 4, seed, workers, low, high))
+        sampler = (
+            Sampler(env_id, 4, seed, low, high)
+            if workers == 1
+            else ParallelSampler(env_id, 4, seed, workers, low, high)
+        )
         batches = [sampler.collect(behaviour, normalizer, 80) for _ in range(2)]  # episodes carry over
         sampler.close()
         return batches
@@ -280,11 +302,11 @@ def test_an_environment_that_raises_in_step_stops_sampling_with_a_clear_error(wo
 
 def test_trpo_step_improves_the_surrogate_within_the_kl_bound():
     problem = gaussian_problem(n=500)
-    theta, info = trpo_step(problem, TRPOStepOptions(max_kl=0.01))
-    assert info["step_accepted"]
-    assert problem.kl(theta) <= 0.015
-    assert problem.loss(theta) < problem.loss(problem.theta_old)
-    assert info["surrogate_after"] > info["surrogate_before"]
+    step = trpo_step(problem, TRPOStepOptions(max_kl=0.01))
+    assert step.accepted
+    assert problem.kl(step.theta) <= 0.015
+    assert problem.loss(step.theta) < problem.loss(problem.theta_old)
+    assert step.surrogate_after > step.surrogate_before
 
 
 @pytest.mark.parametrize("solver", ["trpo", "qntrpo"])
@@ -292,25 +314,22 @@ def test_non_finite_surrogate_keeps_the_old_parameters_and_says_why(solver):
     problem = gaussian_problem()
     problem.advantages = problem.advantages.clone()
     problem.advantages[3] = float("nan")
-    if solver == "trpo":
-        theta, info = trpo_step(problem, TRPOStepOptions())
-    else:
-        theta, info = qntrpo_step(problem, QNTRMOptions())
-    torch.testing.assert_close(theta, problem.theta_old)
-    assert not info["step_accepted"] and "non-finite" in info["step_reason"]
+    step = trpo_step(problem, TRPOStepOptions()) if solver == "trpo" else qntrpo_step(problem, QNTRMOptions())
+    torch.testing.assert_close(step.theta, problem.theta_old)
+    assert not step.accepted and "non-finite" in step.reason
 
 
 def test_qntrpo_step_improves_the_surrogate_and_respects_the_final_kl_limit():
     problem = gaussian_problem(n=500)
-    theta, info = qntrpo_step(problem, QNTRMOptions(initial_radius=0.05, max_radius=0.1))
-    assert info["step_accepted"] and info["inner_accepted"] >= 1
-    assert problem.loss(theta) < problem.loss(problem.theta_old)
-    assert info["kl"] == pytest.approx(problem.kl(theta))
-    limit = 0.5 * info["kl"]
-    limited, limited_info = qntrpo_step(problem, QNTRMOptions(initial_radius=0.05, max_radius=0.1), final_kl_limit=limit)
-    assert problem.kl(limited) <= limit
-    assert problem.loss(limited) < problem.loss(problem.theta_old)
-    assert "final KL check" in limited_info["step_reason"]
+    step = qntrpo_step(problem, QNTRMOptions(initial_radius=0.05, max_radius=0.1))
+    assert step.accepted and step.details.inner_accepted >= 1
+    assert problem.loss(step.theta) < problem.loss(problem.theta_old)
+    assert step.kl == pytest.approx(problem.kl(step.theta))
+    limit = 0.5 * step.kl
+    limited = qntrpo_step(problem, QNTRMOptions(initial_radius=0.05, max_radius=0.1), final_kl_limit=limit)
+    assert problem.kl(limited.theta) <= limit
+    assert problem.loss(limited.theta) < problem.loss(problem.theta_old)
+    assert "final KL check" in limited.reason
 
 
 def test_predict_save_load_round_trip(tmp_path):
@@ -338,7 +357,9 @@ def test_float32_fisher_products_change_a_policy_step_by_less_than_1e_4(seed):
     f64, f32 = p64.fisher_at(p64.theta_old)(v), p32.fisher_at(p32.theta_old)(v)
     assert f32.dtype == torch.float64 and (f32 - f64).norm() <= 1e-5 * f64.norm()
     theta_old = p64.theta_old
-    for step in (lambda p: qntrpo_step(p, QNTRMOptions(initial_hessian=1.0)), lambda p: trpo_step(p, TRPOStepOptions())):
-        a, _ = step(p64)
-        b, _ = step(p32)
+    for step in (
+        lambda p: qntrpo_step(p, QNTRMOptions(initial_hessian=1.0)),
+        lambda p: trpo_step(p, TRPOStepOptions()),
+    ):
+        a, b = step(p64).theta, step(p32).theta
         assert (a - b).norm() <= 1e-4 * (a - theta_old).norm()

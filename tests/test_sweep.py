@@ -13,8 +13,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from qntrpo.errors import ConfigError
 from qntrpo.experiments.spec import load_spec
-from qntrpo.rl.config import ConfigError
 
 QNTRPO_BIN = str(Path(sys.executable).parent / "qntrpo")
 RAY_BIN = str(Path(sys.executable).parent / "ray")
@@ -51,21 +51,26 @@ def test_spec_builds_the_grid_with_overrides(tmp_path):
     assert spec.thresholds == {"CartPole-v1": 30.0} and spec.budgets == [512]
 
 
-@pytest.mark.parametrize("text, needle", [
-    ("envs: [CartPole-v1]\nalgos: [trpo]\nseeds: [0]\ntotal_steps: 10\nbatch_sise: 5\n", "batch_sise"),
-    ("envs: [CartPole-v1]\nalgos: [ppo]\nseeds: [0]\ntotal_steps: 10\n", "ppo"),
-    ("envs: [CartPol-v1]\nalgos: [trpo]\nseeds: [0]\ntotal_steps: 10\n", "CartPole-v1"),
-    ("envs: [CartPole-v1]\nalgos: [trpo]\nseeds: [-1]\ntotal_steps: 10\n", "seeds"),
-    ("envs: [CartPole-v1]\nalgos: [trpo]\nseeds: [0]\n", "total_steps"),
-    ("envs: [CartPole-v1]\nalgos: [qntrpo]\nseeds: [0]\ntotal_steps: 10\nmax_radius: -1\n", "max_radius"),
-    ("envs: [CartPole-v1\n", "not valid YAML"),
-])
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        ("envs: [CartPole-v1]\nalgos: [trpo]\nseeds: [0]\ntotal_steps: 10\nbatch_sise: 5\n", "batch_sise"),
+        ("envs: [CartPole-v1]\nalgos: [ppo]\nseeds: [0]\ntotal_steps: 10\n", "ppo"),
+        ("envs: [CartPol-v1]\nalgos: [trpo]\nseeds: [0]\ntotal_steps: 10\n", "CartPole-v1"),
+        ("envs: [CartPole-v1]\nalgos: [trpo]\nseeds: [-1]\ntotal_steps: 10\n", "seeds"),
+        ("envs: [CartPole-v1]\nalgos: [trpo]\nseeds: [0]\n", "total_steps"),
+        ("envs: [CartPole-v1]\nalgos: [qntrpo]\nseeds: [0]\ntotal_steps: 10\nmax_radius: -1\n", "max_radius"),
+        ("envs: [CartPole-v1\n", "not valid YAML"),
+    ],
+)
 def test_bad_specs_are_refused_naming_the_problem(tmp_path, text, needle):
     path = tmp_path / "bad.yaml"
     path.write_text(text)
     with pytest.raises(ConfigError, match=needle):
         load_spec(path)
-    res = subprocess.run([QNTRPO_BIN, "sweep", str(path), "--out", str(tmp_path / "out")], capture_output=True, text=True)
+    res = subprocess.run(
+        [QNTRPO_BIN, "sweep", str(path), "--out", str(tmp_path / "out")], capture_output=True, text=True
+    )
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1 and not (tmp_path / "out").exists()
 
 
@@ -83,16 +88,24 @@ def check_complete(root, steps=1024, batch=256):
 def test_local_sweep_is_resumable_and_reports(tmp_path):
     spec = write_spec(tmp_path)
     out = tmp_path / "sweep"
-    res = subprocess.run([QNTRPO_BIN, "sweep", str(spec), "--out", str(out), "--workers", "2"],
-                         capture_output=True, text=True, timeout=600)
+    res = subprocess.run(
+        [QNTRPO_BIN, "sweep", str(spec), "--out", str(out), "--workers", "2"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert res.returncode == 0, res.stderr + res.stdout
     check_complete(out)
     # Half-finished run: remove the final model and the last checkpoint, as a kill would have left it.
     run = out / "CartPole-v1" / "trpo" / "seed-1"
     (run / "model.pt").unlink()
     sorted((run / "checkpoints").glob("*.pt"))[-1].unlink()
-    res = subprocess.run([QNTRPO_BIN, "sweep", str(spec), "--out", str(out), "--report", str(tmp_path / "report")],
-                         capture_output=True, text=True, timeout=600)
+    res = subprocess.run(
+        [QNTRPO_BIN, "sweep", str(spec), "--out", str(out), "--report", str(tmp_path / "report")],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert res.returncode == 0, res.stderr + res.stdout
     statuses = [line.split()[0] for line in res.stdout.splitlines() if "/seed-" in line and "(attempts" in line]
     assert sorted(statuses) == ["done", "skipped", "skipped", "skipped"]
@@ -107,9 +120,15 @@ def test_local_sweep_is_resumable_and_reports(tmp_path):
     # The spec edited between two invocations: its cells no longer match their finished directories.
     spec.write_text(spec.read_text().replace("max_radius: 0.02", "max_radius: 0.05"))
     before = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}
-    res = subprocess.run([QNTRPO_BIN, "sweep", str(spec), "--out", str(out)], capture_output=True, text=True, timeout=120)
+    res = subprocess.run(
+        [QNTRPO_BIN, "sweep", str(spec), "--out", str(out)], capture_output=True, text=True, timeout=120
+    )
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
-    assert "2 run directories" in res.stderr and "qntrpo-kl/seed-0 (max_radius)" in res.stderr and "new --out" in res.stderr
+    assert (
+        "2 run directories" in res.stderr
+        and "qntrpo-kl/seed-0 (max_radius)" in res.stderr
+        and "new --out" in res.stderr
+    )
     assert {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()} == before
 
 
@@ -125,9 +144,23 @@ def ray_cluster():
     base = Path(tempfile.mkdtemp(prefix="/tmp/qr"))  # short: Ray's unix sockets have a path limit
     env = dict(os.environ, HOME=str(base), RAY_TMPDIR=str(base), RAY_USAGE_STATS_ENABLED="0")
     port = free_port()
-    start = subprocess.run([RAY_BIN, "start", "--head", "--node-ip-address=127.0.0.1", f"--port={port}",
-                            "--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats",
-                            f"--temp-dir={base}"], env=env, capture_output=True, text=True, timeout=180)
+    start = subprocess.run(
+        [
+            RAY_BIN,
+            "start",
+            "--head",
+            "--node-ip-address=127.0.0.1",
+            f"--port={port}",
+            "--num-cpus=2",
+            "--include-dashboard=false",
+            "--disable-usage-stats",
+            f"--temp-dir={base}",
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
     assert start.returncode == 0, start.stderr
     try:
         yield f"127.0.0.1:{port}", env
@@ -152,8 +185,13 @@ def test_ray_sweep_survives_a_killed_worker(tmp_path, ray_cluster):
     address, env = ray_cluster
     spec = write_spec(tmp_path, steps=256 * 12)
     out = tmp_path / "sweep"
-    sweep = subprocess.Popen([QNTRPO_BIN, "sweep", str(spec), "--out", str(out), "--ray", address],
-                             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    sweep = subprocess.Popen(
+        [QNTRPO_BIN, "sweep", str(spec), "--out", str(out), "--ray", address],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     killed = None
     deadline = time.time() + 240
     while time.time() < deadline and killed is None:
@@ -177,11 +215,17 @@ def test_ray_sweep_survives_a_killed_worker(tmp_path, ray_cluster):
 def test_the_sb3_peer_runs_in_the_same_sweep_and_report(tmp_path):
     pytest.importorskip("sb3_contrib")
     spec = tmp_path / "peer.yaml"
-    spec.write_text("envs: [CartPole-v1]\nalgos: [trpo, sb3-trpo]\nseeds: [0]\ntotal_steps: 4096\n"
-                    "batch_size: 1024\nn_envs: 2\neval_episodes: 1\nbudgets: [2048]\n")
+    spec.write_text(
+        "envs: [CartPole-v1]\nalgos: [trpo, sb3-trpo]\nseeds: [0]\ntotal_steps: 4096\n"
+        "batch_size: 1024\nn_envs: 2\neval_episodes: 1\nbudgets: [2048]\n"
+    )
     out = tmp_path / "sweep"
-    res = subprocess.run([QNTRPO_BIN, "sweep", str(spec), "--out", str(out), "--report", str(tmp_path / "report")],
-                         capture_output=True, text=True, timeout=600)
+    res = subprocess.run(
+        [QNTRPO_BIN, "sweep", str(spec), "--out", str(out), "--report", str(tmp_path / "report")],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert res.returncode == 0, res.stdout + res.stderr
     peer = out / "CartPole-v1" / "sb3-trpo" / "seed-0"
     progress = pd.read_csv(peer / "progress.csv")

@@ -7,8 +7,12 @@ process that only needs part of the package (a sampling worker, say) does not im
 __version__ = "0.1.0"
 
 _EXPORTS = {
-    "QNTRPO": "qntrpo.rl.agent", "TRPO": "qntrpo.rl.agent", "PolicyOptimizer": "qntrpo.rl.agent",
-    "ConfigError": "qntrpo.rl.config", "QNTRPOConfig": "qntrpo.rl.config", "TRPOConfig": "qntrpo.rl.config",
+    "QNTRPO": "qntrpo.rl.agent",
+    "TRPO": "qntrpo.rl.agent",
+    "PolicyOptimizer": "qntrpo.rl.agent",
+    "ConfigError": "qntrpo.errors",
+    "QNTRPOConfig": "qntrpo.rl.config",
+    "TRPOConfig": "qntrpo.rl.config",
 }
 __all__ = [*_EXPORTS, "__version__"]
 

@@ -10,10 +10,15 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Sequence
 from dataclasses import fields
-from typing import Any, NoReturn, Sequence
+from typing import TYPE_CHECKING, Any, NoReturn
 
-from .rl.config import CONFIGS, CommonConfig, ConfigError, QNTRPOConfig, TRPOConfig, flag
+from .errors import CheckpointError, ConfigError, SamplerError, flag
+from .rl.config import CONFIGS, CommonConfig, QNTRPOConfig, TRPOConfig, parse_int
+
+if TYPE_CHECKING:
+    from rich.progress import Progress
 
 
 class UsageError(Exception):
@@ -39,99 +44,139 @@ def _hyperparameter_fields() -> list:
 
 
 def build_parser() -> Parser:
-    parser = Parser(prog="qntrpo", description="Quasi-Newton Trust Region Policy Optimization (and TRPO) for Gymnasium.")
+    parser = Parser(
+        prog="qntrpo", description="Quasi-Newton Trust Region Policy Optimization (and TRPO) for Gymnasium."
+    )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
 
-    train = sub.add_parser("train", help="train a policy and write a run directory",
-                           description="Train with QNTRPO or TRPO; writes config.json, progress.csv, checkpoints/ and model.pt to --out.")
+    train = sub.add_parser(
+        "train",
+        help="train a policy and write a run directory",
+        description="Train with QNTRPO or TRPO; writes config.json, progress.csv, checkpoints/ and model.pt to --out.",
+    )
     train.add_argument("--env", required=True, help="Gymnasium environment id, e.g. Hopper-v5")
     train.add_argument("--algo", required=True, choices=sorted(CONFIGS), help="policy-step solver")
     train.add_argument("--total-steps", required=True, help="environment steps to train for (whole iterations)")
     train.add_argument("--seed", default="0", help="random seed (default 0)")
     train.add_argument("--out", required=True, help="run directory to create")
-    train.add_argument("--label", default=None, help="name of this variant in plots and reports (default: the algorithm)")
+    train.add_argument(
+        "--label", default=None, help="name of this variant in plots and reports (default: the algorithm)"
+    )
     train.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its newest checkpoint")
     train.add_argument("--no-progress", action="store_true", help="no progress bar; one log line per iteration")
-    train.add_argument("--torch-threads", default="1", help="intra-op threads for torch (default 1: the networks are "
-                       "small, and more threads than free cores slows every small operation)")
-    groups = {CommonConfig: train.add_argument_group("hyperparameters (both algorithms)"),
-              TRPOConfig: train.add_argument_group("TRPO step (--algo trpo)"),
-              QNTRPOConfig: train.add_argument_group("QNTRM step (--algo qntrpo)")}
+    train.add_argument(
+        "--torch-threads",
+        default="1",
+        help="intra-op threads for torch (default 1: the networks are "
+        "small, and more threads than free cores slows every small operation)",
+    )
+    groups = {
+        CommonConfig: train.add_argument_group("hyperparameters (both algorithms)"),
+        TRPOConfig: train.add_argument_group("TRPO step (--algo trpo)"),
+        QNTRPOConfig: train.add_argument_group("QNTRM step (--algo qntrpo)"),
+    }
     for f, cls in _hyperparameter_fields():
         default = ",".join(map(str, f.default)) if isinstance(f.default, tuple) else f.default
-        groups[cls].add_argument(flag(f.name), dest=f"hp_{f.name}", default=None, metavar="X",
-                                 help=f"{f.metadata['help']} (default {default})")
+        groups[cls].add_argument(
+            flag(f.name),
+            dest=f"hp_{f.name}",
+            default=None,
+            metavar="X",
+            help=f"{f.metadata['help']} (default {default})",
+        )
 
-    evaluate = sub.add_parser("evaluate", help="deterministic evaluation of a trained run",
-                              description="Run the deterministic policy (mean action / most likely action) of a run directory.")
+    evaluate = sub.add_parser(
+        "evaluate",
+        help="deterministic evaluation of a trained run",
+        description="Run the deterministic policy (mean action / most likely action) of a run directory.",
+    )
     evaluate.add_argument("run_dir", help="a run directory (uses model.pt, else the newest checkpoint) or a .pt file")
     evaluate.add_argument("--episodes", default="10", help="number of episodes (default 10)")
-    evaluate.add_argument("--seed", default=None, help="seed of the evaluation episodes (default: the run's seed + 1000003)")
+    evaluate.add_argument(
+        "--seed", default=None, help="seed of the evaluation episodes (default: the run's seed + 1000003)"
+    )
     evaluate.add_argument("--json", action="store_true", help="print one JSON object")
 
-    sweep = sub.add_parser("sweep", help="run a grid of training runs from a YAML spec",
-                           description="Run envs × algos × seeds (× overrides) from SPEC into DIR/<env>/<label>/seed-<s>/. "
-                                       "Rerunning skips finished runs and resumes unfinished ones.")
+    sweep = sub.add_parser(
+        "sweep",
+        help="run a grid of training runs from a YAML spec",
+        description="Run envs × algos × seeds (× overrides) from SPEC into DIR/<env>/<label>/seed-<s>/. "
+        "Rerunning skips finished runs and resumes unfinished ones.",
+    )
     sweep.add_argument("spec", help="YAML spec (see experiments/1m.yaml)")
     sweep.add_argument("--out", required=True, help="sweep directory")
     sweep.add_argument("--workers", default=None, help="concurrent runs on the local pool (default: number of cores)")
-    sweep.add_argument("--ray", default=None, metavar="ADDRESS", help="run on an existing Ray cluster ('auto' or host:port)")
-    sweep.add_argument("--retries", default="2", help="retries of a run whose process dies, from its checkpoint (default 2)")
-    sweep.add_argument("--report", default=None, metavar="REPORT_DIR", help="write the report there when the sweep ends")
+    sweep.add_argument(
+        "--ray", default=None, metavar="ADDRESS", help="run on an existing Ray cluster ('auto' or host:port)"
+    )
+    sweep.add_argument(
+        "--retries", default="2", help="retries of a run whose process dies, from its checkpoint (default 2)"
+    )
+    sweep.add_argument(
+        "--report", default=None, metavar="REPORT_DIR", help="write the report there when the sweep ends"
+    )
 
-    report = sub.add_parser("report", help="figures and tables of a sweep directory",
-                            description="Learning curves per env (mean ± std over seeds) and a Markdown table: final "
-                                        "deterministic return, return at budgets, AUC, steps to threshold, wall time.")
+    report = sub.add_parser(
+        "report",
+        help="figures and tables of a sweep directory",
+        description="Learning curves per env (mean ± std over seeds) and a Markdown table: final "
+        "deterministic return, return at budgets, AUC, steps to threshold, wall time.",
+    )
     report.add_argument("sweep_dir", help="a sweep directory")
     report.add_argument("--out", required=True, help="report directory (report.md, metrics.json, <env>.png)")
-    report.add_argument("--spec", default=None, help="spec with budgets/thresholds/eval_episodes (default: DIR/spec.yaml)")
+    report.add_argument(
+        "--spec", default=None, help="spec with budgets/thresholds/eval_episodes (default: DIR/spec.yaml)"
+    )
 
-    plot = sub.add_parser("plot", help="learning curves of one or more runs",
-                          description="Return vs environment steps; runs grouped by algorithm (mean ± std across seeds), one panel per env.")
+    plot = sub.add_parser(
+        "plot",
+        help="learning curves of one or more runs",
+        description="Return vs environment steps; runs grouped by algorithm (mean ± std across seeds), "
+        "one panel per env.",
+    )
     plot.add_argument("run_dirs", nargs="+", help="run directories")
     plot.add_argument("--out", required=True, help="output PNG file")
     plot.add_argument("--title", default=None, help="figure title")
     return parser
 
 
-def _int(name: str, raw: str, minimum: int) -> int:
-    try:
-        value = float(raw)
-        if not value.is_integer():
-            raise ValueError
-        value = int(value)
-    except (TypeError, ValueError, OverflowError):
-        raise ConfigError(f"{name} must be an integer, got {raw!r}") from None
-    if value < minimum:
-        raise ConfigError(f"{name} must be ≥ {minimum}, got {value}")
-    return value
-
-
 def _train(args: argparse.Namespace) -> int:
+    import torch
+
     from .rl.envs import check_env_id
     from .run import execute_run, prepare_run
 
-    import torch
-
-    total_steps = _int("--total-steps", args.total_steps, 1)
-    seed = _int("--seed", args.seed, 0)
-    torch.set_num_threads(_int("--torch-threads", args.torch_threads, 1))
+    total_steps = parse_int("total_steps", args.total_steps, 1)
+    seed = parse_int("seed", args.seed, 0)
+    torch.set_num_threads(parse_int("torch_threads", args.torch_threads, 1))
     given = {k[3:]: v for k, v in vars(args).items() if k.startswith("hp_") and v is not None}
     config_class = CONFIGS[args.algo]
     for name in given:
         if name not in config_class.field_names():
             other = next(a for a, c in CONFIGS.items() if name in c.field_names())
-            raise ConfigError(f"{flag(name)} applies to --algo {other} only: remove it or use --algo {other}")
+            raise ConfigError(f"{name} applies to algo {other} only: remove it or use algo {other}", (name, "algo"))
     config_class.from_dict(given)  # every hyperparameter checked before the env id and the output directory
     check_env_id(args.env)
-    agent, run, rows = prepare_run(args.out, args.algo, args.env, seed, total_steps, given,
-                                   overwrite=args.overwrite, resume=args.resume, command=sys.argv, label=args.label)
+    agent, run, rows = prepare_run(
+        args.out,
+        args.algo,
+        args.env,
+        seed,
+        total_steps,
+        given,
+        overwrite=args.overwrite,
+        resume=args.resume,
+        command=sys.argv,
+        label=args.label,
+    )
     with _Reporter(total_steps, agent.env_steps, args.algo, args.no_progress) as report:
         rows = execute_run(agent, run, rows, total_steps, callback=report)
     last = rows[-1] if rows else {}
-    print(f"trained {args.algo} on {args.env} for {agent.env_steps} steps ({agent.iteration} iterations); "
-          f"last batch return {last.get('return_mean', math.nan):.1f}; run directory {run.path}")
+    print(
+        f"trained {args.algo} on {args.env} for {agent.env_steps} steps ({agent.iteration} iterations); "
+        f"last batch return {last.get('return_mean', math.nan):.1f}; run directory {run.path}"
+    )
     return 0
 
 
@@ -141,14 +186,20 @@ class _Reporter:
     def __init__(self, total: int, done: int, algo: str, plain: bool):
         self.total, self.done, self.algo = total, done, algo
         self.plain = plain or not sys.stderr.isatty()
-        self.progress = None
+        self.progress: Progress | None = None
 
-    def __enter__(self) -> "_Reporter":
+    def __enter__(self) -> _Reporter:
         if not self.plain:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-            self.progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                                     TextColumn("{task.fields[stats]}"), TimeRemainingColumn(), transient=False)
+            self.progress = Progress(
+                TextColumn("[bold]{task.description}"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("{task.fields[stats]}"),
+                TimeRemainingColumn(),
+                transient=False,
+            )
             self.progress.start()
             self.task = self.progress.add_task(self.algo, total=self.total, completed=self.done, stats="")
         return self
@@ -160,8 +211,11 @@ class _Reporter:
         if self.progress is not None:
             self.progress.update(self.task, completed=min(row["env_steps"], self.total), stats=stats)
         else:
-            print(f"iter {row['iteration']:4d}  steps {row['env_steps']:8d}  {stats}  "
-                  f"time {row['time_total']:.2f}s", file=sys.stderr, flush=True)
+            print(
+                f"iter {row['iteration']:4d}  steps {row['env_steps']:8d}  {stats}  time {row['time_total']:.2f}s",
+                file=sys.stderr,
+                flush=True,
+            )
 
     def __exit__(self, *exc: object) -> None:
         if self.progress is not None:
@@ -172,28 +226,36 @@ def _evaluate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     import numpy as np
+    import torch
 
     from .rl.agent import PolicyOptimizer
     from .run import RunDirectory
 
-    import torch
-
     torch.set_num_threads(1)
-    episodes = _int("--episodes", args.episodes, 1)
-    seed = None if args.seed is None else _int("--seed", args.seed, 0)
+    episodes = parse_int("episodes", args.episodes, 1)
+    seed = None if args.seed is None else parse_int("seed", args.seed, 0)
     path = Path(args.run_dir)
     if path.is_dir():
         path = RunDirectory(path).latest_model_path()
     agent = PolicyOptimizer.load(path)
     returns = agent.evaluate(episodes, seed=seed)
-    result = {"mean_return": float(np.mean(returns)), "std_return": float(np.std(returns)), "episodes": episodes,
-              "returns": returns, "env_id": agent.env_id, "algo": agent.algo, "env_steps": agent.env_steps,
-              "model": str(path)}
+    result = {
+        "mean_return": float(np.mean(returns)),
+        "std_return": float(np.std(returns)),
+        "episodes": episodes,
+        "returns": returns,
+        "env_id": agent.env_id,
+        "algo": agent.algo,
+        "env_steps": agent.env_steps,
+        "model": str(path),
+    }
     if args.json:
         print(json.dumps(result))
     else:
-        print(f"{agent.algo} on {agent.env_id} after {agent.env_steps} steps: "
-              f"return {result['mean_return']:.1f} ± {result['std_return']:.1f} over {episodes} episodes")
+        print(
+            f"{agent.algo} on {agent.env_id} after {agent.env_steps} steps: "
+            f"return {result['mean_return']:.1f} ± {result['std_return']:.1f} over {episodes} episodes"
+        )
     return 0
 
 
@@ -206,8 +268,8 @@ def _sweep(args: argparse.Namespace) -> int:
     from .io import atomic_write_text
 
     spec = load_spec(args.spec)
-    workers = _int("--workers", args.workers, 1) if args.workers is not None else (os.cpu_count() or 1)
-    retries = _int("--retries", args.retries, 0)
+    workers = parse_int("workers", args.workers, 1) if args.workers is not None else (os.cpu_count() or 1)
+    retries = parse_int("retries", args.retries, 0)
     root = Path(args.out).resolve()
     check_existing(spec.cells, root)
     root.mkdir(parents=True, exist_ok=True)
@@ -217,9 +279,14 @@ def _sweep(args: argparse.Namespace) -> int:
         c = outcome.cell
         print(f"{outcome.status:7s} {c.env}/{c.label}/seed-{c.seed} (attempts {outcome.attempts})", flush=True)
 
-    print(f"sweep: {len(spec.cells)} runs into {root} on "
-          f"{'Ray at ' + args.ray if args.ray else f'{workers} local workers'}", flush=True)
-    outcomes = run_ray(spec, root, args.ray, retries, done) if args.ray else run_local(spec, root, workers, retries, done)
+    print(
+        f"sweep: {len(spec.cells)} runs into {root} on "
+        f"{'Ray at ' + args.ray if args.ray else f'{workers} local workers'}",
+        flush=True,
+    )
+    outcomes = (
+        run_ray(spec, root, args.ray, retries, done) if args.ray else run_local(spec, root, workers, retries, done)
+    )
     counts = summarize(outcomes)
     print("sweep finished: " + ", ".join(f"{n} {k}" for k, n in sorted(counts.items())))
     if args.report:
@@ -256,9 +323,6 @@ def _plot(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from .io import CheckpointError
-    from .rl.sampler import SamplerError
-
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -266,15 +330,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         return commands[args.command](args)
     except UsageError as exc:
         print(str(exc), file=sys.stderr)
-    except (ConfigError, CheckpointError) as exc:
+    except ConfigError as exc:
+        print(f"qntrpo: error: {exc.for_cli()}", file=sys.stderr)
+    except CheckpointError as exc:
         print(f"qntrpo: error: {exc}", file=sys.stderr)
     except SamplerError as exc:
-        print(f"qntrpo: error: {exc}; the run directory keeps everything up to its last checkpoint "
-              f"(continue with --resume once the environment is fixed)", file=sys.stderr)
+        print(
+            f"qntrpo: error: {exc}; the run directory keeps everything up to its last checkpoint "
+            f"(continue with --resume once the environment is fixed)",
+            file=sys.stderr,
+        )
         return 1
     except KeyboardInterrupt:
-        print("qntrpo: interrupted; the run directory holds everything up to the last checkpoint "
-              "(continue with --resume)", file=sys.stderr)
+        print(
+            "qntrpo: interrupted; the run directory holds everything up to the last checkpoint "
+            "(continue with --resume)",
+            file=sys.stderr,
+        )
         return 130
     return 2
 

@@ -16,12 +16,10 @@ from typing import Any
 
 import torch
 
+from .errors import CheckpointError
+
 CHECKPOINT_FORMAT = "qntrpo-checkpoint"
 CHECKPOINT_VERSION = 1
-
-
-class CheckpointError(ValueError):
-    """A checkpoint is missing, corrupt, of a newer format, or does not match what was asked for."""
 
 
 # Fault injection for tests: seconds to wait between writing a temporary file and renaming it, to widen
@@ -69,13 +67,17 @@ def load_checkpoint(path: str | Path) -> dict:
         raise CheckpointError(f"no checkpoint at {path}: give the path of a model.pt or a run directory")
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # noqa: BLE001 - torch raises many types for a damaged file
-        raise CheckpointError(f"checkpoint {path} is corrupt or truncated ({type(exc).__name__}); "
-                              f"use an earlier checkpoint from the run's checkpoints/ directory") from None
+    except Exception as exc:
+        raise CheckpointError(
+            f"checkpoint {path} is corrupt or truncated ({type(exc).__name__}); "
+            f"use an earlier checkpoint from the run's checkpoints/ directory"
+        ) from None
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{path} is not a qntrpo checkpoint")
     version = state.get("format_version")
     if not isinstance(version, int) or version > CHECKPOINT_VERSION:
-        raise CheckpointError(f"checkpoint {path} has format version {version!r}, newer than this qntrpo "
-                              f"understands ({CHECKPOINT_VERSION}): upgrade qntrpo")
+        raise CheckpointError(
+            f"checkpoint {path} has format version {version!r}, newer than this qntrpo "
+            f"understands ({CHECKPOINT_VERSION}): upgrade qntrpo"
+        )
     return state

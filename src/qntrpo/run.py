@@ -16,14 +16,16 @@ from __future__ import annotations
 import json
 import re
 import shutil
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import pandas as pd
 
-from .io import CheckpointError, atomic_write_json, atomic_write_text
+from .errors import CheckpointError, ConfigError
+from .io import atomic_write_json, atomic_write_text
 from .rl.agent import ALGORITHMS, PolicyOptimizer, versions
-from .rl.config import CONFIGS, ConfigError
+from .rl.config import CONFIGS, check_total_steps
 
 CHECKPOINT_RE = re.compile(r"iter-(\d+)\.pt$")
 
@@ -53,7 +55,9 @@ class RunDirectory:
             except BlockingIOError:
                 if time.monotonic() > deadline:
                     os.close(fd)
-                    raise ConfigError(f"{self.path} is being trained by another process: wait for it or stop it") from None
+                    raise ConfigError(
+                        f"{self.path} is being trained by another process: wait for it or stop it"
+                    ) from None
                 time.sleep(0.2)
         self._lock_fd = fd
 
@@ -80,8 +84,10 @@ class RunDirectory:
         try:
             return json.loads(self.config_path.read_text())
         except (OSError, json.JSONDecodeError) as exc:
-            raise ConfigError(f"{self.config_path} is missing or unreadable ({type(exc).__name__}): "
-                              f"is {self.path} a qntrpo run directory?") from None
+            raise ConfigError(
+                f"{self.config_path} is missing or unreadable ({type(exc).__name__}): "
+                f"is {self.path} a qntrpo run directory?"
+            ) from None
 
     def read_progress(self) -> pd.DataFrame:
         if not self.progress_path.exists() or self.progress_path.stat().st_size == 0:
@@ -107,15 +113,24 @@ class RunDirectory:
             return self.model_path
         checkpoints = self.checkpoints()
         if not checkpoints:
-            raise CheckpointError(f"{self.path} holds no model.pt and no checkpoints: train it first "
-                                  f"(qntrpo train ... --out {self.path})")
+            raise CheckpointError(
+                f"{self.path} holds no model.pt and no checkpoints: train it first (qntrpo train ... --out {self.path})"
+            )
         return checkpoints[-1]
 
 
-def prepare_run(out: str | Path, algo: str, env_id: str, seed: int, total_steps: int,
-                hyperparameters: dict[str, Any], overwrite: bool = False, resume: bool = False,
-                command: list[str] | None = None,
-                label: str | None = None) -> tuple[PolicyOptimizer, RunDirectory, list[dict[str, Any]]]:
+def prepare_run(
+    out: str | Path,
+    algo: str,
+    env_id: str,
+    seed: int,
+    total_steps: int,
+    hyperparameters: dict[str, Any],
+    overwrite: bool = False,
+    resume: bool = False,
+    command: list[str] | None = None,
+    label: str | None = None,
+) -> tuple[PolicyOptimizer, RunDirectory, list[dict[str, Any]]]:
     """Validate everything, then create (or reopen) the run directory and the agent.
 
     Nothing is written before the configuration, the environment and the output directory have been checked.
@@ -124,11 +139,10 @@ def prepare_run(out: str | Path, algo: str, env_id: str, seed: int, total_steps:
     """
     if algo not in ALGORITHMS:
         raise ConfigError(f"unknown algorithm {algo!r}: choose one of {', '.join(ALGORITHMS)}")
-    if isinstance(total_steps, bool) or not isinstance(total_steps, int) or total_steps < 1:
-        raise ConfigError(f"total_steps must be a positive integer, got {total_steps!r}: e.g. --total-steps 100000")
+    check_total_steps(total_steps)
     run = RunDirectory(out)
     if resume and overwrite:
-        raise ConfigError("--resume and --overwrite contradict each other: choose one")
+        raise ConfigError("resume and overwrite contradict each other: choose one", ("resume", "overwrite"))
     if resume and run.path.exists():
         run.lock()
         if run.exists():
@@ -138,18 +152,30 @@ def prepare_run(out: str | Path, algo: str, env_id: str, seed: int, total_steps:
                 run.unlock()
                 raise
     if run.path.exists() and any(p.name != ".lock" for p in run.path.iterdir()) and not overwrite:
-        raise ConfigError(f"output directory {run.path} already exists and is not empty: "
-                          f"pass --overwrite to replace it, --resume to continue it, or choose another --out")
+        raise ConfigError(
+            f"output directory {run.path} already exists and is not empty: "
+            f"pass overwrite to replace it, resume to continue it, or choose another out",
+            ("overwrite", "resume", "out"),
+        )
     if run.path.exists() and not run.path.is_dir():
-        raise ConfigError(f"output path {run.path} is a file, not a directory: choose another --out")
+        raise ConfigError(f"output path {run.path} is a file, not a directory: choose another out", ("out",))
     agent = ALGORITHMS[algo](env_id, seed=seed, **hyperparameters)  # validates config, env id and spaces
     if run.path.exists():
         shutil.rmtree(run.path)
     run.lock()
-    atomic_write_json(run.config_path, {
-        "algo": algo, "label": label or algo, "env_id": env_id, "seed": seed, "total_steps": total_steps,
-        "hyperparameters": agent.config.to_dict(), "versions": versions(), "command": command or [],
-    })
+    atomic_write_json(
+        run.config_path,
+        {
+            "algo": algo,
+            "label": label or algo,
+            "env_id": env_id,
+            "seed": seed,
+            "total_steps": total_steps,
+            "hyperparameters": agent.config.to_dict(),
+            "versions": versions(),
+            "command": command or [],
+        },
+    )
     return agent, run, []
 
 
@@ -161,16 +187,19 @@ def changed_hyperparameters(algo: str, given: dict[str, Any], saved: dict[str, A
     return sorted(key for key in config if config[key] != started_with.get(key))
 
 
-def _resume(run: RunDirectory, algo: str, env_id: str, seed: int, total_steps: int,
-            hyperparameters: dict[str, Any]) -> tuple[PolicyOptimizer, RunDirectory, list[dict[str, Any]]]:
+def _resume(
+    run: RunDirectory, algo: str, env_id: str, seed: int, total_steps: int, hyperparameters: dict[str, Any]
+) -> tuple[PolicyOptimizer, RunDirectory, list[dict[str, Any]]]:
     saved = run.read_config()
     for key, given in (("algo", algo), ("env_id", env_id), ("seed", seed)):
         if saved.get(key) != given:
             raise ConfigError(f"cannot resume {run.path}: it was started with {key}={saved.get(key)!r}, not {given!r}")
     changed = changed_hyperparameters(algo, hyperparameters, saved.get("hyperparameters") or {})
     if changed:
-        raise ConfigError(f"cannot resume {run.path} with different hyperparameters ({', '.join(changed)}): "
-                          f"give the same flags as the original run")
+        raise ConfigError(
+            f"cannot resume {run.path} with different hyperparameters ({', '.join(changed)}): "
+            f"give the same flags as the original run"
+        )
     for stale in run.path.rglob(".*.tmp"):  # half-written files of a killed process; we hold the lock
         stale.unlink(missing_ok=True)
     agent: PolicyOptimizer | None = None
@@ -193,8 +222,13 @@ def _resume(run: RunDirectory, algo: str, env_id: str, seed: int, total_steps: i
     return agent, run, rows
 
 
-def execute_run(agent: PolicyOptimizer, run: RunDirectory, rows: list[dict[str, Any]], total_steps: int,
-                callback: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
+def execute_run(
+    agent: PolicyOptimizer,
+    run: RunDirectory,
+    rows: list[dict[str, Any]],
+    total_steps: int,
+    callback: Callable[[dict[str, Any]], None] | None = None,
+) -> list[dict[str, Any]]:
     """Train ``agent`` to ``total_steps``, logging every iteration and checkpointing into ``run``."""
     every = agent.config.checkpoint_every
 

@@ -25,9 +25,19 @@ import numpy as np
 
 from ..io import atomic_write_json, atomic_write_text
 
-ZOO_MUJOCO = {"n_envs": 2, "n_steps": 1024, "batch_size": 128, "gamma": 0.99, "gae_lambda": 0.95,
-              "sub_sampling_factor": 1, "cg_max_steps": 25, "cg_damping": 0.1, "n_critic_updates": 20,
-              "learning_rate": 1e-3, "target_kl": 0.01}
+ZOO_MUJOCO = {
+    "n_envs": 2,
+    "n_steps": 1024,
+    "batch_size": 128,
+    "gamma": 0.99,
+    "gae_lambda": 0.95,
+    "sub_sampling_factor": 1,
+    "cg_max_steps": 25,
+    "cg_damping": 0.1,
+    "n_critic_updates": 20,
+    "learning_rate": 1e-3,
+    "target_kl": 0.01,
+}
 ZOO_OVERRIDES = {"HalfCheetah": {"target_kl": 0.04}}
 
 
@@ -42,7 +52,7 @@ def _require_sb3():
         import sb3_contrib  # noqa: F401
         import stable_baselines3  # noqa: F401
     except ImportError:
-        from ..rl.config import ConfigError
+        from ..errors import ConfigError
 
         raise ConfigError("the sb3-trpo peer needs sb3-contrib: pip install 'qntrpo[sb3]'") from None
 
@@ -142,10 +152,19 @@ def main(argv: list[str] | None = None) -> int:
     else:
         run.path.mkdir(parents=True, exist_ok=True)
         model = SB3TRPO("MlpPolicy", train_env, seed=args.seed, device="cpu", **params)
-        atomic_write_json(run.config_path, {
-            "algo": "sb3-trpo", "label": args.label, "env_id": args.env, "seed": args.seed,
-            "total_steps": args.total_steps, "hyperparameters": {"n_envs": n_envs, **params, "normalize": True},
-            "versions": {**versions(), "sb3_contrib": sys.modules["sb3_contrib"].__version__}, "command": sys.argv})
+        atomic_write_json(
+            run.config_path,
+            {
+                "algo": "sb3-trpo",
+                "label": args.label,
+                "env_id": args.env,
+                "seed": args.seed,
+                "total_steps": args.total_steps,
+                "hyperparameters": {"n_envs": n_envs, **params, "normalize": True},
+                "versions": {**versions(), "sb3_contrib": sys.modules["sb3_contrib"].__version__},
+                "command": sys.argv,
+            },
+        )
 
     class ProgressWriter(BaseCallback):
         """One progress row per SB3 iteration (a rollout and the train() after it).
@@ -167,9 +186,13 @@ def main(argv: list[str] | None = None) -> int:
             return True
 
         def _on_rollout_end(self) -> None:
-            self.pending = {"iteration": len(rows) + 1, "env_steps": self.num_timesteps, "episodes": len(self.episodes),
-                            "return_mean": float(np.mean(self.episodes)) if self.episodes else float("nan"),
-                            "time_sampling": time.perf_counter() - self.started}
+            self.pending = {
+                "iteration": len(rows) + 1,
+                "env_steps": self.num_timesteps,
+                "episodes": len(self.episodes),
+                "return_mean": float(np.mean(self.episodes)) if self.episodes else float("nan"),
+                "time_sampling": time.perf_counter() - self.started,
+            }
 
         def _on_training_end(self) -> None:
             self._flush()
@@ -180,8 +203,11 @@ def main(argv: list[str] | None = None) -> int:
             row, self.pending = self.pending, None
             row["time_total"] = time.perf_counter() - self.started
             if row["iteration"] % args.eval_every == 0:
-                row["eval_return"] = float(np.mean(deterministic_returns(self.model, train_env, args.env,
-                                                                         args.eval_episodes, args.seed + 10_000)))
+                row["eval_return"] = float(
+                    np.mean(
+                        deterministic_returns(self.model, train_env, args.env, args.eval_episodes, args.seed + 10_000)
+                    )
+                )
             rows.append(row)
             atomic_write_text(run.progress_path, _csv(rows))
             if row["iteration"] % args.checkpoint_every == 0:

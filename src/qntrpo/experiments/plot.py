@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 from collections import defaultdict
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import pandas as pd
 
-from ..rl.config import ConfigError
+from ..errors import ConfigError
 from ..run import RunDirectory
 
 COLORS = {"qntrpo": "tab:red", "trpo": "tab:blue", "sb3-trpo": "tab:green"}
@@ -27,11 +27,6 @@ def load_curves(run_dirs: Sequence[str | Path]) -> dict[str, dict[str, list[pd.D
         label = config.get("label") or config["algo"]
         curves[config["env_id"]][label].append(progress[["env_steps", "return_mean"]].dropna())
     return curves
-
-
-def plot_groups(groups: dict[str, list[Path]], out: str | Path, title: str | None = None) -> Path:
-    """One panel: each label's runs as mean ± std."""
-    return plot_runs([p for paths in groups.values() for p in paths], out, title=title)
 
 
 def mean_std_curve(frames: list[pd.DataFrame], points: int = 200) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -29,9 +29,13 @@ import numpy as np
 import torch
 
 from ..io import atomic_write_json, atomic_write_text
+from ..rl.agent import QNTRPO
+from ..rl.config import CommonConfig, QNTRPOConfig, TRPOConfig
+from ..rl.objective import SurrogateProblem
+from ..rl.steps import PolicyStep
 
 SETTINGS = {"batch_size": 5000, "fisher_fraction": 0.2, "fisher_precision": "float32", "final_kl_limit": 0.05}
-VARIANTS = {  # name → (solver, settings that differ from the agent's)
+VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {  # name → (solver, settings that differ from the agent's)
     "TRPO (δ = 0.01)": ("trpo", {}),
     "QNTRPO, paper (no final check)": ("qntrpo", {"final_kl_limit": None}),
     "QNTRPO, final KL check 0.05": ("qntrpo", {}),
@@ -43,7 +47,7 @@ VARIANTS = {  # name → (solver, settings that differ from the agent's)
 TOP = 10
 
 
-def step_statistics(problem, theta: torch.Tensor) -> dict[str, float]:
+def step_statistics(problem: SurrogateProblem, theta: torch.Tensor) -> dict[str, float]:
     """How the step θ_old → θ moves the ratios, KLs and entropy of ``problem``'s batch."""
     dist = problem.dist
     with torch.no_grad():
@@ -52,47 +56,77 @@ def step_statistics(problem, theta: torch.Tensor) -> dict[str, float]:
         ratio = torch.exp(dist.log_prob(new, problem.actions) - problem.old_log_prob)
         gain = (ratio - 1.0) * problem.advantages
         entropy_change = dist.entropy(new).mean() - dist.entropy(problem.old_params).mean()
-    return {"surrogate_gain": float(gain.mean()),
-            "top10_share": float(torch.topk(gain, TOP).values.sum() / gain.sum()),
-            "kl_mean": float(kl.mean()), "kl_p99": float(torch.quantile(kl, 0.99)), "kl_max": float(kl.max()),
-            "ratio_max": float(ratio.max()), "entropy_change": float(entropy_change)}
+    return {
+        "surrogate_gain": float(gain.mean()),
+        "top10_share": float(torch.topk(gain, TOP).values.sum() / gain.sum()),
+        "kl_mean": float(kl.mean()),
+        "kl_p99": float(torch.quantile(kl, 0.99)),
+        "kl_max": float(kl.max()),
+        "ratio_max": float(ratio.max()),
+        "entropy_change": float(entropy_change),
+    }
 
 
-def compare_steps(agent, batches: int) -> dict[str, dict[str, float]]:
-    """Every variant's step on each of ``batches`` batches of ``agent``; the agent then takes its own step."""
-    from ..rl.steps import TRPOStepOptions, qntrpo_step, trpo_step
+def variant_step(config: QNTRPOConfig, problem: SurrogateProblem, solver: str, changes: dict[str, Any]) -> PolicyStep:
+    """The step of one variant: ``config`` with ``changes``, by TRPO (with the config's shared settings and
+    TRPO's own defaults) or by QNTRPO, on a twin of ``problem``."""
+    from ..rl.steps import qntrpo_step, trpo_step
 
-    rows: dict[str, list[dict[str, float]]] = {name: [] for name in VARIANTS}
-    for _ in range(batches):
-        batch, problem, info = agent.collect_problem()
-        for name, (solver, changes) in VARIANTS.items():
-            config = dataclasses.replace(agent.config, **changes)
-            variant = problem.twin(config.surrogate_clip, config.entropy_coef)
-            if solver == "trpo":
-                theta, info_step = trpo_step(variant, TRPOStepOptions(max_kl=0.01, damping=config.cg_damping,
-                                                                      cg_max_iter=config.cg_iterations))
-            else:
-                theta, info_step = qntrpo_step(variant, config.qntrm_options(), config.final_kl_limit)
-            kinds = {kind: float(info_step.get(kind, np.nan)) for kind in ("steps_qn", "steps_dogleg", "steps_gd")}
-            rows[name].append({**step_statistics(problem, theta), **kinds})
-        theta, step_info = agent.policy_step(problem)
-        agent.finish_iteration(batch, problem, info, theta, step_info, 0.0)
-    return {name: {key: float(np.mean([r[key] for r in rs])) for key in rs[0]} for name, rs in rows.items()}
+    variant = dataclasses.replace(config, **changes)
+    twin = problem.twin(variant.surrogate_clip, variant.entropy_coef)
+    if solver == "trpo":
+        shared = {name: getattr(variant, name) for name in CommonConfig.field_names()}
+        return trpo_step(twin, TRPOConfig(**shared).trpo_options())
+    return qntrpo_step(twin, variant.qntrm_options(), variant.final_kl_limit)
+
+
+class ComparingQNTRPO(QNTRPO):
+    """A QNTRPO agent that, while ``compare`` is on, steps every variant from θ_old on each batch before
+    taking its own step, and records what each did."""
+
+    compare = False
+
+    def __init__(self, *args: Any, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        self.rows: dict[str, list[dict[str, float]]] = {name: [] for name in VARIANTS}
+
+    def policy_step(self, problem: SurrogateProblem) -> PolicyStep:
+        if self.compare:
+            for name, (solver, changes) in VARIANTS.items():
+                step = variant_step(self.config, problem, solver, changes)
+                details = step.details
+                kinds = {
+                    kind: float(getattr(details, kind, np.nan)) for kind in ("steps_qn", "steps_dogleg", "steps_gd")
+                }
+                self.rows[name].append({**step_statistics(problem, step.theta), **kinds})
+        return super().policy_step(problem)
+
+    def summary(self) -> dict[str, dict[str, float]]:
+        return {name: {key: float(np.mean([r[key] for r in rs])) for key in rs[0]} for name, rs in self.rows.items()}
 
 
 def markdown(result: dict[str, Any], command: str) -> str:
-    lines = [f"# Importance ratios after one policy step: {result['env']}", "",
-             f"Produced by `{command}`.", "",
-             f"A QNTRPO agent ({', '.join(f'{k} {v}' for k, v in SETTINGS.items())}) trained for "
-             f"{result['iterations']} iterations; then each variant stepped from the same θ_old on the same batch, "
-             f"for {result['batches']} batches of {SETTINGS['batch_size']} steps. Means over the batches.", "",
-             "| step | surrogate gain | top-10 share of the gain | KL mean | KL p99 | KL max | largest ratio | "
-             "entropy change | inner steps QN / dogleg / gradient |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"# Importance ratios after one policy step: {result['env']}",
+        "",
+        f"Produced by `{command}`.",
+        "",
+        f"A QNTRPO agent ({', '.join(f'{k} {v}' for k, v in SETTINGS.items())}) trained for "
+        f"{result['iterations']} iterations; then each variant stepped from the same θ_old on the same batch, "
+        f"for {result['batches']} batches of {SETTINGS['batch_size']} steps. Means over the batches.",
+        "",
+        "| step | surrogate gain | top-10 share of the gain | KL mean | KL p99 | KL max | largest ratio | "
+        "entropy change | inner steps QN / dogleg / gradient |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for name, s in result["variants"].items():
-        kinds = "—" if np.isnan(s["steps_qn"]) else f"{s['steps_qn']:.1f} / {s['steps_dogleg']:.1f} / {s['steps_gd']:.1f}"
-        lines.append(f"| {name} | {s['surrogate_gain']:.4f} | {s['top10_share']:.2f} | {s['kl_mean']:.4f} | "
-                     f"{s['kl_p99']:.3f} | {s['kl_max']:.2f} | {s['ratio_max']:.1f} | {s['entropy_change']:+.4f} | {kinds} |")
+        kinds = (
+            "—" if np.isnan(s["steps_qn"]) else f"{s['steps_qn']:.1f} / {s['steps_dogleg']:.1f} / {s['steps_gd']:.1f}"
+        )
+        lines.append(
+            f"| {name} | {s['surrogate_gain']:.4f} | {s['top10_share']:.2f} | {s['kl_mean']:.4f} | "
+            f"{s['kl_p99']:.3f} | {s['kl_max']:.2f} | {s['ratio_max']:.1f} | {s['entropy_change']:+.4f} | {kinds} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -104,14 +138,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--batches", type=int, default=5, help="batches on which the steps are compared")
     parser.add_argument("--out", required=True, help="directory for ratios.md and ratios.json")
     args = parser.parse_args(argv)
-    from ..rl.agent import QNTRPO
-
     torch.set_num_threads(1)
-    agent = QNTRPO(args.env, seed=args.seed, **SETTINGS)
+    agent = ComparingQNTRPO(args.env, seed=args.seed, **SETTINGS)
     for _ in range(args.iterations):
         agent.train_iteration()
-    result = {"env": args.env, "seed": args.seed, "iterations": args.iterations, "batches": args.batches,
-              "settings": SETTINGS, "variants": compare_steps(agent, args.batches)}
+    agent.compare = True
+    for _ in range(args.batches):
+        agent.train_iteration()
+    result = {
+        "env": args.env,
+        "seed": args.seed,
+        "iterations": args.iterations,
+        "batches": args.batches,
+        "settings": SETTINGS,
+        "variants": agent.summary(),
+    }
     agent.close()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -28,8 +28,8 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..io import atomic_write_json, atomic_write_text
-from ..rl.config import ConfigError
 from ..run import RunDirectory
 
 
@@ -58,8 +58,13 @@ def evaluate_run(run: RunDirectory, episodes: int) -> dict[str, Any]:
         torch.set_num_threads(1)
         agent = PolicyOptimizer.load(model)
         returns = agent.evaluate(episodes)
-    result = {"episodes": episodes, "returns": returns, "mean_return": float(np.mean(returns)),
-              "std_return": float(np.std(returns)), "model_mtime": model.stat().st_mtime}
+    result = {
+        "episodes": episodes,
+        "returns": returns,
+        "mean_return": float(np.mean(returns)),
+        "std_return": float(np.std(returns)),
+        "model_mtime": model.stat().st_mtime,
+    }
     atomic_write_json(cache, result)
     return result
 
@@ -71,8 +76,9 @@ def _pm(values: list[float], digits: int = 0) -> str:
     return f"{np.mean(values):.{digits}f} ± {np.std(values):.{digits}f}"
 
 
-def group_metrics(runs: list[RunDirectory], budgets: list[int], threshold: float | None,
-                  episodes: int) -> dict[str, Any]:
+def group_metrics(
+    runs: list[RunDirectory], budgets: list[int], threshold: float | None, episodes: int
+) -> dict[str, Any]:
     progress = [r.read_progress() for r in runs]
     finals = [evaluate_run(r, episodes)["mean_return"] for r in runs if r.is_complete()]
     curves = [p[["env_steps", "return_mean"]].dropna() for p in progress]
@@ -94,9 +100,17 @@ def group_metrics(runs: list[RunDirectory], budgets: list[int], threshold: float
                 reached.append(int(hit.iloc[0]))
     per_iter = [float(p["time_total"].mean()) for p in progress if "time_total" in p]
     per_million = [float(p["time_total"].sum() / p["env_steps"].max() * 1e6) for p in progress if "time_total" in p]
-    return {"seeds": len(runs), "complete": len(finals), "final": finals, "auc": auc, "at_budget": at_budget,
-            "reached": reached, "time_per_iteration": per_iter, "time_per_million": per_million,
-            "steps": totals}
+    return {
+        "seeds": len(runs),
+        "complete": len(finals),
+        "final": finals,
+        "auc": auc,
+        "at_budget": at_budget,
+        "reached": reached,
+        "time_per_iteration": per_iter,
+        "time_per_million": per_million,
+        "steps": totals,
+    }
 
 
 STEP_KINDS = ("steps_qn", "steps_dogleg", "steps_gd")
@@ -121,10 +135,16 @@ def step_metrics(runs: list[RunDirectory]) -> dict[str, list[float]] | None:
     return out
 
 
-def build_report(root: str | Path, out: str | Path, budgets: list[int] | None = None,
-                 thresholds: dict[str, float] | None = None, episodes: int = 10, command: str | None = None) -> Path:
+def build_report(
+    root: str | Path,
+    out: str | Path,
+    budgets: list[int] | None = None,
+    thresholds: dict[str, float] | None = None,
+    episodes: int = 10,
+    command: str | None = None,
+) -> Path:
     """Write ``out/report.md``, ``out/metrics.json`` and ``out/<env>.png``; return the Markdown path."""
-    from .plot import plot_groups
+    from .plot import plot_runs
 
     root, out = Path(root), Path(out)
     runs = find_runs(root)
@@ -141,38 +161,67 @@ def build_report(root: str | Path, out: str | Path, budgets: list[int] | None = 
     lines = [f"# Results: {root.name}", ""]
     if command:
         lines += [f"Produced by `{command}`.", ""]
-    lines += [f"Runs found: {len(runs)}. Final evaluation: {episodes} deterministic episodes per seed, after "
-              f"the last iteration. Returns at budgets, AUC and steps to threshold use the training return: the "
-              f"mean return of the episodes finished in each batch (5-iteration running mean for the threshold). "
-              f"Mean ± std over seeds.", ""]
+    lines += [
+        f"Runs found: {len(runs)}. Final evaluation: {episodes} deterministic episodes per seed, after "
+        f"the last iteration. Returns at budgets, AUC and steps to threshold use the training return: the "
+        f"mean return of the episodes finished in each batch (5-iteration running mean for the threshold). "
+        f"Mean ± std over seeds.",
+        "",
+    ]
     metrics: dict[str, Any] = {}
     for env in sorted(groups):
-        plot_groups({label: [r.path for r in rs] for label, rs in groups[env].items()}, out / f"{env}.png")
+        plot_runs([r.path for rs in groups[env].values() for r in rs], out / f"{env}.png")
         lines += [f"## {env}", "", f"![{env}]({env}.png)", ""]
-        header = ["algorithm", "seeds", "env steps", "final eval return", *[f"return @ {b // 1000}k" for b in budgets],
-                  "AUC (mean return)", f"steps to {thresholds.get(env, '—')}", "s / iteration", "s / 1M steps"]
+        header = [
+            "algorithm",
+            "seeds",
+            "env steps",
+            "final eval return",
+            *[f"return @ {b // 1000}k" for b in budgets],
+            "AUC (mean return)",
+            f"steps to {thresholds.get(env, '—')}",
+            "s / iteration",
+            "s / 1M steps",
+        ]
         lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
         metrics[env] = {}
         for label in sorted(groups[env]):
             m = group_metrics(groups[env][label], budgets, thresholds.get(env), episodes)
             metrics[env][label] = m
-            reached = (f"{int(np.median(m['reached'])):,} ({len(m['reached'])}/{m['seeds']})" if m["reached"]
-                       else ("not reached" if env in thresholds else "—"))
-            row = [label, f"{m['complete']}/{m['seeds']}", f"{min(m['steps']):,}", _pm(m["final"]),
-                   *[_pm(m["at_budget"].get(b, [])) for b in budgets], _pm(m["auc"]), reached,
-                   _pm(m["time_per_iteration"], 2), _pm(m["time_per_million"], 0)]
+            reached = (
+                f"{int(np.median(m['reached'])):,} ({len(m['reached'])}/{m['seeds']})"
+                if m["reached"]
+                else ("not reached" if env in thresholds else "—")
+            )
+            row = [
+                label,
+                f"{m['complete']}/{m['seeds']}",
+                f"{min(m['steps']):,}",
+                _pm(m["final"]),
+                *[_pm(m["at_budget"].get(b, [])) for b in budgets],
+                _pm(m["auc"]),
+                reached,
+                _pm(m["time_per_iteration"], 2),
+                _pm(m["time_per_million"], 0),
+            ]
             lines.append("| " + " | ".join(row) + " |")
         lines.append("")
-        steps = {label: step_metrics(groups[env][label]) for label in sorted(groups[env])}
-        steps = {label: m for label, m in steps.items() if m is not None}
+        found = {label: step_metrics(groups[env][label]) for label in sorted(groups[env])}
+        steps = {label: m for label, m in found.items() if m is not None}
         if steps:
-            lines += ["What the policy steps did (per iteration, mean ± std over seeds; QNTRM's inner steps by kind):", "",
-                      "| algorithm | KL per iteration | entropy at the end | QN steps | dogleg steps | gradient steps "
-                      "| steps shortened by the final KL check |", "|---|---|---|---|---|---|---|"]
+            lines += [
+                "What the policy steps did (per iteration, mean ± std over seeds; QNTRM's inner steps by kind):",
+                "",
+                "| algorithm | KL per iteration | entropy at the end | QN steps | dogleg steps | gradient steps "
+                "| steps shortened by the final KL check |",
+                "|---|---|---|---|---|---|---|",
+            ]
             for label, m in steps.items():
                 metrics[env][label]["policy_steps"] = m
-                lines.append(f"| {label} | {_pm(m['kl'], 4)} | {_pm(m['entropy_end'], 2)} | {_pm(m['qn'], 2)} | "
-                             f"{_pm(m['dogleg'], 2)} | {_pm(m['gd'], 2)} | {_pm(m['shortened'], 2)} |")
+                lines.append(
+                    f"| {label} | {_pm(m['kl'], 4)} | {_pm(m['entropy_end'], 2)} | {_pm(m['qn'], 2)} | "
+                    f"{_pm(m['dogleg'], 2)} | {_pm(m['gd'], 2)} | {_pm(m['shortened'], 2)} |"
+                )
             lines.append("")
     atomic_write_json(out / "metrics.json", metrics)
     report = out / "report.md"

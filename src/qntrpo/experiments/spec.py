@@ -23,7 +23,8 @@ An env's overrides may nest a mapping under an algorithm label, for that pair on
     envs:
       CartPole-v1: {total_steps: 80000, qntrpo: {final_kl_limit: 0.05}}
 
-Precedence: top level < env < algo < env.algo. ``skip: [label, ...]`` under an env leaves those cells out. Each cell runs as ``qntrpo train`` into ``DIR/<env>/<label>/seed-<s>/``.
+Precedence: top level < env < algo < env.algo. ``skip: [label, ...]`` under an env leaves those cells
+out. Each cell runs as ``qntrpo train`` into ``DIR/<env>/<label>/seed-<s>/``.
 Report settings: ``budgets`` (env steps at which to read the return, default 250k/500k/1M),
 ``thresholds`` (env → return, for steps-to-threshold) and ``eval_episodes`` (default 10).
 """
@@ -36,7 +37,8 @@ from typing import Any
 
 import yaml
 
-from ..rl.config import CONFIGS, ConfigError
+from ..errors import ConfigError
+from ..rl.config import CONFIGS
 
 PEER_ALGOS = ("sb3-trpo",)
 REPORT_KEYS = {"budgets", "thresholds", "eval_episodes"}
@@ -121,7 +123,11 @@ def load_spec(path: str | Path) -> Spec:
     seeds = raw.get("seeds")
     if isinstance(seeds, int) and not isinstance(seeds, bool):
         seeds = list(range(seeds))
-    if not isinstance(seeds, list) or not seeds or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds):
+    if (
+        not isinstance(seeds, list)
+        or not seeds
+        or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds)
+    ):
         raise ConfigError("spec key seeds must be a count or a non-empty list of non-negative integers")
     top = {k: v for k, v in raw.items() if k in hyper or k in CELL_KEYS}
     cells = []
@@ -141,14 +147,20 @@ def load_spec(path: str | Path) -> Spec:
                 continue
             algo = algo_over.get("algo", label)
             if algo not in CONFIGS and algo not in PEER_ALGOS:
-                raise ConfigError(f"algos.{label}: unknown algorithm {algo!r}; choose from "
-                                  f"{', '.join([*CONFIGS, *PEER_ALGOS])} (or set its algo key)")
+                raise ConfigError(
+                    f"algos.{label}: unknown algorithm {algo!r}; choose from "
+                    f"{', '.join([*CONFIGS, *PEER_ALGOS])} (or set its algo key)"
+                )
             from .peer import ZOO_MUJOCO
 
             peer_keys = set(ZOO_MUJOCO) if algo in PEER_ALGOS else set()
             _check_keys(algo_over, f"algos.{label}", hyper | CELL_KEYS | {"algo"} | peer_keys)
-            merged = {**top, **env_over, **{k: v for k, v in algo_over.items() if k != "algo"},
-                      **pair_overrides.get(label, {})}
+            merged = {
+                **top,
+                **env_over,
+                **{k: v for k, v in algo_over.items() if k != "algo"},
+                **pair_overrides.get(label, {}),
+            }
             total = merged.pop("total_steps", None)
             if isinstance(total, bool) or not isinstance(total, int) or total < 1:
                 raise ConfigError(f"total_steps for {env}/{label} must be a positive integer, got {total!r}")

@@ -14,13 +14,15 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
+from ..errors import ConfigError, flag
 from ..processes import die_with_parent
-from ..rl.config import CONFIGS, ConfigError, flag
+from ..rl.config import CONFIGS
 from ..run import RunDirectory, changed_hyperparameters
 from .spec import Cell, Spec
 
@@ -39,18 +41,15 @@ def train_command(cell: Cell, root: Path) -> list[str]:
     """The ``qntrpo train`` (or peer) command line that runs ``cell`` into its directory."""
     out = cell.path(root)
     resume = (out / "config.json").exists()
+    common = ["--env", cell.env, "--seed", str(cell.seed), "--total-steps", str(cell.total_steps)]
+    common += ["--out", str(out), "--label", cell.label]
     if cell.algo in CONFIGS:
-        cmd = [sys.executable, "-m", "qntrpo.cli", "train", "--env", cell.env, "--algo", cell.algo,
-               "--seed", str(cell.seed), "--total-steps", str(cell.total_steps), "--out", str(out),
-               "--label", cell.label, "--no-progress"]
-        for key, value in sorted(cell.hyperparameters.items()):
-            text = "none" if value is None else ",".join(map(str, value)) if isinstance(value, (list, tuple)) else str(value)
-            cmd += [flag(key), text]
+        cmd = [sys.executable, "-m", "qntrpo.cli", "train", "--algo", cell.algo, *common, "--no-progress"]
     else:
-        cmd = [sys.executable, "-m", "qntrpo.experiments.peer", "--env", cell.env, "--seed", str(cell.seed),
-               "--total-steps", str(cell.total_steps), "--out", str(out), "--label", cell.label]
-        for key, value in sorted(cell.hyperparameters.items()):
-            cmd += [flag(key), str(value)]
+        cmd = [sys.executable, "-m", "qntrpo.experiments.peer", *common]
+    for key, value in sorted(cell.hyperparameters.items()):
+        text = "none" if value is None else ",".join(map(str, value)) if isinstance(value, list | tuple) else str(value)
+        cmd += [flag(key), text]
     if resume:
         cmd.append("--resume")
     return cmd
@@ -58,8 +57,11 @@ def train_command(cell: Cell, root: Path) -> list[str]:
 
 def _differences(cell: Cell, saved: dict[str, Any]) -> list[str]:
     """The settings of ``cell`` that a run directory's saved ``config.json`` disagrees with."""
-    changed = [key for key, given in (("algo", cell.algo), ("env_id", cell.env), ("seed", cell.seed))
-               if saved.get(key) != given]
+    changed = [
+        key
+        for key, given in (("algo", cell.algo), ("env_id", cell.env), ("seed", cell.seed))
+        if saved.get(key) != given
+    ]
     stored = saved.get("hyperparameters") or {}
     if cell.algo in CONFIGS:
         if saved.get("algo") != cell.algo:  # another algorithm's settings cannot be read as this one's
@@ -87,8 +89,11 @@ def check_existing(cells: list[Cell], root: Path) -> None:
         if changed:
             problems.append(f"{run.path} ({', '.join(changed)})")
     if problems:
-        raise ConfigError(f"{len(problems)} run directories were started with other settings than the spec gives: "
-                          + "; ".join(problems) + ". Sweep into a new --out, or move those directories away")
+        raise ConfigError(
+            f"{len(problems)} run directories were started with other settings than the spec gives: "
+            + "; ".join(problems)
+            + ". Sweep into a new --out, or move those directories away"
+        )
 
 
 def run_cell(cell: Cell, root: Path, retries: int = 2, env: dict[str, str] | None = None) -> CellOutcome:
@@ -103,8 +108,14 @@ def run_cell(cell: Cell, root: Path, retries: int = 2, env: dict[str, str] | Non
         with open(log, "a") as fh:
             fh.write(f"# attempt {attempt}: {' '.join(train_command(cell, root))}\n")
             fh.flush()
-            returncode = subprocess.run(train_command(cell, root), stdout=fh, stderr=subprocess.STDOUT,
-                                        env=env, cwd=root, preexec_fn=die_with_parent).returncode
+            returncode = subprocess.run(
+                train_command(cell, root),
+                stdout=fh,
+                stderr=subprocess.STDOUT,
+                env=env,
+                cwd=root,
+                preexec_fn=die_with_parent,
+            ).returncode
         if returncode == 0 and run.is_complete():
             return CellOutcome(cell, "done", attempt, 0)
         if returncode == USAGE_ERROR:
@@ -118,9 +129,10 @@ def _child_env() -> dict[str, str]:
     return env
 
 
-def run_local(spec: Spec, root: Path, workers: int, retries: int,
-              on_done: Callable[[CellOutcome], None] | None = None) -> list[CellOutcome]:
-    """Run the cells on a pool of ``workers`` concurrent processes on this machine."""
+def run_local(
+    spec: Spec, root: Path, workers: int, retries: int, on_done: Callable[[CellOutcome], None] | None = None
+) -> list[CellOutcome]:
+    """Run the cells on a pool of ``workers`` concurrent processes on the local machine."""
     env = _child_env()
     outcomes = []
     with ThreadPoolExecutor(max_workers=workers) as pool:
@@ -131,8 +143,9 @@ def run_local(spec: Spec, root: Path, workers: int, retries: int,
     return outcomes
 
 
-def run_ray(spec: Spec, root: Path, address: str, retries: int,
-            on_done: Callable[[CellOutcome], None] | None = None) -> list[CellOutcome]:
+def run_ray(
+    spec: Spec, root: Path, address: str, retries: int, on_done: Callable[[CellOutcome], None] | None = None
+) -> list[CellOutcome]:
     """Run the cells as Ray tasks on an existing cluster (one CPU each).
 
     Every node must see ``root`` at the same path (one machine, or a shared file system). A task whose
@@ -141,8 +154,6 @@ def run_ray(spec: Spec, root: Path, address: str, retries: int,
     try:
         import ray
     except ImportError:
-        from ..rl.config import ConfigError
-
         raise ConfigError("the Ray backend needs Ray: pip install 'qntrpo[ray]'") from None
     ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
     env = _child_env()
@@ -159,7 +170,7 @@ def run_ray(spec: Spec, root: Path, address: str, retries: int,
             cell = pending.pop(ref)
             try:
                 outcome = ray.get(ref)
-            except Exception:  # noqa: BLE001 - the task failed after all its retries
+            except Exception:
                 outcome = CellOutcome(cell, "failed", retries + 1, -1)
             outcomes.append(outcome)
             if on_done:

@@ -28,13 +28,10 @@ least the number of updates (QNTRM's K) it is exactly the paper's dense BFGS.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
 
 import torch
 
-from .cg import conjugate_gradient
-
-MatVec = Callable[[torch.Tensor], torch.Tensor]
+from .cg import MatVec, conjugate_gradient
 
 
 @dataclass

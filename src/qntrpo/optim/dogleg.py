@@ -23,14 +23,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable
 
 import torch
 
 from .bfgs import CompactBFGS
-from .cg import conjugate_gradient
-
-MatVec = Callable[[torch.Tensor], torch.Tensor]
+from .cg import MatVec, conjugate_gradient
 
 QN, GD, DOGLEG = "QN", "GD", "DOGLEG"
 

@@ -17,7 +17,7 @@ the predicted change,
 The loop runs while ‖∇f_k‖ > ε and k < K and returns the last accepted iterate. A trial point where f or
 ∇f is not finite counts as a rejection (ν = −∞) and is logged.
 
-Choices the paper leaves open (see ``docs/qntrm.md``):
+Choices the paper leaves open (``docs/design.md`` gives the reasons for the defaults):
 
 * ``constraint`` — what the radius δ bounds: ``"norm"`` √(ΔᵀFΔ) ≤ δ (the authors' released code; the
   default), ``"quadratic"`` ΔᵀFΔ ≤ δ (the appendix read literally) or ``"kl"`` ½ΔᵀFΔ ≤ δ (δ is then the
@@ -31,19 +31,28 @@ Choices the paper leaves open (see ``docs/qntrm.md``):
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
-from typing import Callable, Literal
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields
+from typing import Literal
 
 import torch
 
+from ..validation import range_problem
 from .bfgs import CompactBFGS, OperatorHessian, ScaledIdentity
-from .dogleg import DoglegSubproblem
+from .dogleg import DOGLEG, GD, QN, DoglegSubproblem, MatVec
 
-MatVec = Callable[[torch.Tensor], torch.Tensor]
 FunAndGrad = Callable[[torch.Tensor], tuple[float, torch.Tensor]]
 MetricAt = Callable[[torch.Tensor], MatVec]
 Constraint = Literal["quadratic", "kl", "norm"]
 CONSTRAINTS: tuple[str, ...] = ("quadratic", "kl", "norm")
+
+
+class OptionError(ValueError):
+    """An option of :class:`QNTRMOptions` breaks its rule; ``field`` names it, the message says how."""
+
+    def __init__(self, field: str, message: str):
+        super().__init__(message)
+        self.field = field
 
 
 @dataclass(frozen=True)
@@ -68,71 +77,66 @@ class QNTRMOptions:
         memory: BFGS pairs kept; ``None`` keeps all K (exact BFGS).
     """
 
-    max_iter: int = 10
-    accept_ratio: float = 0.1
-    expand_ratio: float = 0.75
-    shrink_factor: float = 0.3
-    expand_factor: float = 2.0
-    min_curvature: float = 1e-3
-    max_radius: float = 0.1
-    initial_radius: float = 0.01
-    gtol: float = 1e-8
+    max_iter: int = field(default=10, metadata={"min": 1})
+    accept_ratio: float = field(default=0.1, metadata={"open_unit": True})
+    expand_ratio: float = field(default=0.75, metadata={"open_unit": True})
+    shrink_factor: float = field(default=0.3, metadata={"open_unit": True})
+    expand_factor: float = field(default=2.0, metadata={"above": 1})
+    min_curvature: float = field(default=1e-3, metadata={"positive": True})
+    max_radius: float = field(default=0.1, metadata={"positive": True})
+    initial_radius: float = field(default=0.01, metadata={"positive": True})
+    gtol: float = field(default=1e-8, metadata={"nonneg": True})
     constraint: Constraint = "norm"
     initial_hessian: Literal["metric"] | float = "metric"
-    damping: float = 0.1
-    cg_max_iter: int = 10
-    cg_tol: float = 1e-10
-    bfgs_cg_max_iter: int = 50
+    damping: float = field(default=0.1, metadata={"nonneg": True})
+    cg_max_iter: int = field(default=10, metadata={"min": 1})
+    cg_tol: float = field(default=1e-10, metadata={"nonneg": True})
+    bfgs_cg_max_iter: int = field(default=50, metadata={"min": 1})
     memory: int | None = None
 
     def __post_init__(self) -> None:
-        for problem in self.problems():
-            raise ValueError(problem)
+        for name, problem in self.problems():
+            raise OptionError(name, problem)
 
-    def problems(self) -> list[str]:
-        """Every violated constraint on the parameters, each naming the field and the fix."""
-        out = []
-
-        def need(ok: bool, message: str) -> None:
-            if not ok:
-                out.append(message)
-
-        def finite(name: str) -> bool:
-            value = getattr(self, name)
-            ok = isinstance(value, (int, float)) and math.isfinite(value)
-            need(ok, f"{name} must be a finite number, got {value!r}")
-            return ok
-
-        need(isinstance(self.max_iter, int) and self.max_iter >= 1, f"max_iter (K) must be an integer ≥ 1, got {self.max_iter!r}")
-        if finite("accept_ratio") and finite("expand_ratio"):
-            need(0 < self.accept_ratio < self.expand_ratio < 1,
-                 f"need 0 < accept_ratio < expand_ratio < 1, got accept_ratio={self.accept_ratio}, expand_ratio={self.expand_ratio}")
-        if finite("shrink_factor"):
-            need(0 < self.shrink_factor < 1, f"shrink_factor must lie in (0, 1), got {self.shrink_factor}")
-        if finite("expand_factor"):
-            need(self.expand_factor > 1, f"expand_factor must be > 1, got {self.expand_factor}")
-        if finite("min_curvature"):
-            need(self.min_curvature > 0, f"min_curvature (kappa) must be > 0, got {self.min_curvature}")
-        if finite("max_radius"):
-            need(self.max_radius > 0, f"max_radius must be > 0, got {self.max_radius}")
-            if finite("initial_radius"):
-                need(0 < self.initial_radius <= self.max_radius,
-                     f"initial_radius must lie in (0, max_radius={self.max_radius}], got {self.initial_radius}")
-        if finite("gtol"):
-            need(self.gtol >= 0, f"gtol must be ≥ 0, got {self.gtol}")
-        need(self.constraint in CONSTRAINTS, f"constraint must be one of {', '.join(CONSTRAINTS)}, got {self.constraint!r}")
+    def problems(self) -> list[tuple[str, str]]:
+        """Every violated rule, as (field, message naming the field and the value given)."""
+        out = [
+            (f.name, problem)
+            for f in fields(self)
+            if (problem := range_problem(f.name, getattr(self, f.name), f.metadata)) is not None
+        ]
+        bad = {name for name, _ in out}
+        if not bad & {"accept_ratio", "expand_ratio"} and not self.accept_ratio < self.expand_ratio:
+            out.append(
+                (
+                    "accept_ratio",
+                    f"need accept_ratio < expand_ratio, got accept_ratio={self.accept_ratio} "
+                    f"and expand_ratio={self.expand_ratio}: e.g. accept_ratio=0.1 expand_ratio=0.75",
+                )
+            )
+        if not bad & {"initial_radius", "max_radius"} and self.initial_radius > self.max_radius:
+            out.append(
+                (
+                    "initial_radius",
+                    f"initial_radius must be ≤ max_radius ({self.max_radius}), got {self.initial_radius}: "
+                    "lower initial_radius or raise max_radius",
+                )
+            )
+        if self.constraint not in CONSTRAINTS:
+            out.append(("constraint", f"constraint must be one of {', '.join(CONSTRAINTS)}, got {self.constraint!r}"))
         if self.initial_hessian != "metric":
-            ok = isinstance(self.initial_hessian, (int, float)) and math.isfinite(self.initial_hessian) and self.initial_hessian > 0
-            need(ok, f"initial_hessian must be 'metric' or a positive number, got {self.initial_hessian!r}")
-        if finite("damping"):
-            need(self.damping >= 0, f"damping must be ≥ 0, got {self.damping}")
-        need(isinstance(self.cg_max_iter, int) and self.cg_max_iter >= 1, f"cg_max_iter must be an integer ≥ 1, got {self.cg_max_iter!r}")
-        need(isinstance(self.bfgs_cg_max_iter, int) and self.bfgs_cg_max_iter >= 1,
-             f"bfgs_cg_max_iter must be an integer ≥ 1, got {self.bfgs_cg_max_iter!r}")
-        if finite("cg_tol"):
-            need(self.cg_tol >= 0, f"cg_tol must be ≥ 0, got {self.cg_tol}")
-        need(self.memory is None or (isinstance(self.memory, int) and self.memory >= 1),
-             f"memory must be None or an integer ≥ 1, got {self.memory!r}")
+            sigma = self.initial_hessian
+            if (
+                isinstance(sigma, bool)
+                or not isinstance(sigma, (int, float))
+                or not (math.isfinite(sigma) and sigma > 0)
+            ):
+                out.append(("initial_hessian", f"initial_hessian must be 'metric' or a positive number, got {sigma!r}"))
+        if not (
+            self.memory is None
+            or (isinstance(self.memory, int) and not isinstance(self.memory, bool) and self.memory >= 1)
+        ):
+            out.append(("memory", f"memory must be None or an integer ≥ 1, got {self.memory!r}"))
         return out
 
     def bound(self, radius: float) -> float:
@@ -202,13 +206,10 @@ class QNTRMResult:
         return sum(r.bfgs_updated for r in self.history)
 
     def kind_counts(self) -> dict[str, int]:
-        counts = {"QN": 0, "GD": 0, "DOGLEG": 0}
+        counts = {QN: 0, GD: 0, DOGLEG: 0}
         for r in self.history:
             counts[r.kind] = counts.get(r.kind, 0) + 1
         return counts
-
-    def history_dicts(self) -> list[dict]:
-        return [asdict(r) for r in self.history]
 
 
 class _CountingMetric:
@@ -245,8 +246,9 @@ def minimize_qntrm(
     n_fun = 1
     metric = _CountingMetric(metric_at(x), opts.damping, products)
     if opts.initial_hessian == "metric":
-        model = CompactBFGS(OperatorHessian(metric), max_pairs=opts.memory,
-                            cg_max_iter=opts.bfgs_cg_max_iter, cg_tol=opts.cg_tol)
+        model = CompactBFGS(
+            OperatorHessian(metric), max_pairs=opts.memory, cg_max_iter=opts.bfgs_cg_max_iter, cg_tol=opts.cg_tol
+        )
     else:
         model = CompactBFGS(ScaledIdentity(float(opts.initial_hessian)), max_pairs=opts.memory)
 
@@ -294,11 +296,23 @@ def minimize_qntrm(
         if bool(torch.isfinite(g_trial).all()):
             updated = model.update(step.step, g_trial - g, opts.min_curvature)
 
-        result.history.append(IterationRecord(
-            k=k, f=f, grad_norm=grad_norm, radius=radius_used, nu=nu, kind=step.kind, accepted=accepted,
-            bfgs_updated=updated, step_metric_norm_sq=step.metric_norm_sq, on_boundary=step.on_boundary,
-            predicted_change=step.predicted_change, actual_change=actual, reason=reason,
-        ))
+        result.history.append(
+            IterationRecord(
+                k=k,
+                f=f,
+                grad_norm=grad_norm,
+                radius=radius_used,
+                nu=nu,
+                kind=step.kind,
+                accepted=accepted,
+                bfgs_updated=updated,
+                step_metric_norm_sq=step.metric_norm_sq,
+                on_boundary=step.on_boundary,
+                predicted_change=step.predicted_change,
+                actual_change=actual,
+                reason=reason,
+            )
+        )
         if accepted:
             x, f, g = x_trial, f_trial, g_trial
             metric = _CountingMetric(metric_at(x), opts.damping, products)

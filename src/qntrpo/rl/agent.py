@@ -2,34 +2,44 @@
 
 One iteration, top to bottom (:meth:`PolicyOptimizer.train_iteration`):
 
-1. collect ``batch_size`` environment steps with the current policy (:class:`~qntrpo.rl.sampler.Sampler`);
-2. compute GAE(γ, λ) advantages with the current value function, bootstrapping time-limit truncations
-   and unfinished episodes from V of the next observation and terminations from 0;
-3. update the observation normaliser with the batch, then fit V to the GAE returns Â + V (L-BFGS);
-4. take the policy step — :func:`~qntrpo.rl.steps.trpo_step` or :func:`~qntrpo.rl.steps.qntrpo_step`,
-   the only difference between the two algorithms;
-5. log one row of diagnostics.
+1. sample ``batch_size`` environment steps with the current policy (:mod:`qntrpo.rl.sampler`);
+2. compute GAE(γ, λ) advantages with the value function before this iteration's fit
+   (:mod:`qntrpo.rl.advantages`);
+3. update the observation normaliser with the batch (:mod:`qntrpo.rl.normalizers`);
+4. fit V to the value targets Â + V (:mod:`qntrpo.rl.critic`);
+5. take the policy step on the surrogate problem of the batch (:meth:`PolicyOptimizer.policy_step`:
+   :func:`~qntrpo.rl.steps.trpo_step` or :func:`~qntrpo.rl.steps.qntrpo_step`, the only difference between
+   the two algorithms, and the one method to override to change or observe the step);
+6. apply the step's parameters;
+7. log one row of diagnostics (:class:`Iteration`, whose columns :mod:`qntrpo.rl.progress` lists).
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
 
 from .. import __version__
-from ..io import CheckpointError, load_checkpoint, save_checkpoint
-from .config import CommonConfig, ConfigError, QNTRPOConfig, TRPOConfig
+from ..errors import CheckpointError, ConfigError
+from ..io import load_checkpoint, save_checkpoint
+from .advantages import gae
+from .batch import Batch
+from .config import CommonConfig, QNTRPOConfig, TRPOConfig, check_seed, check_total_steps
+from .critic import LBFGSFit, ValueFit
 from .envs import EnvInfo, inspect_env, make_env
+from .normalizers import IdentityNormalizer, RunningMeanStd
 from .objective import FlatParameters, SurrogateProblem
 from .policies import DTYPE, CategoricalPolicy, GaussianPolicy, ValueFunction
-from .sampler import (Batch, BehaviourPolicy, IdentityNormalizer, ParallelSampler, RunningMeanStd, Sampler,
-                      compute_gae)
-from .steps import TRPOStepOptions, qntrpo_step, trpo_step
+from .progress import column_names
+from .sampler import BehaviourPolicy, ParallelSampler, Sampler
+from .steps import PolicyStep, qntrpo_step, trpo_step
 
 Callback = Callable[[dict[str, Any]], None]
 
@@ -38,8 +48,72 @@ def versions() -> dict[str, str]:
     import gymnasium
     import mujoco
 
-    return {"qntrpo": __version__, "torch": str(torch.__version__), "gymnasium": str(gymnasium.__version__),
-            "mujoco": str(mujoco.__version__), "numpy": str(np.__version__)}
+    return {
+        "qntrpo": __version__,
+        "torch": str(torch.__version__),
+        "gymnasium": str(gymnasium.__version__),
+        "mujoco": str(mujoco.__version__),
+        "numpy": str(np.__version__),
+    }
+
+
+@dataclass(frozen=True)
+class Timings:
+    """Wall time (s) of the phases of one iteration; ``env`` is the part of sampling spent in the envs."""
+
+    sampling: float
+    advantages: float
+    value: float
+    policy: float
+    env: float
+
+    @property
+    def total(self) -> float:
+        return self.sampling + self.advantages + self.value + self.policy
+
+
+@dataclass(frozen=True)
+class Iteration:
+    """What one iteration produced: its counters, the batch's episodes, timings, value fit and policy step."""
+
+    iteration: int
+    env_steps: int
+    batch: Batch
+    timings: Timings
+    value_fit: ValueFit
+    step: PolicyStep
+    entropy: float
+    fun_evaluations: int
+    fisher_products: int
+
+    def row(self, algo: str) -> dict[str, Any]:
+        """The ``progress.csv`` row, in the column order of :func:`~qntrpo.rl.progress.column_names`."""
+        returns, lengths = self.batch.episode_returns, self.batch.episode_lengths
+        t = self.timings
+        values: dict[str, Any] = {
+            "iteration": self.iteration,
+            "env_steps": self.env_steps,
+            "episodes": len(returns),
+            "dropped_episodes": self.batch.dropped_episodes,
+            "dropped_reason": "; ".join(self.batch.dropped_reasons),
+            "return_mean": float(np.mean(returns)) if returns else math.nan,
+            "return_median": float(np.median(returns)) if returns else math.nan,
+            "length_mean": float(np.mean(lengths)) if lengths else math.nan,
+            "length_median": float(np.median(lengths)) if lengths else math.nan,
+            "time_total": t.total,
+            "time_sampling": t.sampling,
+            "time_advantages": t.advantages,
+            "time_value": t.value,
+            "time_policy": t.policy,
+            "time_env": t.env,
+            "entropy": self.entropy,
+            "value_loss_before": self.value_fit.loss_before,
+            "value_loss": self.value_fit.loss_after,
+            "fun_evaluations": self.fun_evaluations,
+            "fisher_products": self.fisher_products,
+            **self.step.columns(),
+        }
+        return {name: values[name] for name in column_names(algo)}
 
 
 class PolicyOptimizer:
@@ -56,12 +130,12 @@ class PolicyOptimizer:
     config_class: ClassVar[type[CommonConfig]]
 
     def __init__(self, env: str, seed: int = 0, **hyperparameters: Any):
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise ConfigError(f"seed must be a non-negative integer, got {seed!r}: e.g. --seed 0")
+        check_seed(seed)
         self.config = self.config_class.from_dict(hyperparameters)
         self.env_info: EnvInfo = inspect_env(env)
         self.env_id, self.seed = env, seed
         cfg = self.config
+        self.policy: GaussianPolicy | CategoricalPolicy
         with torch.random.fork_rng():
             torch.manual_seed(seed)
             if self.env_info.discrete:
@@ -71,15 +145,21 @@ class PolicyOptimizer:
             self.value = ValueFunction(self.env_info.obs_dim, cfg.hidden_sizes)
         self.policy.to(DTYPE)
         self.value.to(DTYPE)
-        self.normalizer = (RunningMeanStd(self.env_info.obs_dim, clip=cfg.obs_clip) if cfg.normalize_obs
-                           else IdentityNormalizer(self.env_info.obs_dim))
+        self.critic = LBFGSFit(self.value, cfg.value_iterations, cfg.value_l2)
+        self.normalizer = (
+            RunningMeanStd(self.env_info.obs_dim, clip=cfg.obs_clip)
+            if cfg.normalize_obs
+            else IdentityNormalizer(self.env_info.obs_dim)
+        )
         self.rng = np.random.default_rng(seed)
         self.torch_generator = torch.Generator().manual_seed(seed)
         self.iteration = 0
         self.env_steps = 0
         self._sampler: Sampler | ParallelSampler | None = None
         self.time_physics = False  # benchmarks set it to time mujoco.mj_step inside sampling
-        self._sampler_state: list[dict] | None = None  # env states from a checkpoint, applied when sampling starts
+        self._sampler_state: list[dict[str, Any]] | None = (
+            None  # env states from a checkpoint, applied when sampling starts
+        )
 
     # ----------------------------------------------------------------------------------------------- acting
     def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
@@ -115,9 +195,91 @@ class PolicyOptimizer:
         return returns
 
     # --------------------------------------------------------------------------------------------- training
-    @property
-    def steps_per_env(self) -> int:
-        return math.ceil(self.config.batch_size / self.config.n_envs)
+    def learn(self, total_steps: int, callback: Callback | None = None) -> PolicyOptimizer:
+        """Train until ``total_steps`` environment steps have been collected in all (whole iterations).
+
+        ``callback(row)`` is called after every iteration with its ``progress.csv`` row (a dict).
+        """
+        check_total_steps(total_steps)
+        while self.env_steps < total_steps:
+            row = self.train_iteration().row(self.algo)
+            if callback is not None:
+                callback(row)
+        return self
+
+    def train_iteration(self) -> Iteration:
+        """Run one iteration (the steps of the module docstring, in order) and return what it produced."""
+        cfg = self.config
+        started = time.perf_counter()
+
+        # 1. Sample with the current policy; observations are normalised as the policy sees them.
+        batch = self._ensure_sampler().collect(
+            BehaviourPolicy.from_module(self.policy), self.normalizer, math.ceil(cfg.batch_size / cfg.n_envs)
+        )
+        sampled = time.perf_counter()
+
+        # 2. Advantages, with V before this iteration's fit. Steps of dropped episodes (non-finite rewards
+        # or observations) leave the batch from here on (Batch.flat).
+        advantages, targets = gae(batch, batch.rewards, self.value, cfg.gamma, cfg.gae_lambda)
+        obs = torch.as_tensor(batch.flat(batch.obs), dtype=DTYPE)
+        adv = torch.as_tensor(batch.flat(advantages), dtype=DTYPE)
+        if cfg.normalize_advantages:
+            adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+
+        # 3. The observation normaliser learns from the raw observations (it acts from the next batch on).
+        self.normalizer.update(batch.flat(batch.raw_obs))
+        advantaged = time.perf_counter()
+
+        # 4. Value fit on the targets Â + V.
+        value_fit = self.critic.fit(obs, torch.as_tensor(batch.flat(targets), dtype=DTYPE))
+        fitted = time.perf_counter()
+
+        # 5. Policy step on the surrogate problem of this batch.
+        actions = torch.as_tensor(batch.flat(batch.actions), dtype=DTYPE)  # [N] indices or [N, A] vectors
+        problem = SurrogateProblem(
+            self.policy,
+            obs,
+            actions,
+            adv,
+            cfg.fisher_fraction,
+            self.torch_generator,
+            fisher_dtype=getattr(torch, cfg.fisher_precision),
+            clip=cfg.surrogate_clip,
+            entropy_coef=cfg.entropy_coef,
+        )
+        step = self.policy_step(problem)
+        stepped = time.perf_counter()
+
+        # 6. Apply it.
+        fun_evaluations, fisher_products = problem.n_fun, problem.n_fvp
+        FlatParameters.assign(self.policy, step.theta)
+        self.iteration += 1
+        self.env_steps += batch.size
+
+        # 7. What the iteration produced.
+        timings = Timings(
+            sampling=sampled - started,
+            advantages=advantaged - sampled,
+            value=fitted - advantaged,
+            policy=stepped - fitted,
+            env=batch.env_seconds,
+        )
+        return Iteration(
+            self.iteration,
+            self.env_steps,
+            batch,
+            timings,
+            value_fit,
+            step,
+            entropy=problem.entropy(step.theta),
+            fun_evaluations=fun_evaluations,
+            fisher_products=fisher_products,
+        )
+
+    def policy_step(self, problem: SurrogateProblem) -> PolicyStep:
+        """Solve the policy problem of one batch from θ_old (``problem.theta_old``). Override it to observe or
+        replace the step: ``problem.twin()`` gives the same problem with fresh counters for a comparison."""
+        raise NotImplementedError
 
     def _ensure_sampler(self) -> Sampler | ParallelSampler:
         if self._sampler is None:
@@ -125,152 +287,31 @@ class PolicyOptimizer:
             # Fresh episodes, seeded by where the run is; a checkpoint's env states replace them just below.
             seed = self.seed + 7919 * self.iteration
             if cfg.n_workers > 1:
-                self._sampler = ParallelSampler(self.env_id, cfg.n_envs, seed, cfg.n_workers,
-                                                info.action_low, info.action_high, self.time_physics)
+                self._sampler = ParallelSampler(
+                    self.env_id, cfg.n_envs, seed, cfg.n_workers, info.action_low, info.action_high, self.time_physics
+                )
             else:
-                self._sampler = Sampler(self.env_id, cfg.n_envs, seed, info.action_low, info.action_high,
-                                        self.time_physics)
+                self._sampler = Sampler(
+                    self.env_id, cfg.n_envs, seed, info.action_low, info.action_high, self.time_physics
+                )
             if self._sampler_state is not None:  # resuming: continue the saved episodes exactly
                 self._sampler.set_state(self._sampler_state)
                 self._sampler_state = None
         return self._sampler
 
-    def learn(self, total_steps: int, callback: Callback | None = None) -> "PolicyOptimizer":
-        """Train until ``total_steps`` environment steps have been collected in all (whole iterations).
-
-        ``callback(row)`` is called after every iteration with the logged row (see :meth:`train_iteration`).
-        """
-        if isinstance(total_steps, bool) or not isinstance(total_steps, int) or total_steps < 1:
-            raise ConfigError(f"total_steps must be a positive integer, got {total_steps!r}: e.g. --total-steps 100000")
-        while self.env_steps < total_steps:
-            row = self.train_iteration()
-            if callback is not None:
-                callback(row)
-        return self
-
-    def train_iteration(self) -> dict[str, Any]:
-        """Run one iteration and return its log row."""
-        batch, problem, info = self.collect_problem()
-
-        # 4. Policy step: the one place where TRPO and QNTRPO differ.
-        started = time.perf_counter()
-        theta, step_info = self.policy_step(problem)
-        return self.finish_iteration(batch, problem, info, theta, step_info, time.perf_counter() - started)
-
-    def finish_iteration(self, batch: Batch, problem: SurrogateProblem, info: dict[str, float], theta: torch.Tensor,
-                         step_info: dict[str, Any], time_policy: float) -> dict[str, Any]:
-        """Take the policy step ``theta`` that solved ``problem`` (from ``collect_problem``), advance the
-        iteration and env-step counters, and return the iteration's log row. ``time_policy`` (s) is the time
-        the step took; ``train_iteration`` is ``collect_problem`` + ``policy_step`` + this."""
-        FlatParameters.assign(self.policy, theta)
-        entropy = problem.entropy(theta)
-        self.iteration += 1
-        self.env_steps += batch.size
-        ep_returns, ep_lengths = batch.episode_returns, batch.episode_lengths
-        row: dict[str, Any] = {
-            "iteration": self.iteration,
-            "env_steps": self.env_steps,
-            "episodes": len(ep_returns),
-            "dropped_episodes": batch.dropped_episodes,
-            "dropped_reason": "; ".join(batch.dropped_reasons),
-            "return_mean": float(np.mean(ep_returns)) if ep_returns else math.nan,
-            "return_median": float(np.median(ep_returns)) if ep_returns else math.nan,
-            "length_mean": float(np.mean(ep_lengths)) if ep_lengths else math.nan,
-            "length_median": float(np.median(ep_lengths)) if ep_lengths else math.nan,
-            "time_total": info["time_sampling"] + info["time_advantages"] + info["time_value"] + time_policy,
-            "time_sampling": info["time_sampling"],
-            "time_advantages": info["time_advantages"],
-            "time_value": info["time_value"],
-            "time_policy": time_policy,
-            "time_env": batch.env_seconds,
-            "entropy": entropy,
-            "value_loss_before": info["value_loss_before"],
-            "value_loss": info["value_loss"],
-            "fun_evaluations": problem.n_fun,
-            "fisher_products": problem.n_fvp,
-            **step_info,
-        }
-        return row
-
-    def collect_problem(self) -> tuple[Batch, SurrogateProblem, dict[str, float]]:
-        """Steps 1–3 of an iteration: sample, compute advantages, fit V. Returns the batch, the policy
-        problem for step 4 (not yet solved) and the timings (s) and value losses of the steps."""
-        cfg = self.config
-        sampler = self._ensure_sampler()
-        t_start = time.perf_counter()
-
-        # 1. Sampling.
-        batch = sampler.collect(BehaviourPolicy.from_module(self.policy), self.normalizer, self.steps_per_env)
-        t_sampled = time.perf_counter()
-
-        # 2. Advantages, with the value function before this iteration's fit. Steps of dropped episodes
-        # (non-finite rewards or observations) leave the batch here.
-        advantages, returns, values = self._advantages(batch)
-        keep = batch.valid.reshape(-1)
-        self.normalizer.update(batch.raw_obs.reshape(batch.size, -1)[keep])
-        t_advantages = time.perf_counter()
-
-        obs = torch.as_tensor(batch.obs.reshape(batch.size, -1)[keep], dtype=DTYPE)
-        flat_actions = batch.actions.reshape(batch.size, -1)[keep]
-        actions = torch.as_tensor(flat_actions.squeeze(-1) if self.env_info.discrete else flat_actions, dtype=DTYPE)
-        returns = returns.reshape(-1)[keep]
-        adv = torch.as_tensor(advantages.reshape(-1)[keep], dtype=DTYPE)
-        if cfg.normalize_advantages:
-            adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-
-        # 3. Value fit on the GAE returns.
-        value_loss_before, value_loss = self._fit_value(obs, torch.as_tensor(returns, dtype=DTYPE))
-        t_value = time.perf_counter()
-
-        problem = SurrogateProblem(self.policy, obs, actions, adv, cfg.fisher_fraction, self.torch_generator,
-                                   fisher_dtype=getattr(torch, cfg.fisher_precision), clip=cfg.surrogate_clip,
-                                   entropy_coef=cfg.entropy_coef)
-        info = {"time_sampling": t_sampled - t_start, "time_advantages": t_advantages - t_sampled,
-                "time_value": t_value - t_advantages, "value_loss_before": value_loss_before, "value_loss": value_loss}
-        return batch, problem, info
-
-    def _advantages(self, batch: Batch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        T, E, D = batch.obs.shape
-        with torch.no_grad():
-            stacked = np.concatenate([batch.obs.reshape(-1, D), batch.final_obs.reshape(-1, D), batch.last_obs])
-            v = self.value(torch.as_tensor(stacked, dtype=DTYPE)).numpy()
-        values = v[: T * E].reshape(T, E)
-        final_values = v[T * E: 2 * T * E].reshape(T, E)
-        next_values = np.concatenate([values[1:], v[2 * T * E:].reshape(1, E)])
-        done = batch.terminated | batch.truncated
-        next_values = np.where(done, final_values, next_values)
-        advantages = compute_gae(batch.rewards, values, next_values, batch.terminated, done,
-                                 self.config.gamma, self.config.gae_lambda)
-        return advantages, advantages + values, values
-
-    def _fit_value(self, obs: torch.Tensor, targets: torch.Tensor) -> tuple[float, float]:
-        cfg = self.config
-        weights = [p for name, p in self.value.named_parameters() if name.endswith("weight")]
-        optimizer = torch.optim.LBFGS(self.value.parameters(), lr=1.0, max_iter=cfg.value_iterations,
-                                      line_search_fn="strong_wolfe")
-
-        def closure() -> torch.Tensor:
-            optimizer.zero_grad()
-            loss = (self.value(obs) - targets).pow(2).mean() + cfg.value_l2 * sum(w.pow(2).sum() for w in weights)
-            loss.backward()
-            return loss
-
-        with torch.no_grad():
-            before = float((self.value(obs) - targets).pow(2).mean())
-        optimizer.step(closure)
-        with torch.no_grad():
-            after = float((self.value(obs) - targets).pow(2).mean())
-        return before, after
-
-    def policy_step(self, problem: SurrogateProblem) -> tuple[torch.Tensor, dict[str, Any]]:
-        raise NotImplementedError
-
     # ------------------------------------------------------------------------------------------ persistence
     def state_dict(self) -> dict[str, Any]:
         return {
-            "algo": self.algo, "env_id": self.env_id, "seed": self.seed, "config": self.config.to_dict(),
-            "versions": versions(), "iteration": self.iteration, "env_steps": self.env_steps,
-            "policy": self.policy.state_dict(), "value": self.value.state_dict(),
+            "algo": self.algo,
+            "env_id": self.env_id,
+            "seed": self.seed,
+            "config": self.config.to_dict(),
+            "versions": versions(),
+            "iteration": self.iteration,
+            "env_steps": self.env_steps,
+            "policy": self.policy.state_dict(),
+            "value": self.value.state_dict(),
+            "critic": self.critic.state_dict(),
             "normalizer": _to_tensors(self.normalizer.state_dict()),
             "numpy_rng": self.rng.bit_generator.state,
             "torch_rng": self.torch_generator.get_state(),
@@ -282,28 +323,34 @@ class PolicyOptimizer:
         save_checkpoint(path, self.state_dict())
 
     @classmethod
-    def load(cls, path: str | Path) -> "PolicyOptimizer":
+    def load(cls, path: str | Path) -> PolicyOptimizer:
         """Load a model saved by :meth:`save` (``QNTRPO.load`` refuses a TRPO checkpoint and vice versa;
         ``PolicyOptimizer.load`` takes either)."""
         state = load_checkpoint(path)
-        algo = state.get("algo")
+        algo = str(state.get("algo"))
         target = ALGORITHMS.get(algo) if cls is PolicyOptimizer else cls
         if target is None or target.algo != algo:
-            raise CheckpointError(f"checkpoint {path} holds a {algo!r} model, not {cls.algo!r}: "
-                                  f"load it with {ALGORITHMS[algo].__name__}.load" if algo in ALGORITHMS
-                                  else f"checkpoint {path} names an unknown algorithm {algo!r}")
+            raise CheckpointError(
+                f"checkpoint {path} holds a {algo!r} model, not {cls.algo!r}: "
+                f"load it with {ALGORITHMS[algo].__name__}.load"
+                if algo in ALGORITHMS
+                else f"checkpoint {path} names an unknown algorithm {algo!r}"
+            )
         try:
             agent = target(state["env_id"], seed=int(state["seed"]), **state["config"])
             agent.load_state_dict(state)
         except (KeyError, RuntimeError, TypeError, ValueError) as exc:
             if isinstance(exc, ConfigError):
                 raise
-            raise CheckpointError(f"checkpoint {path} does not match its own configuration ({type(exc).__name__}: {exc})") from None
+            raise CheckpointError(
+                f"checkpoint {path} does not match its own configuration ({type(exc).__name__}: {exc})"
+            ) from None
         return agent
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.policy.load_state_dict(state["policy"])
         self.value.load_state_dict(state["value"])
+        self.critic.load_state_dict(state.get("critic") or {})
         self.normalizer.load_state_dict(_from_tensors(state["normalizer"]))
         self.rng.bit_generator.state = state["numpy_rng"]
         self.torch_generator.set_state(state["torch_rng"])
@@ -327,12 +374,8 @@ class TRPO(PolicyOptimizer):
     config_class = TRPOConfig
     config: TRPOConfig
 
-    def policy_step(self, problem: SurrogateProblem) -> tuple[torch.Tensor, dict[str, Any]]:
-        cfg = self.config
-        return trpo_step(problem, TRPOStepOptions(
-            max_kl=cfg.max_kl, damping=cfg.cg_damping, cg_max_iter=cfg.cg_iterations,
-            line_search_steps=cfg.line_search_steps, line_search_shrink=cfg.line_search_shrink,
-            accept_ratio=cfg.line_search_accept))
+    def policy_step(self, problem: SurrogateProblem) -> PolicyStep:
+        return trpo_step(problem, self.config.trpo_options())
 
 
 class QNTRPO(PolicyOptimizer):
@@ -342,7 +385,7 @@ class QNTRPO(PolicyOptimizer):
     config_class = QNTRPOConfig
     config: QNTRPOConfig
 
-    def policy_step(self, problem: SurrogateProblem) -> tuple[torch.Tensor, dict[str, Any]]:
+    def policy_step(self, problem: SurrogateProblem) -> PolicyStep:
         return qntrpo_step(problem, self.config.qntrm_options(), self.config.final_kl_limit)
 
 

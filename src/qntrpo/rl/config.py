@@ -5,6 +5,11 @@ and, where the paper is silent, the authors' released code (64-64 tanh networks,
 and clipped to ±5, advantages normalised, value function fitted by 25 L-BFGS iterations with L2 1e-3).
 Field names are the Python keyword arguments; the CLI flag is the name with dashes (``batch_size`` →
 ``--batch-size``).
+
+The fields that configure a policy-step solver take their range rules from the solver's own options
+(:class:`~qntrpo.rl.steps.TRPOStepOptions`, :class:`~qntrpo.optim.QNTRMOptions`), so each rule is stated
+once. TRPO's options carry the config's names; QNTRM, a general-purpose solver, has its own, and
+:data:`QNTRM_NAMES` is the one table between the two.
 """
 
 from __future__ import annotations
@@ -14,13 +19,45 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Any
 
+from ..errors import ConfigError
+from ..optim import OptionError, QNTRMOptions
+from ..validation import range_problem
+from .steps import TRPOStepOptions
 
-class ConfigError(ValueError):
-    """A hyperparameter, environment or path the user gave cannot be used; the message says why and how to fix it."""
+QNTRM_NAMES: dict[str, str] = {  # QNTRPOConfig field → QNTRMOptions field
+    "inner_iterations": "max_iter",
+    "accept_ratio": "accept_ratio",
+    "expand_ratio": "expand_ratio",
+    "shrink_factor": "shrink_factor",
+    "expand_factor": "expand_factor",
+    "min_curvature": "min_curvature",
+    "max_radius": "max_radius",
+    "initial_radius": "initial_radius",
+    "trust_region": "constraint",
+    "initial_hessian": "initial_hessian",
+    "cg_damping": "damping",
+    "cg_iterations": "cg_max_iter",
+    "bfgs_cg_iterations": "bfgs_cg_max_iter",
+}
+INITIAL_HESSIANS: dict[str, str | float] = {"identity": 1.0, "fisher": "metric"}  # config value → QNTRMOptions value
 
 
-def _meta(help: str, **kw: Any) -> dict:
+def _meta(help: str, **kw: Any) -> dict[str, Any]:
     return {"help": help, **kw}
+
+
+def _solver_rules(options: type, name: str) -> dict[str, Any]:
+    return dict(next(f for f in fields(options) if f.name == name).metadata)
+
+
+def _trpo_meta(help: str, name: str) -> dict[str, Any]:
+    """Metadata of a field that configures TRPO's step, with the step options' range rule."""
+    return {"help": help, **_solver_rules(TRPOStepOptions, name)}
+
+
+def _qntrm_meta(help: str, name: str, **kw: Any) -> dict[str, Any]:
+    """Metadata of a field that configures QNTRM, with the solver's range rule."""
+    return {"help": help, **_solver_rules(QNTRMOptions, QNTRM_NAMES[name]), **kw}
 
 
 @dataclass(frozen=True)
@@ -28,28 +65,59 @@ class CommonConfig:
     """Settings shared by TRPO and QNTRPO (only the policy step differs)."""
 
     batch_size: int = field(default=15000, metadata=_meta("environment steps collected per iteration (N)", min=1))
-    n_envs: int = field(default=8, metadata=_meta("environments stepped side by side; batch_size/n_envs steps each", min=1))
-    n_workers: int = field(default=1, metadata=_meta("sampling processes, each stepping n_envs/n_workers envs for a whole segment (1 = in this process)", min=1))
+    n_envs: int = field(
+        default=8, metadata=_meta("environments stepped side by side; batch_size/n_envs steps each", min=1)
+    )
+    n_workers: int = field(
+        default=1,
+        metadata=_meta(
+            "sampling processes, each stepping n_envs/n_workers envs for a whole segment (1 = in this process)", min=1
+        ),
+    )
     gamma: float = field(default=0.99, metadata=_meta("discount factor γ ∈ [0, 1]", unit=True))
     gae_lambda: float = field(default=0.97, metadata=_meta("GAE parameter λ ∈ [0, 1]", unit=True))
-    hidden_sizes: tuple[int, ...] = field(default=(64, 64), metadata=_meta("hidden layer widths of policy and value MLPs, e.g. 64,64"))
+    hidden_sizes: tuple[int, ...] = field(
+        default=(64, 64), metadata=_meta("hidden layer widths of policy and value MLPs, e.g. 64,64")
+    )
     normalize_obs: bool = field(default=True, metadata=_meta("running mean/std observation normalisation"))
     obs_clip: float = field(default=5.0, metadata=_meta("clip normalised observations to ±obs_clip", positive=True))
     normalize_advantages: bool = field(default=True, metadata=_meta("standardise advantages per batch"))
     value_iterations: int = field(default=25, metadata=_meta("L-BFGS iterations of the value fit per iteration", min=1))
     value_l2: float = field(default=1e-3, metadata=_meta("L2 penalty on the value network's weights", nonneg=True))
-    cg_iterations: int = field(default=10, metadata=_meta("conjugate-gradient iterations for F⁻¹g", min=1))
-    cg_damping: float = field(default=0.1, metadata=_meta("damping λ in F + λI", nonneg=True))
-    fisher_fraction: float = field(default=1.0, metadata=_meta("fraction of the batch used for Fisher-vector products, (0, 1]", fraction=True))
-    fisher_precision: str = field(default="float32", metadata=_meta("arithmetic of Fisher-vector products: float32 (about twice as fast) or float64",
-                                                                      choices=("float64", "float32")))
-    surrogate_clip: float | None = field(default=None, metadata=_meta(
-        "if set, ε of a pessimistic clipped surrogate mean(min(rÂ, clip(r, 1±ε)Â)) in place of mean(rÂ); "
-        "none = off (the paper)", positive=True, optional=True))
-    entropy_coef: float = field(default=0.0, metadata=_meta(
-        "c ≥ 0 of an entropy bonus: the policy step maximises L + c·H̄(π_θ), H̄ the batch-mean policy entropy; "
-        "0 = off (the paper)", nonneg=True))
-    checkpoint_every: int = field(default=10, metadata=_meta("iterations between checkpoints in a run directory", min=1))
+    cg_iterations: int = field(
+        default=10, metadata=_trpo_meta("conjugate-gradient iterations for F⁻¹g", "cg_iterations")
+    )
+    cg_damping: float = field(default=0.1, metadata=_trpo_meta("damping λ in F + λI", "cg_damping"))
+    fisher_fraction: float = field(
+        default=1.0, metadata=_meta("fraction of the batch used for Fisher-vector products, (0, 1]", fraction=True)
+    )
+    fisher_precision: str = field(
+        default="float32",
+        metadata=_meta(
+            "arithmetic of Fisher-vector products: float32 (about twice as fast) or float64",
+            choices=("float64", "float32"),
+        ),
+    )
+    surrogate_clip: float | None = field(
+        default=None,
+        metadata=_meta(
+            "if set, ε of a pessimistic clipped surrogate mean(min(rÂ, clip(r, 1±ε)Â)) in place of mean(rÂ); "
+            "none = off (the paper)",
+            positive=True,
+            optional=True,
+        ),
+    )
+    entropy_coef: float = field(
+        default=0.0,
+        metadata=_meta(
+            "c ≥ 0 of an entropy bonus: the policy step maximises L + c·H̄(π_θ), H̄ the batch-mean policy entropy; "
+            "0 = off (the paper)",
+            nonneg=True,
+        ),
+    )
+    checkpoint_every: int = field(
+        default=10, metadata=_meta("iterations between checkpoints in a run directory", min=1)
+    )
 
     @property
     def algo(self) -> str:
@@ -63,11 +131,16 @@ class CommonConfig:
 
     def _check_relations(self) -> None:
         if self.batch_size < self.n_envs:
-            raise ConfigError(f"batch_size ({self.batch_size}) must be ≥ n_envs ({self.n_envs}): "
-                              f"lower --n-envs or raise --batch-size")
+            raise ConfigError(
+                f"batch_size ({self.batch_size}) must be ≥ n_envs ({self.n_envs}): lower n_envs or raise batch_size",
+                ("batch_size", "n_envs"),
+            )
         if self.n_workers > self.n_envs:
-            raise ConfigError(f"n_workers ({self.n_workers}) must be ≤ n_envs ({self.n_envs}): each worker steps "
-                              f"at least one env; lower --n-workers or raise --n-envs")
+            raise ConfigError(
+                f"n_workers ({self.n_workers}) must be ≤ n_envs ({self.n_envs}): each worker steps "
+                f"at least one env; lower n_workers or raise n_envs",
+                ("n_workers", "n_envs"),
+            )
 
     def to_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
@@ -79,7 +152,7 @@ class CommonConfig:
         return [f.name for f in fields(cls)]
 
     @classmethod
-    def from_dict(cls, values: dict[str, Any]) -> "CommonConfig":
+    def from_dict(cls, values: dict[str, Any]) -> CommonConfig:
         """Build and validate from plain values (a config file, CLI strings, keyword arguments)."""
         known = {f.name: f for f in fields(cls)}
         kwargs = {}
@@ -96,35 +169,78 @@ class CommonConfig:
 class TRPOConfig(CommonConfig):
     """TRPO's policy step: natural gradient scaled to max_kl, then a backtracking line search."""
 
-    max_kl: float = field(default=0.01, metadata=_meta("KL bound δ of the TRPO step", positive=True))
-    line_search_steps: int = field(default=10, metadata=_meta("backtracking steps before giving up", min=1))
-    line_search_shrink: float = field(default=0.5, metadata=_meta("step fraction factor per backtrack, (0, 1)", open_unit=True))
-    line_search_accept: float = field(default=0.1, metadata=_meta("accept if improvement ≥ this × expected improvement", nonneg=True))
+    max_kl: float = field(default=0.01, metadata=_trpo_meta("KL bound δ of the TRPO step", "max_kl"))
+    line_search_steps: int = field(
+        default=10, metadata=_trpo_meta("backtracking steps before giving up", "line_search_steps")
+    )
+    line_search_shrink: float = field(
+        default=0.5, metadata=_trpo_meta("step fraction factor per backtrack, (0, 1)", "line_search_shrink")
+    )
+    line_search_accept: float = field(
+        default=0.1, metadata=_trpo_meta("accept if improvement ≥ this × expected improvement", "line_search_accept")
+    )
 
     @property
     def algo(self) -> str:
         return "trpo"
+
+    def trpo_options(self) -> TRPOStepOptions:
+        """The options of :func:`~qntrpo.rl.steps.trpo_step` that this config sets."""
+        names = {f.name for f in fields(TRPOStepOptions)}
+        return TRPOStepOptions(**{name: getattr(self, name) for name in self.field_names() if name in names})
 
 
 @dataclass(frozen=True)
 class QNTRPOConfig(CommonConfig):
     """QNTRPO's policy step: K iterations of QNTRM (dogleg + BFGS + adaptive radius)."""
 
-    inner_iterations: int = field(default=10, metadata=_meta("K, QNTRM iterations per policy step", min=1))
-    max_radius: float = field(default=0.1, metadata=_meta("δ̄, the largest trust-region radius", positive=True))
-    initial_radius: float = field(default=0.01, metadata=_meta("δ₀ ∈ (0, δ̄], the radius of the first inner step", positive=True))
-    accept_ratio: float = field(default=0.1, metadata=_meta("ν_, accept a step if actual/predicted reduction ≥ ν_"))
-    expand_ratio: float = field(default=0.75, metadata=_meta("ν̄, enlarge the radius if the ratio ≥ ν̄ on the boundary"))
-    shrink_factor: float = field(default=0.3, metadata=_meta("ω_ ∈ (0, 1), radius factor on rejection", open_unit=True))
-    expand_factor: float = field(default=2.0, metadata=_meta("ω̄ > 1, radius factor on expansion"))
-    min_curvature: float = field(default=1e-3, metadata=_meta("κ, update BFGS only if sᵀy ≥ κ", positive=True))
-    trust_region: str = field(default="norm", metadata=_meta("what δ bounds: kl (½ΔᵀFΔ ≤ δ), quadratic (ΔᵀFΔ ≤ δ) or norm (√ΔᵀFΔ ≤ δ)",
-                                                           choices=("kl", "quadratic", "norm")))
-    initial_hessian: str = field(default="identity", metadata=_meta("B₀: identity (the authors' code) or fisher (damped Fisher at θ_old; first step = TRPO's)",
-                                                                  choices=("fisher", "identity")))
-    bfgs_cg_iterations: int = field(default=50, metadata=_meta("CG iterations for B⁻¹g when B₀ is the Fisher", min=1))
-    final_kl_limit: float | None = field(default=None, metadata=_meta("if set, scale back a policy step whose actual KL(π_old‖π_new) exceeds it; none = off (the paper)",
-                                                                      positive=True, optional=True))
+    inner_iterations: int = field(
+        default=10, metadata=_qntrm_meta("K, QNTRM iterations per policy step", "inner_iterations")
+    )
+    max_radius: float = field(default=0.1, metadata=_qntrm_meta("δ̄, the largest trust-region radius", "max_radius"))
+    initial_radius: float = field(
+        default=0.01, metadata=_qntrm_meta("δ₀ ∈ (0, δ̄], the radius of the first inner step", "initial_radius")
+    )
+    accept_ratio: float = field(
+        default=0.1, metadata=_qntrm_meta("ν_, accept a step if actual/predicted reduction ≥ ν_", "accept_ratio")
+    )
+    expand_ratio: float = field(
+        default=0.75, metadata=_qntrm_meta("ν̄, enlarge the radius if the ratio ≥ ν̄ on the boundary", "expand_ratio")
+    )
+    shrink_factor: float = field(
+        default=0.3, metadata=_qntrm_meta("ω_ ∈ (0, 1), radius factor on rejection", "shrink_factor")
+    )
+    expand_factor: float = field(
+        default=2.0, metadata=_qntrm_meta("ω̄ > 1, radius factor on expansion", "expand_factor")
+    )
+    min_curvature: float = field(default=1e-3, metadata=_qntrm_meta("κ, update BFGS only if sᵀy ≥ κ", "min_curvature"))
+    trust_region: str = field(
+        default="norm",
+        metadata=_qntrm_meta(
+            "what δ bounds: kl (½ΔᵀFΔ ≤ δ), quadratic (ΔᵀFΔ ≤ δ) or norm (√ΔᵀFΔ ≤ δ)",
+            "trust_region",
+            choices=("kl", "quadratic", "norm"),
+        ),
+    )
+    initial_hessian: str = field(
+        default="identity",
+        metadata=_qntrm_meta(
+            "B₀: identity (the authors' code) or fisher (damped Fisher at θ_old; first step = TRPO's)",
+            "initial_hessian",
+            choices=tuple(INITIAL_HESSIANS),
+        ),
+    )
+    bfgs_cg_iterations: int = field(
+        default=50, metadata=_qntrm_meta("CG iterations for B⁻¹g when B₀ is the Fisher", "bfgs_cg_iterations")
+    )
+    final_kl_limit: float | None = field(
+        default=None,
+        metadata=_meta(
+            "if set, scale back a policy step whose actual KL(π_old‖π_new) exceeds it; none = off (the paper)",
+            positive=True,
+            optional=True,
+        ),
+    )
 
     @property
     def algo(self) -> str:
@@ -132,32 +248,31 @@ class QNTRPOConfig(CommonConfig):
 
     def _check_relations(self) -> None:
         super()._check_relations()
-        if not 0 < self.accept_ratio < self.expand_ratio < 1:
-            raise ConfigError(f"need 0 < accept_ratio < expand_ratio < 1, got accept_ratio={self.accept_ratio} and "
-                              f"expand_ratio={self.expand_ratio}: e.g. --accept-ratio 0.1 --expand-ratio 0.75")
-        if self.expand_factor <= 1:
-            raise ConfigError(f"expand_factor must be > 1, got {self.expand_factor}: e.g. --expand-factor 2")
-        if self.initial_radius > self.max_radius:
-            raise ConfigError(f"initial_radius ({self.initial_radius}) must be ≤ max_radius ({self.max_radius}): "
-                              f"lower --initial-radius or raise --max-radius")
+        self.qntrm_options()
 
-    def qntrm_options(self):
-        from ..optim import QNTRMOptions
+    def qntrm_options(self) -> QNTRMOptions:
+        """The :class:`~qntrpo.optim.QNTRMOptions` that this config sets (through :data:`QNTRM_NAMES`);
+        the solver's rules are checked there and reported with this config's names."""
+        values: dict[str, Any] = {solver: getattr(self, name) for name, solver in QNTRM_NAMES.items()}
+        values["initial_hessian"] = INITIAL_HESSIANS[self.initial_hessian]
+        try:
+            return QNTRMOptions(**values)
+        except OptionError as exc:
+            config_names = {solver: name for name, solver in QNTRM_NAMES.items()}
+            raise ConfigError(_rename(str(exc), config_names), tuple(QNTRM_NAMES)) from None
 
-        return QNTRMOptions(
-            max_iter=self.inner_iterations, accept_ratio=self.accept_ratio, expand_ratio=self.expand_ratio,
-            shrink_factor=self.shrink_factor, expand_factor=self.expand_factor, min_curvature=self.min_curvature,
-            max_radius=self.max_radius, initial_radius=self.initial_radius, constraint=self.trust_region,
-            initial_hessian="metric" if self.initial_hessian == "fisher" else 1.0, damping=self.cg_damping,
-            cg_max_iter=self.cg_iterations, bfgs_cg_max_iter=self.bfgs_cg_iterations,
-        )
+
+def _rename(message: str, names: dict[str, str]) -> str:
+    """``message`` with every solver name in ``names`` replaced by its config name."""
+    import re
+
+    for solver, name in sorted(names.items(), key=lambda kv: -len(kv[0])):
+        if solver != name:
+            message = re.sub(rf"(?<![\w]){re.escape(solver)}(?![\w])", name, message)
+    return message
 
 
 CONFIGS: dict[str, type[CommonConfig]] = {"trpo": TRPOConfig, "qntrpo": QNTRPOConfig}
-
-
-def flag(name: str) -> str:
-    return "--" + name.replace("_", "-")
 
 
 def _unknown_key_message(key: str, cls: type[CommonConfig]) -> str:
@@ -173,7 +288,7 @@ def _unknown_key_message(key: str, cls: type[CommonConfig]) -> str:
     return f"unknown hyperparameter {key}{hint}: valid names are listed by `qntrpo train --help`"
 
 
-def coerce(f: dataclasses.Field, raw: Any) -> Any:
+def coerce(f: dataclasses.Field[Any], raw: Any) -> Any:
     """Convert ``raw`` (a string from the CLI or a value from a file) to the field's type, or raise ConfigError."""
     name, default = f.name, f.default
     meta = f.metadata
@@ -202,10 +317,37 @@ def coerce(f: dataclasses.Field, raw: Any) -> Any:
             if not isinstance(raw, str):
                 raise ValueError
             return raw
-    except (TypeError, ValueError):
-        kind = _kind(f)
-        raise ConfigError(f"{name} must be {kind}, got {raw!r}: e.g. {flag(name)} {_example(f)}") from None
+    except (TypeError, ValueError, OverflowError):
+        raise ConfigError(f"{name} must be {_kind(f)}, got {raw!r}: e.g. {name}={_example(f)}", (name,)) from None
     return raw
+
+
+def parse_int(name: str, raw: Any, minimum: int) -> int:
+    """``raw`` (an int, or a string such as ``"1e6"`` or ``"100_000"``) as an integer ≥ ``minimum``, or
+    ConfigError naming ``name``: the one integer rule of the package (hyperparameters, seeds, step counts)."""
+    try:
+        value = _to_int(raw)
+    except (TypeError, ValueError, OverflowError):
+        raise ConfigError(f"{name} must be an integer, got {raw!r}", (name,)) from None
+    if value < minimum:
+        raise ConfigError(f"{name} must be ≥ {minimum}, got {value}", (name,))
+    return value
+
+
+def check_total_steps(total_steps: Any) -> int:
+    """A positive number of environment steps to train for, or ConfigError."""
+    if isinstance(total_steps, bool) or not isinstance(total_steps, int) or total_steps < 1:
+        raise ConfigError(
+            f"total_steps must be a positive integer, got {total_steps!r}: e.g. total_steps=100000", ("total_steps",)
+        )
+    return total_steps
+
+
+def check_seed(seed: Any) -> int:
+    """A non-negative integer seed, or ConfigError."""
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"seed must be a non-negative integer, got {seed!r}: e.g. seed=0", ("seed",))
+    return seed
 
 
 def _to_int(raw: Any) -> int:
@@ -224,7 +366,7 @@ def _to_int(raw: Any) -> int:
     return int(value)
 
 
-def _kind(f: dataclasses.Field) -> str:
+def _kind(f: dataclasses.Field[Any]) -> str:
     d = f.default
     if isinstance(d, bool):
         return "true or false"
@@ -237,7 +379,7 @@ def _kind(f: dataclasses.Field) -> str:
     return "a number" + (" or none" if f.metadata.get("optional") else "")
 
 
-def _example(f: dataclasses.Field) -> str:
+def _example(f: dataclasses.Field[Any]) -> str:
     d = f.default
     if isinstance(d, tuple):
         return ",".join(map(str, d))
@@ -246,30 +388,19 @@ def _example(f: dataclasses.Field) -> str:
     return str(d).lower() if isinstance(d, bool) else str(d)
 
 
-def _check_field(f: dataclasses.Field, value: Any) -> None:
+def _check_field(f: dataclasses.Field[Any], value: Any) -> None:
     name, meta = f.name, f.metadata
-    fix = f"e.g. {flag(name)} {_example(f)}"
     if value is None and meta.get("optional"):
         return
+    fix = f"e.g. {name}={_example(f)}"
     if "choices" in meta:
         if value not in meta["choices"]:
-            raise ConfigError(f"{name} must be one of {', '.join(meta['choices'])}, got {value!r}: {fix}")
+            raise ConfigError(f"{name} must be one of {', '.join(meta['choices'])}, got {value!r}: {fix}", (name,))
         return
     if isinstance(f.default, (bool, tuple)):
         return
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f"{name} must be {_kind(f)}, got {value!r}: {fix}")
-    if not math.isfinite(value):
-        raise ConfigError(f"{name} must be finite, got {value!r}: {fix}")
-    if "min" in meta and value < meta["min"]:
-        raise ConfigError(f"{name} must be ≥ {meta['min']}, got {value}: {fix}")
-    if meta.get("unit") and not 0 <= value <= 1:
-        raise ConfigError(f"{name} must lie in [0, 1], got {value}: {fix}")
-    if meta.get("open_unit") and not 0 < value < 1:
-        raise ConfigError(f"{name} must lie in (0, 1), got {value}: {fix}")
-    if meta.get("fraction") and not 0 < value <= 1:
-        raise ConfigError(f"{name} must lie in (0, 1], got {value}: {fix}")
-    if meta.get("positive") and not value > 0:
-        raise ConfigError(f"{name} must be > 0, got {value}: {fix}")
-    if meta.get("nonneg") and not value >= 0:
-        raise ConfigError(f"{name} must be ≥ 0, got {value}: {fix}")
+    problem = range_problem(name, value, meta)
+    if problem is None and (isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value)):
+        problem = f"{name} must be {_kind(f)}, got {value!r}"
+    if problem is not None:
+        raise ConfigError(f"{problem}: {fix}", (name,))

@@ -40,10 +40,11 @@ class DiagGaussian:
         return per_dim.sum(-1).expand(mean.shape[0])
 
     @staticmethod
-    def fisher_weight(params: tuple[torch.Tensor, ...], tangent: tuple[torch.Tensor, ...],
-                      n: int) -> tuple[torch.Tensor, ...]:
+    def fisher_weight(
+        params: tuple[torch.Tensor, ...], tangent: tuple[torch.Tensor, ...], n: int
+    ) -> tuple[torch.Tensor, ...]:
         """M·(J v) for the batch mean: 1/σ² on the mean, 2 on each log-std (shared by all N samples)."""
-        mean, log_std = params
+        _mean, log_std = params
         d_mean, d_log_std = tangent
         return d_mean * torch.exp(-2 * log_std) / n, 2.0 * d_log_std
 
@@ -72,10 +73,14 @@ class Categorical:
         return -(torch.exp(lp) * lp).sum(-1)
 
     @staticmethod
-    def fisher_weight(params: tuple[torch.Tensor, ...], tangent: tuple[torch.Tensor, ...],
-                      n: int) -> tuple[torch.Tensor, ...]:
+    def fisher_weight(
+        params: tuple[torch.Tensor, ...], tangent: tuple[torch.Tensor, ...], n: int
+    ) -> tuple[torch.Tensor, ...]:
         """M·(J v) with M = diag(p) − ppᵀ, the Fisher of a softmax with respect to its logits."""
         p = torch.softmax(params[0], -1)
         (d_logits,) = tangent
         pd = p * d_logits
         return ((pd - p * pd.sum(-1, keepdim=True)) / n,)
+
+
+Distribution = type[DiagGaussian] | type[Categorical]  # what a policy's ``distribution`` attribute holds

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
-from .config import ConfigError
+from ..errors import ConfigError
 
 
 @dataclass(frozen=True)
@@ -37,7 +37,11 @@ def check_env_id(env_id: str) -> None:
     if env_id in gym.envs.registry:
         return
     close = difflib.get_close_matches(env_id, list(gym.envs.registry), n=3, cutoff=0.6)
-    hint = f"; did you mean {', '.join(close)}?" if close else "; `python -c 'import gymnasium; gymnasium.pprint_registry()'` lists them"
+    hint = (
+        f"; did you mean {', '.join(close)}?"
+        if close
+        else "; `python -c 'import gymnasium; gymnasium.pprint_registry()'` lists them"
+    )
     raise ConfigError(f"unknown environment id {env_id!r}{hint}")
 
 
@@ -55,10 +59,12 @@ def inspect_env(env_id: str) -> EnvInfo:
     check_env_id(env_id)
     try:
         env = make_env(env_id)
-    except Exception as exc:  # noqa: BLE001 - any failure to build is the user's environment problem
+    except Exception as exc:
         raise ConfigError(f"environment {env_id!r} could not be created: {type(exc).__name__}: {exc}") from None
     try:
-        return describe_spaces(env_id, env.observation_space, env.action_space, env.spec.max_episode_steps if env.spec else None)
+        return describe_spaces(
+            env_id, env.observation_space, env.action_space, env.spec.max_episode_steps if env.spec else None
+        )
     finally:
         env.close()
 
@@ -66,12 +72,23 @@ def inspect_env(env_id: str) -> EnvInfo:
 def describe_spaces(env_id: str, obs_space: gym.Space, act_space: gym.Space, max_steps: int | None) -> EnvInfo:
     if not isinstance(obs_space, gym.spaces.Box) or len(obs_space.shape) != 1:
         shape = getattr(obs_space, "shape", None)
-        raise ConfigError(f"environment {env_id!r} has observation space {type(obs_space).__name__}{'' if shape is None else shape}; "
-                          f"qntrpo supports flat Box observations only (wrap it, e.g. with gymnasium.wrappers.FlattenObservation)")
+        raise ConfigError(
+            f"environment {env_id!r} has observation space {type(obs_space).__name__}{'' if shape is None else shape}; "
+            f"qntrpo supports flat Box observations only (wrap it, e.g. with gymnasium.wrappers.FlattenObservation)"
+        )
     if isinstance(act_space, gym.spaces.Discrete):
         return EnvInfo(env_id, int(obs_space.shape[0]), True, int(act_space.n), None, None, max_steps)
     if isinstance(act_space, gym.spaces.Box) and len(act_space.shape) == 1:
-        return EnvInfo(env_id, int(obs_space.shape[0]), False, int(act_space.shape[0]),
-                       act_space.low.astype(np.float64), act_space.high.astype(np.float64), max_steps)
-    raise ConfigError(f"environment {env_id!r} has action space {type(act_space).__name__}; "
-                      f"qntrpo supports Box (1-D) or Discrete actions only")
+        return EnvInfo(
+            env_id,
+            int(obs_space.shape[0]),
+            False,
+            int(act_space.shape[0]),
+            act_space.low.astype(np.float64),
+            act_space.high.astype(np.float64),
+            max_steps,
+        )
+    raise ConfigError(
+        f"environment {env_id!r} has action space {type(act_space).__name__}; "
+        f"qntrpo supports Box (1-D) or Discrete actions only"
+    )

@@ -14,7 +14,7 @@ A product costs four matrix products per layer, with none of autograd's bookkeep
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import torch
 from torch import nn
@@ -29,8 +29,9 @@ def supports_analytic_fisher(policy: nn.Module) -> bool:
     return all(isinstance(m, (nn.Linear, nn.Tanh)) for m in net)
 
 
-def analytic_fisher(policy: nn.Module, theta: torch.Tensor, obs: torch.Tensor,
-                    dtype: torch.dtype = torch.float64) -> Callable[[torch.Tensor], torch.Tensor]:
+def analytic_fisher(
+    policy: nn.Module, theta: torch.Tensor, obs: torch.Tensor, dtype: torch.dtype = torch.float64
+) -> Callable[[torch.Tensor], torch.Tensor]:
     """v ↦ F(θ)·v over ``obs`` (undamped), for a :class:`GaussianPolicy` or :class:`CategoricalPolicy`.
 
     ``dtype`` is the precision of the products' arithmetic (activations cached in it); v and the result
@@ -44,12 +45,11 @@ def analytic_fisher(policy: nn.Module, theta: torch.Tensor, obs: torch.Tensor,
     shapes = [p.shape for p in policy.parameters()]
     # Positions of the MLP's (weight, bias) pairs and of log_std in the flat vector.
     layer_idx = [i for i, name in enumerate(names) if name != "log_std"]
-    std_idx = names.index("log_std") if gaussian else None
+    std_idx = names.index("log_std") if gaussian else -1
     pieces = [t.view(s) for t, s in zip(theta.detach().split(sizes), shapes)]
     n_layers = len(layer_idx) // 2
     weights = [pieces[layer_idx[2 * l]] for l in range(n_layers)]
     biases = [pieces[layer_idx[2 * l + 1]] for l in range(n_layers)]
-    log_std = pieces[std_idx] if gaussian else None
 
     # Cache the activations h_0 … h_{L−1} and the output at θ.
     hs = [obs]
@@ -59,24 +59,22 @@ def analytic_fisher(policy: nn.Module, theta: torch.Tensor, obs: torch.Tensor,
     out = hs.pop()
     derivs = [1.0 - h * h for h in hs[1:]]  # tanh' at each hidden layer
     n = obs.shape[0]
-    if gaussian:
-        out_weight = torch.exp(-2.0 * log_std) / n
-    else:
-        probs = torch.softmax(out, -1)
+    # M's factor: 1/σ² per action dimension (Gaussian mean) or the softmax probabilities (categorical).
+    out_weight = torch.exp(-2.0 * pieces[std_idx]) / n if gaussian else torch.softmax(out, -1)
 
     def product(v: torch.Tensor) -> torch.Tensor:
         vs = [t.view(s) for t, s in zip(v.to(dtype).split(sizes), shapes)]
-        dh = None
+        dh = torch.empty(0)
         for l, w in enumerate(weights):
             dz = torch.addmm(vs[layer_idx[2 * l + 1]], hs[l], vs[layer_idx[2 * l]].T)
-            if dh is not None:
+            if l > 0:
                 dz = dz.addmm_(dh, w.T)
             dh = dz * derivs[l] if l < n_layers - 1 else dz
         if gaussian:
             g = dh * out_weight
         else:
-            pd = probs * dh
-            g = (pd - probs * pd.sum(-1, keepdim=True)) / n
+            pd = out_weight * dh
+            g = (pd - out_weight * pd.sum(-1, keepdim=True)) / n
         grads: list[torch.Tensor] = [None] * len(pieces)  # type: ignore[list-item]
         for l in reversed(range(n_layers)):
             grads[layer_idx[2 * l]] = g.T @ hs[l]

@@ -17,13 +17,13 @@ gradient at a trial point never comes from a graph built elsewhere.
 from __future__ import annotations
 
 import copy
-
-from typing import Callable
+from collections.abc import Callable
 
 import torch
 from torch import nn
 from torch.func import functional_call, jvp, vjp
 
+from .distributions import Distribution
 from .fisher import analytic_fisher, supports_analytic_fisher
 
 
@@ -65,10 +65,21 @@ class SurrogateProblem:
             the paper's f = −L.
     """
 
-    def __init__(self, policy: nn.Module, obs: torch.Tensor, actions: torch.Tensor, advantages: torch.Tensor,
-                 fisher_fraction: float = 1.0, generator: torch.Generator | None = None, analytic: bool = True,
-                 fisher_dtype: torch.dtype = torch.float64, clip: float | None = None, entropy_coef: float = 0.0):
-        self.policy, self.dist = policy, policy.distribution
+    def __init__(
+        self,
+        policy: nn.Module,
+        obs: torch.Tensor,
+        actions: torch.Tensor,
+        advantages: torch.Tensor,
+        fisher_fraction: float = 1.0,
+        generator: torch.Generator | None = None,
+        analytic: bool = True,
+        fisher_dtype: torch.dtype = torch.float64,
+        clip: float | None = None,
+        entropy_coef: float = 0.0,
+    ):
+        self.policy = policy
+        self.dist: Distribution = policy.distribution  # type: ignore[assignment]  # an nn.Module attribute
         self.flat = FlatParameters(policy)
         self.theta_old = FlatParameters.flatten(policy)
         self.obs, self.actions, self.advantages = obs, actions, advantages
@@ -77,7 +88,7 @@ class SurrogateProblem:
             self.old_log_prob = self.dist.log_prob(self.old_params, actions)
         n = obs.shape[0]
         if fisher_fraction < 1.0:
-            m = max(1, int(round(fisher_fraction * n)))
+            m = max(1, round(fisher_fraction * n))
             self.fisher_obs = obs[torch.randperm(n, generator=generator)[:m]]
         else:
             self.fisher_obs = obs
@@ -86,7 +97,7 @@ class SurrogateProblem:
         self.fisher_dtype = fisher_dtype
         self.clip, self.entropy_coef = clip, entropy_coef
 
-    def twin(self, clip: float | None = None, entropy_coef: float = 0.0) -> "SurrogateProblem":
+    def twin(self, clip: float | None = None, entropy_coef: float = 0.0) -> SurrogateProblem:
         """The same batch, θ_old and Fisher sub-sample, with fresh counters and the given surrogate options:
         two solvers (or two objectives) compared on exactly one problem."""
         other = copy.copy(self)  # the tensors are shared; none of them is changed in place
@@ -157,12 +168,12 @@ class SurrogateProblem:
         def params_of(t: torch.Tensor) -> tuple[torch.Tensor, ...]:
             return self._dist_params(t, obs)
 
-        params, pullback = vjp(params_of, theta)
-        params = tuple(p.detach() for p in params)
+        outputs, pullback = vjp(params_of, theta)[:2]  # no auxiliary output: (outputs, pullback)
+        params = tuple(p.detach() for p in outputs)
 
         def product(v: torch.Tensor) -> torch.Tensor:
             self.n_fvp += 1
-            _, tangent = jvp(params_of, (theta,), (v,))
+            tangent = jvp(params_of, (theta,), (v,))[1]
             (out,) = pullback(self.dist.fisher_weight(params, tangent, n))
             return out
 

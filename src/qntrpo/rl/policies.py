@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Sequence
+import itertools
+from collections.abc import Sequence
 
 import torch
 from torch import nn
 
 from .distributions import Categorical, DiagGaussian
-
 
 DTYPE = torch.float64  # as the authors' code; the trust-region ratios need the precision
 
@@ -19,7 +19,7 @@ def mlp(sizes: Sequence[int], out_gain: float) -> nn.Sequential:
     Built in float64 directly, so the initial weights do not depend on torch's global default dtype.
     """
     layers: list[nn.Module] = []
-    for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
+    for i, (a, b) in enumerate(itertools.pairwise(sizes)):
         linear = nn.Linear(a, b, dtype=DTYPE)
         last = i == len(sizes) - 2
         nn.init.orthogonal_(linear.weight, gain=out_gain if last else 2**0.5)

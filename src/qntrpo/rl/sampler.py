@@ -15,103 +15,20 @@ checks included on our side.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import contextlib
 import time
+from multiprocessing.connection import Connection
+from typing import Any
 
+import gymnasium as gym
 import numpy as np
+from torch import nn
 
+from ..errors import SamplerError
+from .batch import Batch
 from .envs import make_env
-
-
-class RunningMeanStd:
-    """Running mean and variance over batches (Chan et al.'s parallel update), for observation normalisation."""
-
-    def __init__(self, dim: int, clip: float = 5.0, epsilon: float = 1e-8):
-        self.mean = np.zeros(dim)
-        self.var = np.ones(dim)
-        self.count = 1e-4
-        self.clip, self.epsilon = clip, epsilon
-
-    def update(self, x: np.ndarray) -> None:
-        x = x.reshape(-1, self.mean.shape[0])
-        batch_mean, batch_var, n = x.mean(0), x.var(0), x.shape[0]
-        delta = batch_mean - self.mean
-        total = self.count + n
-        self.mean = self.mean + delta * n / total
-        self.var = (self.var * self.count + batch_var * n + delta**2 * self.count * n / total) / total
-        self.count = total
-
-    def normalize(self, x: np.ndarray) -> np.ndarray:
-        return np.clip((x - self.mean) / np.sqrt(self.var + self.epsilon), -self.clip, self.clip)
-
-    def state_dict(self) -> dict:
-        return {"mean": self.mean.copy(), "var": self.var.copy(), "count": self.count, "clip": self.clip}
-
-    def load_state_dict(self, state: dict) -> None:
-        self.mean, self.var = np.asarray(state["mean"], float).copy(), np.asarray(state["var"], float).copy()
-        self.count, self.clip = float(state["count"]), float(state["clip"])
-
-
-class IdentityNormalizer(RunningMeanStd):
-    """Leaves observations as they are (``normalize_obs=False``)."""
-
-    def update(self, x: np.ndarray) -> None:
-        pass
-
-    def normalize(self, x: np.ndarray) -> np.ndarray:
-        return np.asarray(x, dtype=np.float64)
-
-
-@dataclass
-class Batch:
-    """T steps of E environments; arrays are [T, E, ...]. Observations are normalised as the policy saw them."""
-
-    obs: np.ndarray
-    actions: np.ndarray
-    rewards: np.ndarray
-    terminated: np.ndarray
-    truncated: np.ndarray
-    final_obs: np.ndarray  # the observation an episode ended in, where terminated | truncated (else zeros)
-    last_obs: np.ndarray  # [E, D]: the observation after the last step, for bootstrapping unfinished episodes
-    raw_obs: np.ndarray
-    episode_returns: list[float] = field(default_factory=list)  # finished episodes, ordered by (end step, env)
-    episode_lengths: list[int] = field(default_factory=list)
-    episode_ends: list[tuple[int, int]] = field(default_factory=list)  # (step, env) where each episode ended
-    env_seconds: float = 0.0  # wall time stepping and resetting envs (sampling minus the policy), summed over workers
-    physics_seconds: float = 0.0  # wall time inside mujoco.mj_step (only when the sampler times physics)
-    valid: np.ndarray | None = None  # [T, E]: False for the steps of dropped episodes (all True if none)
-    dropped_episodes: int = 0
-    dropped_reasons: list[str] = field(default_factory=list)
-
-    @property
-    def size(self) -> int:
-        return self.rewards.size
-
-    @staticmethod
-    def concatenate(parts: list["Batch"]) -> "Batch":
-        """Join batches of disjoint env groups along the env axis (in group order)."""
-        def cat(name: str, axis: int = 1) -> np.ndarray:
-            return np.concatenate([getattr(p, name) for p in parts], axis=axis)
-
-        ends = []
-        offset = 0
-        for p in parts:
-            ends += [(t, e + offset, r, n) for (t, e), r, n in zip(p.episode_ends, p.episode_returns, p.episode_lengths)]
-            offset += p.rewards.shape[1]
-        ends.sort()
-        batch = Batch(obs=cat("obs"), actions=cat("actions"), rewards=cat("rewards"), terminated=cat("terminated"),
-                      truncated=cat("truncated"), final_obs=cat("final_obs"), last_obs=cat("last_obs", 0),
-                      raw_obs=cat("raw_obs"), episode_returns=[r for *_, r, _ in ends],
-                      episode_lengths=[n for *_, n in ends], episode_ends=[(t, e) for t, e, _, _ in ends],
-                      env_seconds=sum(p.env_seconds for p in parts),
-                      physics_seconds=sum(p.physics_seconds for p in parts), valid=cat("valid"),
-                      dropped_episodes=sum(p.dropped_episodes for p in parts),
-                      dropped_reasons=sorted({r for p in parts for r in p.dropped_reasons}))
-        return batch
-
-
-class SamplerError(RuntimeError):
-    """An environment failed while sampling (in this process or a worker); the message says how."""
+from .normalizers import RunningMeanStd
+from .policies import CategoricalPolicy, GaussianPolicy
 
 
 class BehaviourPolicy:
@@ -126,11 +43,11 @@ class BehaviourPolicy:
         self.layers, self.log_std = layers, log_std
 
     @classmethod
-    def from_module(cls, policy) -> "BehaviourPolicy":
-        net = policy.logits if policy.discrete else policy.mean
-        linears = [m for m in net if hasattr(m, "weight")]
+    def from_module(cls, policy: GaussianPolicy | CategoricalPolicy) -> BehaviourPolicy:
+        net = policy.mean if isinstance(policy, GaussianPolicy) else policy.logits
+        linears = [m for m in net if isinstance(m, nn.Linear)]
         layers = [(m.weight.detach().numpy().copy(), m.bias.detach().numpy().copy()) for m in linears]
-        log_std = None if policy.discrete else policy.log_std.detach().numpy().copy()
+        log_std = policy.log_std.detach().numpy().copy() if isinstance(policy, GaussianPolicy) else None
         return cls(layers, log_std)
 
     def forward(self, obs: np.ndarray) -> np.ndarray:
@@ -156,7 +73,7 @@ class BehaviourPolicy:
         return out + np.exp(self.log_std) * noise
 
 
-def _time_limit(env):
+def _time_limit(env: Any) -> Any:
     while env is not None:
         if hasattr(env, "_elapsed_steps"):
             return env
@@ -164,14 +81,14 @@ def _time_limit(env):
     return None
 
 
-def env_state(env) -> dict:
+def env_state(env: gym.Env[Any, Any]) -> dict[str, Any]:
     """What it takes to continue an env's episode exactly: the physics (MuJoCo's full integration state,
     warm start included) or, for other envs, the pickled env; its RNG; its time-limit counter."""
     import pickle
 
-    inner = env.unwrapped
+    inner: Any = env.unwrapped  # a MuJoCo env has model and data; others are pickled
     limit = _time_limit(env)
-    state: dict = {"elapsed": None if limit is None else int(limit._elapsed_steps)}
+    state: dict[str, Any] = {"elapsed": None if limit is None else int(limit._elapsed_steps)}
     model, data = getattr(inner, "model", None), getattr(inner, "data", None)
     if model is not None and data is not None and type(data).__name__ == "MjData":
         import mujoco
@@ -186,19 +103,20 @@ def env_state(env) -> dict:
     return state
 
 
-def restore_env_state(env, state: dict) -> None:
+def restore_env_state(env: gym.Env[Any, Any], state: dict[str, Any]) -> None:
     """Inverse of :func:`env_state` on an env of the same id that has been reset once."""
     import pickle
 
     limit = _time_limit(env)
     if limit is not None and state["elapsed"] is not None:
         limit._elapsed_steps = state["elapsed"]
-    inner = env.unwrapped
+    inner: Any = env.unwrapped  # a MuJoCo env has model and data; others are pickled
     if "mujoco" in state:
         import mujoco
 
-        mujoco.mj_setState(inner.model, inner.data, np.asarray(state["mujoco"], dtype=np.float64),
-                           mujoco.mjtState.mjSTATE_INTEGRATION)
+        mujoco.mj_setState(
+            inner.model, inner.data, np.asarray(state["mujoco"], dtype=np.float64), mujoco.mjtState.mjSTATE_INTEGRATION
+        )
         mujoco.mj_forward(inner.model, inner.data)
         inner.np_random.bit_generator.state = state["np_random"]
     else:
@@ -214,8 +132,16 @@ def env_streams(seed: int, n_envs: int) -> tuple[list[int], list[np.random.Gener
 class EnvGroup:
     """Some of the environments (global indices ``indices``), stepped together in one process."""
 
-    def __init__(self, env_id: str, indices: list[int], n_envs: int, seed: int,
-                 action_low: np.ndarray | None, action_high: np.ndarray | None, time_physics: bool = False):
+    def __init__(
+        self,
+        env_id: str,
+        indices: list[int],
+        n_envs: int,
+        seed: int,
+        action_low: np.ndarray | None,
+        action_high: np.ndarray | None,
+        time_physics: bool = False,
+    ):
         self.env_id, self.indices = env_id, indices
         self.action_low, self.action_high = action_low, action_high
         self.envs = [make_env(env_id) for _ in indices]
@@ -225,13 +151,13 @@ class EnvGroup:
                 self._time_physics(env.unwrapped)
         self.reset(seed, n_envs)
 
-    def _time_physics(self, env) -> None:
+    def _time_physics(self, env: Any) -> None:
         """Accumulate the time a MuJoCo env spends in mj_step (its ``_step_mujoco_simulation``)."""
         inner = getattr(env, "_step_mujoco_simulation", None)
         if inner is None:
             return
 
-        def timed(*args, **kwargs):
+        def timed(*args: Any, **kwargs: Any) -> Any:
             started = time.perf_counter()
             try:
                 return inner(*args, **kwargs)
@@ -244,8 +170,9 @@ class EnvGroup:
         """Start fresh episodes, env i seeded and its action noise drawn from stream i of ``seed``."""
         seeds, rngs = env_streams(seed, n_envs)
         self.rngs = [rngs[i] for i in self.indices]
-        self._obs = np.stack([np.asarray(env.reset(seed=seeds[i])[0], dtype=np.float64)
-                              for env, i in zip(self.envs, self.indices)])
+        self._obs = np.stack(
+            [np.asarray(env.reset(seed=seeds[i])[0], dtype=np.float64) for env, i in zip(self.envs, self.indices)]
+        )
         self._ep_return = np.zeros(len(self.indices))
         self._ep_length = np.zeros(len(self.indices), dtype=np.int64)
 
@@ -257,7 +184,7 @@ class EnvGroup:
         terminated, truncated = np.zeros((T, E), dtype=bool), np.zeros((T, E), dtype=bool)
         valid = np.ones((T, E), dtype=bool)
         episode_start = np.zeros(E, dtype=np.int64)  # step of this batch where each env's episode began
-        actions = None
+        actions: np.ndarray | None = None
         ends, returns, lengths = [], [], []
         dropped, reasons = 0, set()
         physics_before = self.physics_seconds
@@ -279,17 +206,20 @@ class EnvGroup:
                 try:
                     o, reward, term, trunc, _ = env.step(env_action[i])
                     o = np.asarray(o, dtype=np.float64)
+                    reward = float(reward)
                     broken = not (np.isfinite(reward) and np.isfinite(o).all())
                     if term or trunc or broken:
                         final_obs[t, i] = 0.0 if broken else normalizer.normalize(o)
                         o, _ = env.reset()
-                except Exception as exc:  # noqa: BLE001 - the env's own failure, reported with its cause
-                    raise SamplerError(f"environment {self.env_id} raised in step: {type(exc).__name__}: {exc}") from exc
+                except Exception as exc:
+                    raise SamplerError(
+                        f"environment {self.env_id} raised in step: {type(exc).__name__}: {exc}"
+                    ) from exc
                 current[i] = o
                 if broken:
                     # Drop the episode: its steps in this batch leave the update, and it ends here.
                     reasons.add("non-finite reward" if not np.isfinite(reward) else "non-finite observation")
-                    valid[episode_start[i]:t + 1, i] = False
+                    valid[episode_start[i] : t + 1, i] = False
                     rewards[t, i], terminated[t, i], truncated[t, i] = 0.0, True, False
                     dropped += 1
                     self._ep_return[i], self._ep_length[i] = 0.0, 0
@@ -307,17 +237,38 @@ class EnvGroup:
                     episode_start[i] = t + 1
         self._obs = current
         env_seconds = time.perf_counter() - started - policy_seconds
-        return Batch(obs=obs, actions=actions, rewards=rewards, terminated=terminated, truncated=truncated,
-                     final_obs=final_obs, last_obs=normalizer.normalize(current), raw_obs=raw_obs,
-                     episode_returns=returns, episode_lengths=lengths, episode_ends=ends, env_seconds=env_seconds,
-                     physics_seconds=self.physics_seconds - physics_before, valid=valid,
-                     dropped_episodes=dropped, dropped_reasons=sorted(reasons))
+        assert actions is not None, "a segment has at least one step"
+        return Batch(
+            obs=obs,
+            actions=actions,
+            rewards=rewards,
+            terminated=terminated,
+            truncated=truncated,
+            final_obs=final_obs,
+            last_obs=normalizer.normalize(current),
+            raw_obs=raw_obs,
+            episode_returns=returns,
+            episode_lengths=lengths,
+            episode_ends=ends,
+            env_seconds=env_seconds,
+            physics_seconds=self.physics_seconds - physics_before,
+            valid=valid,
+            dropped_episodes=dropped,
+            dropped_reasons=sorted(reasons),
+        )
 
     def get_state(self) -> list[dict]:
         """Per env: its state, its noise generator, the current observation and the episode so far."""
-        return [{"env": env_state(env), "rng": rng.bit_generator.state, "obs": self._obs[i].copy(),
-                 "ep_return": float(self._ep_return[i]), "ep_length": int(self._ep_length[i])}
-                for i, (env, rng) in enumerate(zip(self.envs, self.rngs))]
+        return [
+            {
+                "env": env_state(env),
+                "rng": rng.bit_generator.state,
+                "obs": self._obs[i].copy(),
+                "ep_return": float(self._ep_return[i]),
+                "ep_length": int(self._ep_length[i]),
+            }
+            for i, (env, rng) in enumerate(zip(self.envs, self.rngs))
+        ]
 
     def set_state(self, states: list[dict]) -> None:
         for i, (env, rng, state) in enumerate(zip(self.envs, self.rngs, states)):
@@ -341,8 +292,15 @@ class Sampler:
         action_low, action_high: Box action bounds; sampled actions are clipped to them for the env only.
     """
 
-    def __init__(self, env_id: str, n_envs: int, seed: int, action_low: np.ndarray | None = None,
-                 action_high: np.ndarray | None = None, time_physics: bool = False):
+    def __init__(
+        self,
+        env_id: str,
+        n_envs: int,
+        seed: int,
+        action_low: np.ndarray | None = None,
+        action_high: np.ndarray | None = None,
+        time_physics: bool = False,
+    ):
         self.n_envs = n_envs
         self.group = EnvGroup(env_id, list(range(n_envs)), n_envs, seed, action_low, action_high, time_physics)
 
@@ -360,7 +318,16 @@ class Sampler:
         self.group.close()
 
 
-def _worker(conn, env_id: str, indices: list[int], n_envs: int, seed: int, low, high, time_physics: bool) -> None:
+def _worker(
+    conn: Connection,
+    env_id: str,
+    indices: list[int],
+    n_envs: int,
+    seed: int,
+    low: np.ndarray | None,
+    high: np.ndarray | None,
+    time_physics: bool,
+) -> None:
     """A sampling process: owns some envs, collects whole segments on request."""
     import traceback
 
@@ -370,7 +337,7 @@ def _worker(conn, env_id: str, indices: list[int], n_envs: int, seed: int, low, 
     try:
         group = EnvGroup(env_id, indices, n_envs, seed, low, high, time_physics)
         conn.send(("ready", None))
-    except Exception:  # noqa: BLE001 - reported to the parent, which raises
+    except Exception:
         conn.send(("error", traceback.format_exc()))
         return
     while True:
@@ -389,7 +356,7 @@ def _worker(conn, env_id: str, indices: list[int], n_envs: int, seed: int, low, 
                 conn.send(("batch", group.collect(policy, normalizer, steps)))
         except SamplerError as exc:
             conn.send(("error", str(exc)))
-        except Exception:  # noqa: BLE001
+        except Exception:
             conn.send(("error", traceback.format_exc()))
 
 
@@ -401,8 +368,16 @@ class ParallelSampler:
     transitions are those of :class:`Sampler` (per-env seeds and noise streams). Workers die with the parent.
     """
 
-    def __init__(self, env_id: str, n_envs: int, seed: int, n_workers: int, action_low: np.ndarray | None = None,
-                 action_high: np.ndarray | None = None, time_physics: bool = False):
+    def __init__(
+        self,
+        env_id: str,
+        n_envs: int,
+        seed: int,
+        n_workers: int,
+        action_low: np.ndarray | None = None,
+        action_high: np.ndarray | None = None,
+        time_physics: bool = False,
+    ):
         import multiprocessing as mp
 
         self.n_envs = n_envs
@@ -414,8 +389,11 @@ class ParallelSampler:
         self.workers, self.conns = [], []
         for chunk in chunks:
             parent, child = context.Pipe()
-            proc = context.Process(target=_worker, args=(child, env_id, [int(i) for i in chunk], n_envs, seed,
-                                                         action_low, action_high, time_physics), daemon=True)
+            proc = context.Process(
+                target=_worker,
+                args=(child, env_id, [int(i) for i in chunk], n_envs, seed, action_low, action_high, time_physics),
+                daemon=True,
+            )
             proc.start()
             child.close()
             self.workers.append(proc)
@@ -423,7 +401,7 @@ class ParallelSampler:
         for conn in self.conns:
             self._receive(conn, "ready")
 
-    def _receive(self, conn, expected: str):
+    def _receive(self, conn: Connection, expected: str) -> Any:
         try:
             kind, payload = conn.recv()
         except EOFError:
@@ -448,37 +426,16 @@ class ParallelSampler:
     def set_state(self, states: list[dict]) -> None:
         offset = 0
         for conn, chunk in zip(self.conns, self.chunks):
-            conn.send(("set_state", states[offset:offset + len(chunk)]))
+            conn.send(("set_state", states[offset : offset + len(chunk)]))
             offset += len(chunk)
         for conn in self.conns:
             self._receive(conn, "ok")
 
     def close(self) -> None:
         for conn, proc in zip(self.conns, self.workers):
-            try:
+            with contextlib.suppress(BrokenPipeError, OSError):
                 conn.send(("close", None))
-            except (BrokenPipeError, OSError):
-                pass
             proc.join(timeout=5)
             if proc.is_alive():
                 proc.kill()
         self.conns, self.workers = [], []
-
-
-def compute_gae(rewards: np.ndarray, values: np.ndarray, next_values: np.ndarray, terminated: np.ndarray,
-                done: np.ndarray, gamma: float, lam: float) -> np.ndarray:
-    """Generalised advantage estimates, [T, E].
-
-    ``values[t]`` = V(s_t); ``next_values[t]`` = V(s_{t+1}) of the same episode — for a truncated episode
-    the value of its final observation, for the last step of the batch the value of the next observation.
-    The TD error is δ_t = r_t + γ(1 − terminated_t)·next_values[t] − values[t], and the recursion
-    A_t = δ_t + γλ(1 − done_t)·A_{t+1} stops at every episode end (done = terminated | truncated).
-    """
-    T = rewards.shape[0]
-    adv = np.zeros_like(rewards)
-    last = np.zeros(rewards.shape[1])
-    for t in reversed(range(T)):
-        delta = rewards[t] + gamma * (1.0 - terminated[t]) * next_values[t] - values[t]
-        last = delta + gamma * lam * (1.0 - done[t]) * last
-        adv[t] = last
-    return adv

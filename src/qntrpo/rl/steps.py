@@ -2,64 +2,133 @@
 
 * :func:`trpo_step` — Schulman et al. (2015): the natural-gradient direction x = (F + λI)⁻¹(−∇f) by CG,
   scaled so that ½xᵀ(F + λI)x = δ_KL, then a backtracking line search that accepts the first fraction with
-  a positive improvement at least ``accept_ratio`` of the linear prediction and a KL within
+  a positive improvement at least ``line_search_accept`` of the linear prediction and a KL within
   ``kl_tolerance · max_kl``; if none qualifies the parameters stay at θ_old.
 * :func:`qntrpo_step` — K iterations of QNTRM (:func:`qntrpo.optim.minimize_qntrm`) on f from θ_old, with
   the metric F(θ_k) of the current inner iterate; optionally, a final check of the actual KL.
 
-Both return the new flat parameters and a flat dict of diagnostics for the progress log. A step whose
-surrogate, gradient or KL is not finite is rejected: θ_old is kept and the reason logged.
+Both return a :class:`PolicyStep`: the new flat parameters and what the step did. A step whose
+surrogate, gradient or KL is not finite is rejected: θ_old is kept and the reason recorded.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
+from typing import Any
 
 import torch
 
-from ..optim import QNTRMOptions, conjugate_gradient, minimize_qntrm
+from ..optim import DOGLEG, GD, QN, QNTRMOptions, conjugate_gradient, minimize_qntrm
+from ..validation import range_problem
 from .objective import SurrogateProblem
 
 
 @dataclass(frozen=True)
 class TRPOStepOptions:
-    """TRPO's step: KL bound ``max_kl`` (δ), damping λ of F + λI, ``cg_max_iter`` CG iterations, and a line
+    """TRPO's step: KL bound ``max_kl`` (δ), damping λ of F + λI, ``cg_iterations`` CG iterations, and a line
     search of ``line_search_steps`` fractions shrinking by ``line_search_shrink``, accepting a fraction whose
-    improvement is positive, at least ``accept_ratio`` × the linear prediction, with KL ≤ ``kl_tolerance`` · δ."""
+    improvement is positive, at least ``line_search_accept`` × the linear prediction, with KL ≤
+    ``kl_tolerance`` · δ. The names are those of :class:`~qntrpo.rl.config.TRPOConfig`."""
 
-    max_kl: float = 0.01
-    damping: float = 0.1
-    cg_max_iter: int = 10
-    line_search_steps: int = 10
-    line_search_shrink: float = 0.5
-    accept_ratio: float = 0.1
-    kl_tolerance: float = 1.5
+    max_kl: float = field(default=0.01, metadata={"positive": True})
+    cg_damping: float = field(default=0.1, metadata={"nonneg": True})
+    cg_iterations: int = field(default=10, metadata={"min": 1})
+    line_search_steps: int = field(default=10, metadata={"min": 1})
+    line_search_shrink: float = field(default=0.5, metadata={"open_unit": True})
+    line_search_accept: float = field(default=0.1, metadata={"nonneg": True})
+    kl_tolerance: float = field(default=1.5, metadata={"positive": True})
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            problem = range_problem(f.name, getattr(self, f.name), f.metadata)
+            if problem is not None:
+                raise ValueError(problem)
+
+
+@dataclass(frozen=True)
+class PolicyStep:
+    """One policy step: the new parameters and what it took.
+
+    Attributes:
+        theta: the new flat parameters (θ_old if the step was rejected).
+        surrogate_before, surrogate_after: the objective −f at θ_old and at ``theta``.
+        kl: the actual mean KL(π_old ‖ π_θ) over the batch.
+        accepted: whether the parameters moved.
+        reason: empty, or why the step was rejected or shortened.
+        cg_iterations: CG iterations, in all.
+        details: the solver's own diagnostics (:class:`TRPODetails` or :class:`QNTRMDetails`).
+    """
+
+    theta: torch.Tensor
+    surrogate_before: float
+    surrogate_after: float
+    kl: float
+    accepted: bool
+    reason: str
+    cg_iterations: int
+    details: TRPODetails | QNTRMDetails
+
+    def columns(self) -> dict[str, Any]:
+        """The step's ``progress.csv`` columns (see :mod:`qntrpo.rl.progress`)."""
+        shared = {
+            "surrogate_before": self.surrogate_before,
+            "surrogate_after": self.surrogate_after,
+            "kl": self.kl,
+            "step_accepted": self.accepted,
+            "step_reason": self.reason,
+            "cg_iterations": self.cg_iterations,
+        }
+        return {**shared, **{f.name: getattr(self.details, f.name) for f in fields(self.details)}}
+
+
+@dataclass(frozen=True)
+class TRPODetails:
+    """The line search: how many fractions were tried and the fraction taken (0 if none)."""
+
+    line_search_steps: int
+    step_fraction: float
+
+
+@dataclass(frozen=True)
+class QNTRMDetails:
+    """QNTRM's inner loop: iterations, accepted and rejected steps, BFGS pairs taken, the dogleg branches
+    (quasi-Newton, scaled gradient, dogleg), the radius after the last iteration and the solver's status."""
+
+    inner_iterations: int
+    inner_accepted: int
+    inner_rejected: int
+    bfgs_updates: int
+    steps_qn: int
+    steps_gd: int
+    steps_dogleg: int
+    final_radius: float
+    solver_status: str
 
 
 def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
-def trpo_step(problem: SurrogateProblem, opts: TRPOStepOptions) -> tuple[torch.Tensor, dict]:
+def trpo_step(problem: SurrogateProblem, opts: TRPOStepOptions) -> PolicyStep:
     theta0 = problem.theta_old
     f0, grad = problem.loss_and_grad(theta0)
-    info: dict = {"surrogate_before": -f0, "step_reason": ""}
+
+    def rejected(reason: str, cg_iterations: int = 0, tried: int = 0) -> PolicyStep:
+        return PolicyStep(theta0, -f0, -f0, 0.0, False, reason, cg_iterations, TRPODetails(tried, 0.0))
+
     if not (_finite(f0) and bool(torch.isfinite(grad).all())):
-        info.update(surrogate_after=-f0, kl=0.0, step_accepted=False, step_reason="non-finite surrogate or gradient")
-        return theta0, info
+        return rejected("non-finite surrogate or gradient")
     fisher = problem.fisher_at(theta0)
 
     def metric(v: torch.Tensor) -> torch.Tensor:
-        return fisher(v) + opts.damping * v
+        return fisher(v) + opts.cg_damping * v
 
-    cg = conjugate_gradient(metric, -grad, max_iter=opts.cg_max_iter)
+    cg = conjugate_gradient(metric, -grad, max_iter=opts.cg_iterations)
     direction = cg.x
     quad = float(direction @ metric(direction))
-    info["cg_iterations"] = cg.iterations
     if not (quad > 0 and _finite(quad)):
-        info.update(surrogate_after=-f0, kl=0.0, step_accepted=False, step_reason="non-positive or non-finite curvature")
-        return theta0, info
+        return rejected("non-positive or non-finite curvature", cg.iterations)
     full_step = math.sqrt(2.0 * opts.max_kl / quad) * direction
     expected = -float(grad @ full_step)  # predicted improvement of L for the full step
     fraction = 1.0
@@ -67,29 +136,33 @@ def trpo_step(problem: SurrogateProblem, opts: TRPOStepOptions) -> tuple[torch.T
         theta = theta0 + fraction * full_step
         f, kl = problem.loss(theta), problem.kl(theta)
         improvement = f0 - f
-        if _finite(f, kl) and kl <= opts.kl_tolerance * opts.max_kl and improvement > 0 \
-                and improvement >= opts.accept_ratio * expected * fraction:
-            info.update(surrogate_after=-f, kl=kl, step_accepted=True, line_search_steps=n, step_fraction=fraction)
-            return theta, info
+        if (
+            _finite(f, kl)
+            and kl <= opts.kl_tolerance * opts.max_kl
+            and improvement > 0
+            and improvement >= opts.line_search_accept * expected * fraction
+        ):
+            return PolicyStep(theta, -f0, -f, kl, True, "", cg.iterations, TRPODetails(n, fraction))
         fraction *= opts.line_search_shrink
-    info.update(surrogate_after=-f0, kl=0.0, step_accepted=False, line_search_steps=opts.line_search_steps,
-                step_fraction=0.0, step_reason="line search found no acceptable step")
-    return theta0, info
+    return rejected("line search found no acceptable step", cg.iterations, opts.line_search_steps)
 
 
-def qntrpo_step(problem: SurrogateProblem, opts: QNTRMOptions,
-                final_kl_limit: float | None = None) -> tuple[torch.Tensor, dict]:
+def qntrpo_step(problem: SurrogateProblem, opts: QNTRMOptions, final_kl_limit: float | None = None) -> PolicyStep:
     theta0 = problem.theta_old
     result = minimize_qntrm(problem.loss_and_grad, theta0, problem.fisher_at, opts)
     kinds = result.kind_counts()
     f0 = result.history[0].f if result.history else result.fun
-    info: dict = {
-        "surrogate_before": -f0, "step_reason": "",
-        "inner_iterations": result.nit, "inner_accepted": result.n_accepted,
-        "inner_rejected": result.nit - result.n_accepted, "bfgs_updates": result.n_bfgs_updates,
-        "steps_qn": kinds["QN"], "steps_gd": kinds["GD"], "steps_dogleg": kinds["DOGLEG"],
-        "final_radius": result.radius, "cg_iterations": result.n_cg_iterations, "solver_status": result.status,
-    }
+    details = QNTRMDetails(
+        inner_iterations=result.nit,
+        inner_accepted=result.n_accepted,
+        inner_rejected=result.nit - result.n_accepted,
+        bfgs_updates=result.n_bfgs_updates,
+        steps_qn=kinds[QN],
+        steps_gd=kinds[GD],
+        steps_dogleg=kinds[DOGLEG],
+        final_radius=result.radius,
+        solver_status=result.status,
+    )
     reasons = sorted({r.reason for r in result.history if r.reason})
     if result.status == "nonfinite_start":
         reasons.append("non-finite surrogate or gradient at θ_old")
@@ -101,13 +174,19 @@ def qntrpo_step(problem: SurrogateProblem, opts: QNTRMOptions,
     elif final_kl_limit is not None and kl > final_kl_limit:
         theta, f, kl, fraction = _backtrack_to_kl(problem, theta0, theta - theta0, f0, final_kl_limit, kl)
         reasons.append(f"final KL check: step scaled by {fraction:.3g}")
-    info.update(surrogate_after=-f, kl=kl, step_accepted=bool(result.n_accepted) and not torch.equal(theta, theta0),
-                step_reason="; ".join(reasons))
-    return theta, info
+    accepted = bool(result.n_accepted) and not torch.equal(theta, theta0)
+    return PolicyStep(theta, -f0, -f, kl, accepted, "; ".join(reasons), result.n_cg_iterations, details)
 
 
-def _backtrack_to_kl(problem: SurrogateProblem, theta0: torch.Tensor, step: torch.Tensor, f0: float,
-                     limit: float, kl: float, steps: int = 10) -> tuple[torch.Tensor, float, float, float]:
+def _backtrack_to_kl(
+    problem: SurrogateProblem,
+    theta0: torch.Tensor,
+    step: torch.Tensor,
+    f0: float,
+    limit: float,
+    kl: float,
+    steps: int = 10,
+) -> tuple[torch.Tensor, float, float, float]:
     """Shorten the step until the actual KL is within ``limit`` and f still decreases; else keep θ_old.
 
     The KL grows about quadratically along the step, so the first trial is 0.95·√(limit / KL); later
