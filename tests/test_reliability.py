@@ -80,11 +80,19 @@ def test_same_seed_same_run(tmp_path, algo, workers):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("env_id, algo", [("CartPole-v1", "qntrpo"), ("Hopper-v5", "trpo")])
-def test_resume_from_a_checkpoint_is_identical_to_the_uninterrupted_run(tmp_path, env_id, algo):
-    train(tmp_path / "whole", algo, steps=3072, env_id=env_id)
-    train(tmp_path / "split", algo, steps=1536, env_id=env_id)
-    train(tmp_path / "split", algo, steps=3072, env_id=env_id, extra=("--resume",))
+@pytest.mark.parametrize(
+    "env_id, algo, extra",
+    [
+        ("CartPole-v1", "qntrpo", ()),
+        ("Hopper-v5", "trpo", ()),
+        # Reward normalisation (its running return per env) and the Adam critic (moments, shuffling) resume too.
+        ("Hopper-v5", "qntrpo", ("--preset", "zoo", "--batch-size", "512", "--n-envs", "4")),
+    ],
+)
+def test_resume_from_a_checkpoint_is_identical_to_the_uninterrupted_run(tmp_path, env_id, algo, extra):
+    train(tmp_path / "whole", algo, steps=3072, env_id=env_id, extra=extra)
+    train(tmp_path / "split", algo, steps=1536, env_id=env_id, extra=extra)
+    train(tmp_path / "split", algo, steps=3072, env_id=env_id, extra=(*extra, "--resume"))
     assert_same_run(tmp_path / "whole", tmp_path / "split")
 
 

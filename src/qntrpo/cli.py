@@ -62,6 +62,13 @@ def build_parser() -> Parser:
     train.add_argument(
         "--label", default=None, help="name of this variant in plots and reports (default: the algorithm)"
     )
+    train.add_argument(
+        "--preset",
+        default=None,
+        metavar="NAME",
+        help="a named bundle of settings, overridden by the flags given: default, paper or zoo "
+        "(`qntrpo presets` lists their values)",
+    )
     train.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its newest checkpoint")
     train.add_argument("--no-progress", action="store_true", help="no progress bar; one log line per iteration")
@@ -129,6 +136,13 @@ def build_parser() -> Parser:
         "--spec", default=None, help="spec with budgets/thresholds/eval_episodes (default: DIR/spec.yaml)"
     )
 
+    presets = sub.add_parser(
+        "presets",
+        help="the named bundles of settings --preset takes, with their values",
+        description="Print every preset and the values it sets; flags given to `qntrpo train` override them.",
+    )
+    presets.set_defaults(command="presets")
+
     plot = sub.add_parser(
         "plot",
         help="learning curves of one or more runs",
@@ -145,6 +159,7 @@ def _train(args: argparse.Namespace) -> int:
     import torch
 
     from .rl.envs import check_env_id
+    from .rl.presets import resolve
     from .run import execute_run, prepare_run
 
     total_steps = parse_int("total_steps", args.total_steps, 1)
@@ -156,7 +171,8 @@ def _train(args: argparse.Namespace) -> int:
         if name not in config_class.field_names():
             other = next(a for a, c in CONFIGS.items() if name in c.field_names())
             raise ConfigError(f"{name} applies to algo {other} only: remove it or use algo {other}", (name, "algo"))
-    config_class.from_dict(given)  # every hyperparameter checked before the env id and the output directory
+    hyperparameters = resolve(args.preset, args.algo, args.env, given)
+    config_class.from_dict(hyperparameters)  # every hyperparameter checked before the env id and the output
     check_env_id(args.env)
     agent, run, rows = prepare_run(
         args.out,
@@ -164,11 +180,12 @@ def _train(args: argparse.Namespace) -> int:
         args.env,
         seed,
         total_steps,
-        given,
+        hyperparameters,
         overwrite=args.overwrite,
         resume=args.resume,
         command=sys.argv,
         label=args.label,
+        preset=args.preset,
     )
     with _Reporter(total_steps, agent.env_steps, args.algo, args.no_progress) as report:
         rows = execute_run(agent, run, rows, total_steps, callback=report)
@@ -314,6 +331,13 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _presets(args: argparse.Namespace) -> int:
+    from .rl.presets import describe
+
+    print(describe())
+    return 0
+
+
 def _plot(args: argparse.Namespace) -> int:
     from .experiments.plot import plot_runs
 
@@ -326,7 +350,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        commands = {"train": _train, "evaluate": _evaluate, "plot": _plot, "sweep": _sweep, "report": _report}
+        commands = {
+            "train": _train,
+            "evaluate": _evaluate,
+            "plot": _plot,
+            "sweep": _sweep,
+            "report": _report,
+            "presets": _presets,
+        }
         return commands[args.command](args)
     except UsageError as exc:
         print(str(exc), file=sys.stderr)

@@ -130,10 +130,13 @@ def prepare_run(
     resume: bool = False,
     command: list[str] | None = None,
     label: str | None = None,
+    preset: str | None = None,
 ) -> tuple[PolicyOptimizer, RunDirectory, list[dict[str, Any]]]:
     """Validate everything, then create (or reopen) the run directory and the agent.
 
-    Nothing is written before the configuration, the environment and the output directory have been checked.
+    ``hyperparameters`` are the resolved ones (a preset's values with the given ones on top; ``preset`` is
+    recorded in ``config.json``). Nothing is written before the configuration, the environment and the
+    output directory have been checked.
     Returns the agent (restored from the newest checkpoint when resuming), the run directory and the
     progress rows kept so far.
     """
@@ -168,6 +171,7 @@ def prepare_run(
         {
             "algo": algo,
             "label": label or algo,
+            "preset": preset,
             "env_id": env_id,
             "seed": seed,
             "total_steps": total_steps,
@@ -182,9 +186,10 @@ def prepare_run(
 def changed_hyperparameters(algo: str, given: dict[str, Any], saved: dict[str, Any]) -> list[str]:
     """The hyperparameters of ``algo`` in which ``given`` (as a run would be started now) and a run's saved
     ones differ. Both are read through the config, so a setting added to qntrpo after the run started
-    counts as its default."""
+    counts as its default; settings that do not change what a run computes (``n_workers``) are not compared."""
     config, started_with = (CONFIGS[algo].from_dict(values).to_dict() for values in (given, saved))
-    return sorted(key for key in config if config[key] != started_with.get(key))
+    compared = CONFIGS[algo].outcome_fields()
+    return sorted(key for key in compared if config[key] != started_with.get(key))
 
 
 def _resume(

@@ -23,6 +23,8 @@ An env's overrides may nest a mapping under an algorithm label, for that pair on
     envs:
       CartPole-v1: {total_steps: 80000, qntrpo: {final_kl_limit: 0.05}}
 
+``preset: NAME`` (at any level) starts a cell from a preset (:mod:`qntrpo.rl.presets`); the spec's values
+override it.
 Precedence: top level < env < algo < env.algo. ``skip: [label, ...]`` under an env leaves those cells
 out. Each cell runs as ``qntrpo train`` into ``DIR/<env>/<label>/seed-<s>/``.
 Report settings: ``budgets`` (env steps at which to read the return, default 250k/500k/1M),
@@ -39,10 +41,11 @@ import yaml
 
 from ..errors import ConfigError
 from ..rl.config import CONFIGS
+from ..rl.presets import resolve
 
 PEER_ALGOS = ("sb3-trpo",)
 REPORT_KEYS = {"budgets", "thresholds", "eval_episodes"}
-CELL_KEYS = {"total_steps"}
+CELL_KEYS = {"total_steps", "preset"}
 
 
 @dataclass(frozen=True)
@@ -52,7 +55,8 @@ class Cell:
     algo: str
     seed: int
     total_steps: int
-    hyperparameters: dict[str, Any] = field(hash=False)
+    hyperparameters: dict[str, Any] = field(hash=False)  # resolved: the preset's values with the spec's on top
+    preset: str | None = None
 
     def path(self, root: Path) -> Path:
         return root / self.env / self.label / f"seed-{self.seed}"
@@ -162,16 +166,18 @@ def load_spec(path: str | Path) -> Spec:
                 **pair_overrides.get(label, {}),
             }
             total = merged.pop("total_steps", None)
+            preset = merged.pop("preset", None) if algo in CONFIGS else None
             if isinstance(total, bool) or not isinstance(total, int) or total < 1:
                 raise ConfigError(f"total_steps for {env}/{label} must be a positive integer, got {total!r}")
             if algo in CONFIGS:
                 accepted = set(CONFIGS[algo].field_names())
-                params = {k: v for k, v in merged.items() if k in accepted}
+                given = {k: v for k, v in merged.items() if k in accepted}
+                params = resolve(preset, algo, env, given)
                 CONFIGS[algo].from_dict(params)
             else:  # a peer keeps its own (rl-zoo) settings; only its label's own keys override them
                 params = {k: v for k, v in algo_over.items() if k in peer_keys}
             for seed in seeds:
-                cells.append(Cell(env, label, algo, seed, total, params))
+                cells.append(Cell(env, label, algo, seed, total, params, preset))
     budgets = raw.get("budgets", [250_000, 500_000, 1_000_000])
     thresholds = raw.get("thresholds", {})
     episodes = raw.get("eval_episodes", 10)

@@ -37,14 +37,20 @@ class CellOutcome:
     returncode: int
 
 
-def train_command(cell: Cell, root: Path) -> list[str]:
-    """The ``qntrpo train`` (or peer) command line that runs ``cell`` into its directory."""
+def train_command(cell: Cell, root: Path, n_workers: int | None = None) -> list[str]:
+    """The ``qntrpo train`` (or peer) command line that runs ``cell`` into its directory, with ``n_workers``
+    sampling processes unless the cell sets them (the transitions do not depend on it: it only keeps
+    concurrent runs from oversubscribing the cores)."""
     out = cell.path(root)
     resume = (out / "config.json").exists()
     common = ["--env", cell.env, "--seed", str(cell.seed), "--total-steps", str(cell.total_steps)]
     common += ["--out", str(out), "--label", cell.label]
     if cell.algo in CONFIGS:
         cmd = [sys.executable, "-m", "qntrpo.cli", "train", "--algo", cell.algo, *common, "--no-progress"]
+        if cell.preset is not None:  # recorded in config.json; the resolved values follow as flags
+            cmd += ["--preset", cell.preset]
+        if n_workers is not None and "n_workers" not in cell.hyperparameters:
+            cmd += ["--n-workers", str(n_workers)]
     else:
         cmd = [sys.executable, "-m", "qntrpo.experiments.peer", *common]
     for key, value in sorted(cell.hyperparameters.items()):
@@ -96,7 +102,9 @@ def check_existing(cells: list[Cell], root: Path) -> None:
         )
 
 
-def run_cell(cell: Cell, root: Path, retries: int = 2, env: dict[str, str] | None = None) -> CellOutcome:
+def run_cell(
+    cell: Cell, root: Path, retries: int = 2, env: dict[str, str] | None = None, n_workers: int | None = None
+) -> CellOutcome:
     """Run one cell to completion in a subprocess, resuming from its checkpoint after a crash."""
     run = RunDirectory(cell.path(root))
     if run.is_complete():
@@ -106,10 +114,11 @@ def run_cell(cell: Cell, root: Path, retries: int = 2, env: dict[str, str] | Non
     returncode = -1
     for attempt in range(1, retries + 2):
         with open(log, "a") as fh:
-            fh.write(f"# attempt {attempt}: {' '.join(train_command(cell, root))}\n")
+            command = train_command(cell, root, n_workers)
+            fh.write(f"# attempt {attempt}: {' '.join(command)}\n")
             fh.flush()
             returncode = subprocess.run(
-                train_command(cell, root),
+                command,
                 stdout=fh,
                 stderr=subprocess.STDOUT,
                 env=env,
@@ -132,11 +141,14 @@ def _child_env() -> dict[str, str]:
 def run_local(
     spec: Spec, root: Path, workers: int, retries: int, on_done: Callable[[CellOutcome], None] | None = None
 ) -> list[CellOutcome]:
-    """Run the cells on a pool of ``workers`` concurrent processes on the local machine."""
+    """Run the cells on a pool of ``workers`` concurrent processes on the local machine, each sampling with
+    its share of the cores."""
     env = _child_env()
+    cores = len(os.sched_getaffinity(0))
+    share = max(1, cores // min(workers, max(1, len(spec.cells))))
     outcomes = []
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        for outcome in pool.map(lambda c: run_cell(c, root, retries, env), spec.cells):
+        for outcome in pool.map(lambda c: run_cell(c, root, retries, env, share), spec.cells):
             outcomes.append(outcome)
             if on_done:
                 on_done(outcome)
@@ -160,7 +172,7 @@ def run_ray(
 
     @ray.remote(num_cpus=1, max_retries=retries, retry_exceptions=False)
     def remote_cell(cell: Cell) -> CellOutcome:
-        return run_cell(cell, root, retries, env)
+        return run_cell(cell, root, retries, env, n_workers=1)  # a task holds one CPU
 
     pending = {remote_cell.remote(cell): cell for cell in spec.cells}
     outcomes = []

@@ -4,9 +4,10 @@ One iteration, top to bottom (:meth:`PolicyOptimizer.train_iteration`):
 
 1. sample ``batch_size`` environment steps with the current policy (:mod:`qntrpo.rl.sampler`);
 2. compute GAE(γ, λ) advantages with the value function before this iteration's fit
-   (:mod:`qntrpo.rl.advantages`);
+   (:mod:`qntrpo.rl.advantages`), from the rewards or, with ``normalize_reward``, the rewards scaled by
+   the running std of the discounted return (:mod:`qntrpo.rl.normalizers`);
 3. update the observation normaliser with the batch (:mod:`qntrpo.rl.normalizers`);
-4. fit V to the value targets Â + V (:mod:`qntrpo.rl.critic`);
+4. fit V to the value targets Â + V, by L-BFGS or Adam (:mod:`qntrpo.rl.critic`);
 5. take the policy step on the surrogate problem of the batch (:meth:`PolicyOptimizer.policy_step`:
    :func:`~qntrpo.rl.steps.trpo_step` or :func:`~qntrpo.rl.steps.qntrpo_step`, the only difference between
    the two algorithms, and the one method to override to change or observe the step);
@@ -16,6 +17,7 @@ One iteration, top to bottom (:meth:`PolicyOptimizer.train_iteration`):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -32,11 +34,12 @@ from ..io import load_checkpoint, save_checkpoint
 from .advantages import gae
 from .batch import Batch
 from .config import CommonConfig, QNTRPOConfig, TRPOConfig, check_seed, check_total_steps
-from .critic import LBFGSFit, ValueFit
+from .critic import AdamFit, LBFGSFit, ValueFit
 from .envs import EnvInfo, inspect_env, make_env
-from .normalizers import IdentityNormalizer, RunningMeanStd
+from .normalizers import IdentityNormalizer, ReturnNormalizer, RunningMeanStd
 from .objective import FlatParameters, SurrogateProblem
 from .policies import DTYPE, CategoricalPolicy, GaussianPolicy, ValueFunction
+from .presets import resolve
 from .progress import column_names
 from .sampler import BehaviourPolicy, ParallelSampler, Sampler
 from .steps import PolicyStep, qntrpo_step, trpo_step
@@ -122,16 +125,21 @@ class PolicyOptimizer:
     Args:
         env: a Gymnasium environment id with a Box observation space and Box or Discrete actions.
         seed: seeds network initialisation, action sampling and the environments.
+        preset: a named bundle of settings (:mod:`qntrpo.rl.presets`: ``default``, ``paper``, ``zoo``);
+            the keyword arguments override it.
         **hyperparameters: any field of the algorithm's config class (:class:`~qntrpo.rl.config.TRPOConfig`
             or :class:`~qntrpo.rl.config.QNTRPOConfig`); invalid values raise ConfigError before anything is built.
+
+    ``config`` holds the resolved settings (``n_workers`` as the number of sampling processes used).
     """
 
     algo: ClassVar[str]
     config_class: ClassVar[type[CommonConfig]]
 
-    def __init__(self, env: str, seed: int = 0, **hyperparameters: Any):
+    def __init__(self, env: str, seed: int = 0, preset: str | None = None, **hyperparameters: Any):
         check_seed(seed)
-        self.config = self.config_class.from_dict(hyperparameters)
+        config = self.config_class.from_dict(resolve(preset, self.algo, env, hyperparameters))
+        self.config = dataclasses.replace(config, n_workers=config.sampling_workers())
         self.env_info: EnvInfo = inspect_env(env)
         self.env_id, self.seed = env, seed
         cfg = self.config
@@ -139,13 +147,22 @@ class PolicyOptimizer:
         with torch.random.fork_rng():
             torch.manual_seed(seed)
             if self.env_info.discrete:
-                self.policy = CategoricalPolicy(self.env_info.obs_dim, self.env_info.act_dim, cfg.hidden_sizes)
+                gain = 0.01 if cfg.policy_head_gain is None else cfg.policy_head_gain
+                self.policy = CategoricalPolicy(self.env_info.obs_dim, self.env_info.act_dim, cfg.hidden_sizes, gain)
             else:
-                self.policy = GaussianPolicy(self.env_info.obs_dim, self.env_info.act_dim, cfg.hidden_sizes)
+                gain = 0.1 if cfg.policy_head_gain is None else cfg.policy_head_gain
+                self.policy = GaussianPolicy(self.env_info.obs_dim, self.env_info.act_dim, cfg.hidden_sizes, gain)
             self.value = ValueFunction(self.env_info.obs_dim, cfg.hidden_sizes)
         self.policy.to(DTYPE)
         self.value.to(DTYPE)
-        self.critic = LBFGSFit(self.value, cfg.value_iterations, cfg.value_l2)
+        self.critic: LBFGSFit | AdamFit = (
+            LBFGSFit(self.value, cfg.value_iterations, cfg.value_l2)
+            if cfg.value_fit == "lbfgs"
+            else AdamFit(self.value, cfg.value_lr, cfg.value_epochs, cfg.value_minibatch, seed)
+        )
+        self.reward_normalizer = (
+            ReturnNormalizer(cfg.n_envs, cfg.gamma, cfg.reward_clip) if cfg.normalize_reward else None
+        )
         self.normalizer = (
             RunningMeanStd(self.env_info.obs_dim, clip=cfg.obs_clip)
             if cfg.normalize_obs
@@ -220,7 +237,10 @@ class PolicyOptimizer:
 
         # 2. Advantages, with V before this iteration's fit. Steps of dropped episodes (non-finite rewards
         # or observations) leave the batch from here on (Batch.flat).
-        advantages, targets = gae(batch, batch.rewards, self.value, cfg.gamma, cfg.gae_lambda)
+        rewards = batch.rewards
+        if self.reward_normalizer is not None:  # VecNormalize's reward scaling, step by step
+            rewards = self.reward_normalizer(batch.rewards, batch.terminated | batch.truncated)
+        advantages, targets = gae(batch, rewards, self.value, cfg.gamma, cfg.gae_lambda)
         obs = torch.as_tensor(batch.flat(batch.obs), dtype=DTYPE)
         adv = torch.as_tensor(batch.flat(advantages), dtype=DTYPE)
         if cfg.normalize_advantages:
@@ -286,9 +306,10 @@ class PolicyOptimizer:
             info, cfg = self.env_info, self.config
             # Fresh episodes, seeded by where the run is; a checkpoint's env states replace them just below.
             seed = self.seed + 7919 * self.iteration
-            if cfg.n_workers > 1:
+            workers = cfg.sampling_workers()
+            if workers > 1:
                 self._sampler = ParallelSampler(
-                    self.env_id, cfg.n_envs, seed, cfg.n_workers, info.action_low, info.action_high, self.time_physics
+                    self.env_id, cfg.n_envs, seed, workers, info.action_low, info.action_high, self.time_physics
                 )
             else:
                 self._sampler = Sampler(
@@ -313,6 +334,7 @@ class PolicyOptimizer:
             "value": self.value.state_dict(),
             "critic": self.critic.state_dict(),
             "normalizer": _to_tensors(self.normalizer.state_dict()),
+            "reward_normalizer": _to_tensors(self.reward_normalizer.state_dict()) if self.reward_normalizer else None,
             "numpy_rng": self.rng.bit_generator.state,
             "torch_rng": self.torch_generator.get_state(),
             "sampler": _to_tensors(self._sampler.get_state() if self._sampler is not None else self._sampler_state),
@@ -352,6 +374,8 @@ class PolicyOptimizer:
         self.value.load_state_dict(state["value"])
         self.critic.load_state_dict(state.get("critic") or {})
         self.normalizer.load_state_dict(_from_tensors(state["normalizer"]))
+        if self.reward_normalizer is not None:
+            self.reward_normalizer.load_state_dict(_from_tensors(state["reward_normalizer"]))
         self.rng.bit_generator.state = state["numpy_rng"]
         self.torch_generator.set_state(state["torch_rng"])
         self.iteration, self.env_steps = int(state["iteration"]), int(state["env_steps"])

@@ -68,10 +68,15 @@ class CommonConfig:
     n_envs: int = field(
         default=8, metadata=_meta("environments stepped side by side; batch_size/n_envs steps each", min=1)
     )
-    n_workers: int = field(
-        default=1,
+    n_workers: int | None = field(
+        default=None,
         metadata=_meta(
-            "sampling processes, each stepping n_envs/n_workers envs for a whole segment (1 = in this process)", min=1
+            "sampling processes, each stepping n_envs/n_workers envs for a whole segment (1 = in this process; "
+            "auto = one per core this process may use, at most n_envs); the transitions do not depend on it",
+            min=1,
+            optional=True,
+            auto=True,
+            outcome=False,
         ),
     )
     gamma: float = field(default=0.99, metadata=_meta("discount factor γ ∈ [0, 1]", unit=True))
@@ -81,15 +86,44 @@ class CommonConfig:
     )
     normalize_obs: bool = field(default=True, metadata=_meta("running mean/std observation normalisation"))
     obs_clip: float = field(default=5.0, metadata=_meta("clip normalised observations to ±obs_clip", positive=True))
+    normalize_reward: bool = field(
+        default=False,
+        metadata=_meta(
+            "divide rewards by the running std of the discounted return and clip them (VecNormalize's norm_reward)"
+        ),
+    )
+    reward_clip: float = field(default=10.0, metadata=_meta("clip normalised rewards to ±reward_clip", positive=True))
     normalize_advantages: bool = field(default=True, metadata=_meta("standardise advantages per batch"))
+    policy_head_gain: float | None = field(
+        default=None,
+        metadata=_meta(
+            "orthogonal-init gain of the policy's output layer; none = 0.1 for a Gaussian mean (the authors' "
+            "code), 0.01 for logits; SB3 uses 0.01 for both",
+            positive=True,
+            optional=True,
+        ),
+    )
+    value_fit: str = field(
+        default="lbfgs",
+        metadata=_meta(
+            "how V is fitted each iteration: lbfgs (full batch, the paper) or adam (minibatch epochs, SB3)",
+            choices=("lbfgs", "adam"),
+        ),
+    )
     value_iterations: int = field(default=25, metadata=_meta("L-BFGS iterations of the value fit per iteration", min=1))
-    value_l2: float = field(default=1e-3, metadata=_meta("L2 penalty on the value network's weights", nonneg=True))
+    value_l2: float = field(
+        default=1e-3, metadata=_meta("L2 penalty on the value network's weights (L-BFGS fit)", nonneg=True)
+    )
+    value_lr: float = field(default=1e-3, metadata=_meta("Adam learning rate of the value fit", positive=True))
+    value_epochs: int = field(default=20, metadata=_meta("Adam epochs over the batch per iteration", min=1))
+    value_minibatch: int = field(default=128, metadata=_meta("Adam minibatch size of the value fit", min=1))
     cg_iterations: int = field(
         default=10, metadata=_trpo_meta("conjugate-gradient iterations for F⁻¹g", "cg_iterations")
     )
     cg_damping: float = field(default=0.1, metadata=_trpo_meta("damping λ in F + λI", "cg_damping"))
     fisher_fraction: float = field(
-        default=1.0, metadata=_meta("fraction of the batch used for Fisher-vector products, (0, 1]", fraction=True)
+        default=0.2,
+        metadata=_meta("fraction of the batch used for Fisher-vector products, (0, 1] (1 = the paper)", fraction=True),
     )
     fisher_precision: str = field(
         default="float32",
@@ -135,7 +169,7 @@ class CommonConfig:
                 f"batch_size ({self.batch_size}) must be ≥ n_envs ({self.n_envs}): lower n_envs or raise batch_size",
                 ("batch_size", "n_envs"),
             )
-        if self.n_workers > self.n_envs:
+        if self.n_workers is not None and self.n_workers > self.n_envs:
             raise ConfigError(
                 f"n_workers ({self.n_workers}) must be ≤ n_envs ({self.n_envs}): each worker steps "
                 f"at least one env; lower n_workers or raise n_envs",
@@ -150,6 +184,20 @@ class CommonConfig:
     @classmethod
     def field_names(cls) -> list[str]:
         return [f.name for f in fields(cls)]
+
+    def sampling_workers(self) -> int:
+        """``n_workers``, or for auto one sampling process per core this process may use, at most ``n_envs``."""
+        if self.n_workers is not None:
+            return self.n_workers
+        import os
+
+        return max(1, min(self.n_envs, len(os.sched_getaffinity(0))))
+
+    @classmethod
+    def outcome_fields(cls) -> list[str]:
+        """The fields that change what a run computes (all but those marked ``outcome=False``, such as
+        ``n_workers``, whose sampler yields the same transitions for any value)."""
+        return [f.name for f in fields(cls) if f.metadata.get("outcome", True)]
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> CommonConfig:
@@ -175,6 +223,9 @@ class TRPOConfig(CommonConfig):
     )
     line_search_shrink: float = field(
         default=0.5, metadata=_trpo_meta("step fraction factor per backtrack, (0, 1)", "line_search_shrink")
+    )
+    kl_tolerance: float = field(
+        default=1.5, metadata=_trpo_meta("accept a line-search step with KL ≤ kl_tolerance × max_kl", "kl_tolerance")
     )
     line_search_accept: float = field(
         default=0.1, metadata=_trpo_meta("accept if improvement ≥ this × expected improvement", "line_search_accept")
@@ -292,7 +343,8 @@ def coerce(f: dataclasses.Field[Any], raw: Any) -> Any:
     """Convert ``raw`` (a string from the CLI or a value from a file) to the field's type, or raise ConfigError."""
     name, default = f.name, f.default
     meta = f.metadata
-    if meta.get("optional") and (raw is None or (isinstance(raw, str) and raw.strip().lower() in ("none", "off", ""))):
+    none_words = ("none", "off", "", "auto") if meta.get("auto") else ("none", "off", "")
+    if meta.get("optional") and (raw is None or (isinstance(raw, str) and raw.strip().lower() in none_words)):
         return None
     try:
         if isinstance(default, bool):
@@ -307,7 +359,7 @@ def coerce(f: dataclasses.Field[Any], raw: Any) -> Any:
             if not out or any(v < 1 for v in out):
                 raise ValueError
             return out
-        if isinstance(default, int):
+        if isinstance(default, int) or (default is None and "min" in meta):
             return _to_int(raw)
         if isinstance(default, float) or meta.get("optional"):
             if isinstance(raw, bool):
@@ -374,6 +426,8 @@ def _kind(f: dataclasses.Field[Any]) -> str:
         return "a comma-separated list of positive integers"
     if isinstance(d, int):
         return "an integer"
+    if d is None and "min" in f.metadata:
+        return "an integer or " + ("auto" if f.metadata.get("auto") else "none")
     if isinstance(d, str):
         return "one of " + ", ".join(f.metadata["choices"])
     return "a number" + (" or none" if f.metadata.get("optional") else "")
@@ -384,7 +438,7 @@ def _example(f: dataclasses.Field[Any]) -> str:
     if isinstance(d, tuple):
         return ",".join(map(str, d))
     if d is None:
-        return "0.02"
+        return "2" if "min" in f.metadata else "0.02"
     return str(d).lower() if isinstance(d, bool) else str(d)
 
 

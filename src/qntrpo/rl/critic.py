@@ -1,7 +1,11 @@
 """Fitting the value function V to the value targets of a batch (Â + V_old, see :mod:`qntrpo.rl.advantages`).
 
-:class:`LBFGSFit` is the paper's (the authors' code): full-batch L-BFGS with a strong-Wolfe line search
-on the mean squared error plus an L2 penalty on the weights, a fixed number of iterations per batch.
+* :class:`LBFGSFit` is the paper's (the authors' code): full-batch L-BFGS with a strong-Wolfe line
+  search on the mean squared error plus an L2 penalty on the weights, a fixed number of iterations per
+  batch;
+* :class:`AdamFit` is Stable-Baselines3's (sb3-contrib's TRPO): epochs of shuffled minibatches of the
+  mean squared error with one Adam optimiser that persists across iterations (its moments and step
+  count are part of the training state, checkpointed like the networks).
 """
 
 from __future__ import annotations
@@ -53,3 +57,35 @@ class LBFGSFit:
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         pass
+
+
+class AdamFit:
+    """``epochs`` passes over the batch in shuffled minibatches of ``minibatch`` samples (the last one
+    smaller if the batch does not divide), one Adam step on mean((V(s) − target)²) each, with learning rate
+    ``lr`` and SB3's ε = 1e-5. The shuffling draws from a generator seeded by ``seed``."""
+
+    def __init__(self, value: nn.Module, lr: float, epochs: int, minibatch: int, seed: int):
+        self.value, self.epochs, self.minibatch = value, epochs, minibatch
+        self.optimizer = torch.optim.Adam(value.parameters(), lr=lr, eps=1e-5)
+        self.generator = torch.Generator().manual_seed(seed)
+
+    def fit(self, obs: torch.Tensor, targets: torch.Tensor) -> ValueFit:
+        before = _mse(self.value, obs, targets)
+        n = obs.shape[0]
+        for _ in range(self.epochs):
+            order = torch.randperm(n, generator=self.generator)
+            for start in range(0, n, self.minibatch):
+                rows = order[start : start + self.minibatch]
+                loss = (self.value(obs[rows]) - targets[rows]).pow(2).mean()
+                self.optimizer.zero_grad()
+                loss.backward()
+                self.optimizer.step()
+        return ValueFit(before, _mse(self.value, obs, targets))
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"optimizer": self.optimizer.state_dict(), "generator": self.generator.get_state()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if state:
+            self.optimizer.load_state_dict(state["optimizer"])
+            self.generator.set_state(state["generator"])

@@ -1,4 +1,6 @@
-"""The running observation normaliser (by the observations' running mean and variance).
+"""Running normalisers: of observations (:class:`RunningMeanStd`, by their running mean and variance) and
+of rewards (:class:`ReturnNormalizer`, by the running standard deviation of the discounted return, as
+``VecNormalize(norm_reward=True)`` does).
 
 Both carry their statistics in :meth:`state_dict` (NumPy arrays and floats), saved in every checkpoint.
 """
@@ -47,3 +49,42 @@ class IdentityNormalizer(RunningMeanStd):
 
     def normalize(self, x: np.ndarray) -> np.ndarray:
         return np.asarray(x, dtype=np.float64)
+
+
+class ReturnNormalizer:
+    """Rewards divided by a running estimate of the standard deviation of the discounted return, then
+    clipped to ±``clip``: exactly what Stable-Baselines3's ``VecNormalize(norm_reward=True)`` does, step by
+    step. Per env, R ← γR + r; the running variance of R over all envs and steps so far is updated with
+    each step's R (the same parallel update as :class:`RunningMeanStd`), the step's reward is scaled by
+    1/√(var + ε), and R restarts at 0 where an episode ends. R carries over from one batch to the next.
+    """
+
+    def __init__(self, n_envs: int, gamma: float, clip: float = 10.0, epsilon: float = 1e-8):
+        self.gamma, self.clip, self.epsilon = gamma, clip, epsilon
+        self.returns = np.zeros(n_envs)
+        self.mean, self.var, self.count = 0.0, 1.0, 1e-4
+
+    def __call__(self, rewards: np.ndarray, done: np.ndarray) -> np.ndarray:
+        """The normalised rewards of a batch, [T, E] (``done`` = terminated | truncated), updating the statistics."""
+        out = np.empty_like(rewards)
+        for t in range(rewards.shape[0]):
+            self.returns = self.returns * self.gamma + rewards[t]
+            self._update(self.returns)
+            out[t] = np.clip(rewards[t] / np.sqrt(self.var + self.epsilon), -self.clip, self.clip)
+            self.returns[done[t]] = 0.0
+        return out
+
+    def _update(self, x: np.ndarray) -> None:
+        batch_mean, batch_var, n = float(x.mean()), float(x.var()), x.size
+        delta = batch_mean - self.mean
+        total = self.count + n
+        self.mean += delta * n / total
+        self.var = (self.var * self.count + batch_var * n + delta**2 * self.count * n / total) / total
+        self.count = total
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"returns": self.returns.copy(), "mean": self.mean, "var": self.var, "count": self.count}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.returns = np.asarray(state["returns"], dtype=np.float64).copy()
+        self.mean, self.var, self.count = float(state["mean"]), float(state["var"]), float(state["count"])

@@ -31,14 +31,15 @@ def mlp(sizes: Sequence[int], out_gain: float) -> nn.Sequential:
 
 
 class GaussianPolicy(nn.Module):
-    """Diagonal Gaussian with an MLP mean (head scaled by 0.1) and a state-independent log-std (init 0)."""
+    """Diagonal Gaussian with an MLP mean (head scaled by ``head_gain``, 0.1) and a state-independent log-std
+    (init 0)."""
 
     distribution = DiagGaussian
     discrete = False
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int] = (64, 64)):
+    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int] = (64, 64), head_gain: float = 0.1):
         super().__init__()
-        self.mean = mlp([obs_dim, *hidden, act_dim], out_gain=0.1)
+        self.mean = mlp([obs_dim, *hidden, act_dim], out_gain=head_gain)
         self.log_std = nn.Parameter(torch.zeros(act_dim, dtype=DTYPE))
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -46,14 +47,14 @@ class GaussianPolicy(nn.Module):
 
 
 class CategoricalPolicy(nn.Module):
-    """Softmax over MLP logits (head scaled by 0.01, so the initial policy is near uniform)."""
+    """Softmax over MLP logits (head scaled by ``head_gain``, 0.01, so the initial policy is near uniform)."""
 
     distribution = Categorical
     discrete = True
 
-    def __init__(self, obs_dim: int, n_actions: int, hidden: Sequence[int] = (64, 64)):
+    def __init__(self, obs_dim: int, n_actions: int, hidden: Sequence[int] = (64, 64), head_gain: float = 0.01):
         super().__init__()
-        self.logits = mlp([obs_dim, *hidden, n_actions], out_gain=0.01)
+        self.logits = mlp([obs_dim, *hidden, n_actions], out_gain=head_gain)
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor]:
         return (self.logits(obs),)

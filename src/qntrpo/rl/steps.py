@@ -36,8 +36,8 @@ class TRPOStepOptions:
     cg_iterations: int = field(default=10, metadata={"min": 1})
     line_search_steps: int = field(default=10, metadata={"min": 1})
     line_search_shrink: float = field(default=0.5, metadata={"open_unit": True})
-    line_search_accept: float = field(default=0.1, metadata={"nonneg": True})
     kl_tolerance: float = field(default=1.5, metadata={"positive": True})
+    line_search_accept: float = field(default=0.1, metadata={"nonneg": True})
 
     def __post_init__(self) -> None:
         for f in fields(self):

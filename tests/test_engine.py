@@ -1,0 +1,152 @@
+"""The engine options shared by TRPO and QNTRPO: reward normalisation, the Adam critic, presets, workers."""
+
+import copy
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from qntrpo import QNTRPO, TRPO
+from qntrpo.cli import main
+from qntrpo.errors import ConfigError
+from qntrpo.rl.critic import AdamFit
+from qntrpo.rl.normalizers import ReturnNormalizer
+from qntrpo.rl.presets import PRESETS, resolve
+
+QNTRPO_BIN = str(Path(sys.executable).parent / "qntrpo")
+
+
+def test_reward_normalisation_is_vecnormalize_step_by_step():
+    """The same reward and done stream through SB3's VecNormalize and ours: the same normalised rewards."""
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    rng = np.random.default_rng(0)
+    T, E = 300, 3
+    rewards = rng.normal(2.0, 3.0, size=(T, E))
+    done = rng.random((T, E)) < 0.02
+    vec = VecNormalize(DummyVecEnv([lambda: gym.make("CartPole-v1")] * E), norm_obs=False, gamma=0.99)
+    expected = np.empty_like(rewards)
+    for t in range(T):  # VecNormalize.step_wait's reward path, with our stream in place of the env's
+        vec._update_reward(rewards[t])
+        expected[t] = vec.normalize_reward(rewards[t])
+        vec.returns[done[t]] = 0
+    ours = ReturnNormalizer(E, gamma=0.99, clip=10.0)
+    first, second = ours(rewards[:120], done[:120]), ours(rewards[120:], done[120:])  # state carries over
+    # VecNormalize returns float32 rewards; the statistics behind them agree to float64 precision.
+    np.testing.assert_allclose(np.concatenate([first, second]), expected, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(ours.var, vec.ret_rms.var, rtol=1e-12)
+
+
+def test_adam_critic_fits_and_its_state_round_trips():
+    torch.manual_seed(0)
+    obs = torch.randn(300, 4, dtype=torch.float64)
+    targets = obs @ torch.tensor([1.0, -2.0, 0.5, 0.0], dtype=torch.float64)
+
+    def critic():
+        torch.manual_seed(1)
+        net = torch.nn.Sequential(torch.nn.Linear(4, 16), torch.nn.Tanh(), torch.nn.Linear(16, 1)).double()
+        return AdamFit(_Squeeze(net), lr=1e-2, epochs=5, minibatch=64, seed=3)
+
+    a = critic()
+    fit = a.fit(obs, targets)
+    assert fit.loss_after < 0.5 * fit.loss_before
+    b = critic()
+    b.fit(obs, targets)
+    b.load_state_dict(copy.deepcopy(a.state_dict()))  # as a checkpoint would: no tensor shared with a
+    b.value.load_state_dict(a.value.state_dict())
+    assert a.fit(obs, targets) == b.fit(obs, targets)  # the same moments, step counts and shuffles
+
+
+class _Squeeze(torch.nn.Module):
+    def __init__(self, net):
+        super().__init__()
+        self.net = net
+
+    def forward(self, x):
+        return self.net(x).squeeze(-1)
+
+
+def test_presets_resolve_defaults_then_preset_then_explicit_values():
+    agent = TRPO("HalfCheetah-v5", preset="zoo", n_envs=4)
+    cfg = agent.config
+    assert (cfg.n_envs, cfg.batch_size, cfg.gae_lambda, cfg.value_fit) == (4, 2048, 0.95, "adam")  # flag wins
+    assert cfg.max_kl == 0.04 and cfg.normalize_reward and cfg.cg_iterations == 25  # the per-task exception
+    q = QNTRPO("Hopper-v5", preset="zoo")
+    assert q.config.value_fit == "adam" and not hasattr(q.config, "max_kl")  # TRPO-only values are left out
+    paper = QNTRPO("Hopper-v5", preset="paper")
+    assert (paper.config.batch_size, paper.config.fisher_fraction, paper.config.final_kl_limit) == (15000, 1.0, None)
+    assert QNTRPO("Hopper-v5").config.fisher_fraction == 0.2  # the default preset is the config's defaults
+    assert resolve("default", "qntrpo", "Hopper-v5", {}) == {}
+    with pytest.raises(ConfigError, match=r"unknown preset 'zo'.*default, paper, zoo"):
+        QNTRPO("Hopper-v5", preset="zo")
+    for made in (agent, q, paper):
+        made.close()
+
+
+def test_cli_preset_is_stored_resolved_and_an_unknown_one_is_refused(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert (
+        main(
+            [
+                "train",
+                "--env",
+                "CartPole-v1",
+                "--algo",
+                "trpo",
+                "--preset",
+                "zoo",
+                "--total-steps",
+                "64",
+                "--batch-size",
+                "64",
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    config = json.loads((out / "config.json").read_text())
+    assert config["preset"] == "zoo"
+    hp = config["hyperparameters"]
+    assert (hp["batch_size"], hp["n_envs"], hp["value_fit"], hp["line_search_shrink"]) == (64, 2, "adam", 0.8)
+    capsys.readouterr()
+    never = tmp_path / "never"
+    code = main(
+        [
+            "train",
+            "--env",
+            "CartPole-v1",
+            "--algo",
+            "trpo",
+            "--preset",
+            "fast",
+            "--total-steps",
+            "64",
+            "--out",
+            str(never),
+        ]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and "unknown preset 'fast'" in err and "paper, zoo" in err and not never.exists()
+    assert len(err.strip().splitlines()) == 1
+    listing = subprocess.run([QNTRPO_BIN, "presets"], capture_output=True, text=True, check=True).stdout
+    for name, preset in PRESETS.items():
+        assert f"{name}: {preset.summary}" in listing
+    assert "value_fit = adam" in listing and "on HalfCheetah: max_kl = 0.04" in listing
+
+
+def test_sampling_workers_default_to_the_usable_cores_and_an_explicit_count_wins():
+    import os
+
+    cores = len(os.sched_getaffinity(0))
+    auto = TRPO("CartPole-v1", batch_size=64, n_envs=8)
+    assert auto.config.n_workers == min(8, cores)
+    assert TRPO("CartPole-v1", batch_size=64, n_envs=8, n_workers=1).config.n_workers == 1
+    assert TRPO("CartPole-v1", batch_size=64, n_envs=1).config.n_workers == 1
+    auto.close()
