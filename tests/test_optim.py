@@ -410,3 +410,92 @@ def test_the_design_notes_name_table_is_the_config_to_solver_mapping():
         assert f"| `{name}` (`--{name.replace('_', '-')}`) | `{solver}` |" in text
     options = QNTRPOConfig(inner_iterations=3, trust_region="kl", initial_hessian="fisher").qntrm_options()
     assert (options.max_iter, options.constraint, options.initial_hessian) == (3, "kl", "metric")
+
+
+def test_scale_free_curvature_tests_take_the_pairs_of_short_steps_that_the_absolute_test_skips():
+    a = spd(6, cond=5.0, seed=30)
+    s = 1e-3 * torch.linspace(-1, 1, 6)  # a short step: sᵀy ≈ 1e-6, far below κ = 1e-3
+    y = a @ s
+    assert not CompactBFGS(ScaledIdentity(1.0)).update(s, y, 1e-3)
+    assert CompactBFGS(ScaledIdentity(1.0), curvature_test="cosine").update(s, y, 1e-3)
+    assert CompactBFGS(ScaledIdentity(1.0), curvature_test="model").update(s, y, 1e-3)
+    # The cosine test is invariant to the step's length, the model test compares with what B predicts.
+    for scale in (1e-6, 1.0, 1e6):
+        assert CompactBFGS(ScaledIdentity(1.0), curvature_test="cosine").update(scale * s, scale * y, 0.2)
+    sty, sbs = float(s @ y), float(s @ (100.0 * s))
+    assert CompactBFGS(ScaledIdentity(100.0), curvature_test="model").update(s, y, 0.99 * sty / sbs)
+    assert not CompactBFGS(ScaledIdentity(100.0), curvature_test="model").update(s, y, 1.01 * sty / sbs)
+    assert not CompactBFGS(ScaledIdentity(1.0), curvature_test="cosine").update(s, -y, 1e-3)  # sᵀy < 0
+
+
+def test_secant_scaling_of_b0_gives_the_hessian_of_an_isotropic_quadratic_after_one_pair():
+    c = 37.0
+    s, y = torch.tensor([0.3, -0.1, 0.2]), c * torch.tensor([0.3, -0.1, 0.2])
+    model = CompactBFGS(ScaledIdentity(1.0), scale_initial=True)
+    assert model.update(s, y, 1e-8)
+    assert model.initial.sigma == pytest.approx(c)
+    torch.testing.assert_close(model.dense(3), c * torch.eye(3))  # B₀ = cI and the pair agrees with it
+    metric = spd(3, cond=4.0, seed=31)
+    op = CompactBFGS(OperatorHessian(lambda v: metric @ v), scale_initial=True, cg_max_iter=100, cg_tol=1e-14)
+    assert op.update(s, y, 1e-8)
+    assert op.initial.scale == pytest.approx(float(s @ y) / float(s @ metric @ s))
+    torch.testing.assert_close(op.matvec(s), y)  # the secant condition holds with the rescaled B₀
+
+
+def test_qntrm_with_scaled_b0_takes_quasi_newton_steps_where_the_paper_setting_cannot():
+    """f = ½·c‖x − x*‖² with c = 50: B₀ = I never sees the curvature (sᵀy ≥ κ fails for these steps) and the
+    steps stay gradient steps; with the cosine test and a scaled B₀ the model learns c and steps to x*."""
+    c, target = 50.0, torch.full((5,), 0.02)
+
+    def fun_and_grad(x):
+        return 0.5 * c * float((x - target) @ (x - target)), c * (x - target)
+
+    metric = lambda x: lambda v: v  # noqa: E731  (Euclidean trust region)
+    base = dict(max_iter=6, initial_radius=0.05, max_radius=1.0, damping=0.0, initial_hessian=1.0, min_curvature=1.0)
+    paper = minimize_qntrm(fun_and_grad, torch.zeros(5), metric, QNTRMOptions(**base))
+    scaled = minimize_qntrm(
+        fun_and_grad, torch.zeros(5), metric, QNTRMOptions(**base, curvature_test="cosine", scale_initial=True)
+    )
+    assert paper.n_bfgs_updates == 0
+    assert scaled.n_bfgs_updates >= 1 and scaled.kind_counts()["QN"] >= 1
+    assert scaled.fun < 1e-12 < paper.fun
+
+
+def test_a_callback_stops_qntrm_and_sees_every_iteration():
+    a = spd(4, seed=32)
+    seen = []
+
+    def stop_after_two(x, record):
+        seen.append((x.clone(), record.k))
+        return record.k == 1
+
+    res = minimize_qntrm(
+        quadratic(a, torch.ones(4)),
+        torch.zeros(4),
+        lambda x: lambda v: v,
+        QNTRMOptions(max_iter=10),
+        callback=stop_after_two,
+    )
+    assert res.status == "callback" and res.nit == 2 and [k for _, k in seen] == [0, 1]
+    torch.testing.assert_close(seen[-1][0], res.x)
+
+
+def test_powell_damping_takes_a_pair_of_negative_curvature_and_keeps_b_positive_definite():
+    """Along a direction where f curves down (sᵀy < 0) no BFGS update exists; the damped pair
+    y_θ = θy + (1 − θ)Bs has sᵀy_θ = 0.2·sᵀBs, so B shrinks along s and stays positive definite."""
+    n = 5
+    b0 = spd(n, cond=3.0, seed=33)
+    s = torch.linspace(0.5, -0.5, n) + 0.1
+    y = -0.7 * (b0 @ s)  # negative curvature along s
+    for test in ("absolute", "cosine", "model"):
+        assert not CompactBFGS(OperatorHessian(lambda v: b0 @ v), curvature_test=test).update(s, y, 1e-8)
+    model = CompactBFGS(OperatorHessian(lambda v: b0 @ v), curvature_test="powell", cg_max_iter=100, cg_tol=1e-14)
+    assert model.update(s, y, 1e-3)
+    b = model.dense(n)
+    assert float(s @ b @ s) == pytest.approx(0.2 * float(s @ b0 @ s), rel=1e-10)  # the damped secant
+    assert torch.linalg.eigvalsh(0.5 * (b + b.T)).min() > 0
+    # A pair of enough positive curvature enters undamped: the secant condition holds with y itself.
+    y_good = 2.0 * (b0 @ s)
+    fresh = CompactBFGS(OperatorHessian(lambda v: b0 @ v), curvature_test="powell")
+    assert fresh.update(s, y_good, 1e-3)
+    torch.testing.assert_close(fresh.matvec(s), y_good)

@@ -6,7 +6,7 @@ import torch
 
 from qntrpo import QNTRPO, TRPO
 from qntrpo.errors import SamplerError
-from qntrpo.optim import QNTRMOptions
+from qntrpo.optim import QNTRMOptions, minimize_qntrm
 from qntrpo.rl.advantages import compute_gae
 from qntrpo.rl.distributions import Categorical, DiagGaussian
 from qntrpo.rl.normalizers import RunningMeanStd
@@ -363,3 +363,36 @@ def test_float32_fisher_products_change_a_policy_step_by_less_than_1e_4(seed):
     ):
         a, b = step(p64).theta, step(p32).theta
         assert (a - b).norm() <= 1e-4 * (a - theta_old).norm()
+
+
+def test_a_held_out_part_stops_qntrm_and_the_step_is_the_best_held_out_iterate():
+    problem = gaussian_problem(n=600)
+    opts = QNTRMOptions(initial_radius=0.05, max_radius=0.1, max_iter=10)
+    gen = torch.Generator().manual_seed(5)
+    step = qntrpo_step(problem, opts, holdout_fraction=0.3, generator=gen)
+    # The same split, replayed: QNTRM's iterates on the fitted 70%, scored on the held-out 30%.
+    order = torch.randperm(600, generator=torch.Generator().manual_seed(5))
+    fit, held = problem.restricted(order[180:]), problem.restricted(order[:180])
+    iterates = []
+    minimize_qntrm(
+        fit.loss_and_grad,
+        problem.theta_old,
+        fit.fisher_at,
+        opts,
+        callback=lambda x, r: iterates.append((x.clone(), r.accepted)) or False,
+    )
+    scores = [held.loss(problem.theta_old)]
+    best = problem.theta_old
+    for x, accepted in iterates:
+        if not accepted:
+            continue
+        score = held.loss(x)
+        if score >= min(scores):
+            break
+        scores.append(score)
+        best = x
+    torch.testing.assert_close(step.theta, best)
+    assert step.surrogate_before == pytest.approx(-problem.loss(problem.theta_old))
+    assert step.surrogate_after == pytest.approx(-problem.loss(step.theta))
+    assert held.loss(step.theta) <= held.loss(problem.theta_old)
+    assert problem.n_fun > 0 and problem.n_fvp > 0  # the sub-problems' work is counted in the batch's

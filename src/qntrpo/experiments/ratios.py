@@ -10,7 +10,8 @@ Fisher sub-sample), and the agent goes on with its own step. Per variant, averag
 * the share of that gain carried by the 10 samples that gain most, Σ_top10 (r_i − 1)Â_i / Σ_i (r_i − 1)Â_i;
 * mean, 99th percentile and largest KL(π_old ‖ π_θ) over the batch's states, and the largest ratio;
 * the change of the policy's mean entropy;
-* for QNTRPO, how many of QNTRM's inner steps were quasi-Newton, dogleg and scaled-gradient steps.
+* for QNTRPO, how many of QNTRM's inner steps were quasi-Newton, dogleg and scaled-gradient steps, along how
+  many the surrogate curved up (sᵀy > 0, the only pairs an undamped BFGS can take) and how many pairs B took.
 
 A solver that improves L by moving the policy a lot at a few samples, while the mean KL stays inside the
 trust region, shows a large gain with a large top-10 share and a large maximum ratio.
@@ -37,14 +38,26 @@ from ..rl.steps import PolicyStep
 SETTINGS = {"batch_size": 5000, "fisher_fraction": 0.2, "fisher_precision": "float32", "final_kl_limit": 0.05}
 VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {  # name → (solver, settings that differ from the agent's)
     "TRPO (δ = 0.01)": ("trpo", {}),
+    "TRPO (δ = 0.05, the KL of QNTRPO's checked steps)": ("trpo", {"max_kl": 0.05}),
     "QNTRPO, paper (no final check)": ("qntrpo", {"final_kl_limit": None}),
     "QNTRPO, final KL check 0.05": ("qntrpo", {}),
     "QNTRPO, final KL check 0.01": ("qntrpo", {"final_kl_limit": 0.01}),
     "QNTRPO, final KL check 0.05, B₀ = Fisher": ("qntrpo", {"initial_hessian": "fisher"}),
     "QNTRPO, final KL check 0.05, clipped surrogate ε = 0.2": ("qntrpo", {"surrogate_clip": 0.2}),
     "QNTRPO, final KL check 0.05, entropy bonus c = 0.01": ("qntrpo", {"entropy_coef": 0.01}),
+    "QNTRPO, final KL check 0.05, cosine curvature test, scaled B₀": (
+        "qntrpo",
+        {"curvature_test": "cosine", "scale_initial_hessian": True},
+    ),
+    "QNTRPO, final KL check 0.05, Powell-damped BFGS": ("qntrpo", {"curvature_test": "powell"}),
+    "QNTRPO, final KL check 0.05, Powell-damped BFGS, scaled B₀": (
+        "qntrpo",
+        {"curvature_test": "powell", "scale_initial_hessian": True},
+    ),
+    "QNTRPO, final KL check 0.05, 20% held out": ("qntrpo", {"holdout_fraction": 0.2}),
 }
 TOP = 10
+INNER_COLUMNS = ("steps_qn", "steps_dogleg", "steps_gd", "curvature_positive", "bfgs_updates")
 
 
 def step_statistics(problem: SurrogateProblem, theta: torch.Tensor) -> dict[str, float]:
@@ -72,12 +85,14 @@ def variant_step(config: QNTRPOConfig, problem: SurrogateProblem, solver: str, c
     TRPO's own defaults) or by QNTRPO, on a twin of ``problem``."""
     from ..rl.steps import qntrpo_step, trpo_step
 
+    if solver == "trpo":
+        shared = {name: getattr(config, name) for name in CommonConfig.field_names()}
+        trpo = TRPOConfig(**{**shared, **changes})
+        return trpo_step(problem.twin(trpo.surrogate_clip, trpo.entropy_coef), trpo.trpo_options())
     variant = dataclasses.replace(config, **changes)
     twin = problem.twin(variant.surrogate_clip, variant.entropy_coef)
-    if solver == "trpo":
-        shared = {name: getattr(variant, name) for name in CommonConfig.field_names()}
-        return trpo_step(twin, TRPOConfig(**shared).trpo_options())
-    return qntrpo_step(twin, variant.qntrm_options(), variant.final_kl_limit)
+    split = torch.Generator().manual_seed(0)  # the held-out split of a variant, not the agent's stream
+    return qntrpo_step(twin, variant.qntrm_options(), variant.final_kl_limit, variant.holdout_fraction, split)
 
 
 class ComparingQNTRPO(QNTRPO):
@@ -95,9 +110,7 @@ class ComparingQNTRPO(QNTRPO):
             for name, (solver, changes) in VARIANTS.items():
                 step = variant_step(self.config, problem, solver, changes)
                 details = step.details
-                kinds = {
-                    kind: float(getattr(details, kind, np.nan)) for kind in ("steps_qn", "steps_dogleg", "steps_gd")
-                }
+                kinds = {kind: float(getattr(details, kind, np.nan)) for kind in INNER_COLUMNS}
                 self.rows[name].append({**step_statistics(problem, step.theta), **kinds})
         return super().policy_step(problem)
 
@@ -116,13 +129,15 @@ def markdown(result: dict[str, Any], command: str) -> str:
         f"for {result['batches']} batches of {SETTINGS['batch_size']} steps. Means over the batches.",
         "",
         "| step | surrogate gain | top-10 share of the gain | KL mean | KL p99 | KL max | largest ratio | "
-        "entropy change | inner steps QN / dogleg / gradient |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "entropy change | inner steps QN / dogleg / gradient | inner steps with sᵀy > 0 | BFGS updates |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, s in result["variants"].items():
-        kinds = (
-            "—" if np.isnan(s["steps_qn"]) else f"{s['steps_qn']:.1f} / {s['steps_dogleg']:.1f} / {s['steps_gd']:.1f}"
-        )
+        if np.isnan(s["steps_qn"]):
+            kinds = "— | — | —"
+        else:
+            kinds = f"{s['steps_qn']:.1f} / {s['steps_dogleg']:.1f} / {s['steps_gd']:.1f} | "
+            kinds += f"{s['curvature_positive']:.1f} | {s['bfgs_updates']:.1f}"
         lines.append(
             f"| {name} | {s['surrogate_gain']:.4f} | {s['top10_share']:.2f} | {s['kl_mean']:.4f} | "
             f"{s['kl_p99']:.3f} | {s['kl_max']:.2f} | {s['ratio_max']:.1f} | {s['entropy_change']:+.4f} | {kinds} |"

@@ -23,6 +23,21 @@ conjugate gradients on B.
 
 With at most ``max_pairs`` pairs kept (the oldest dropped first) this is L-BFGS; with ``max_pairs`` at
 least the number of updates (QNTRM's K) it is exactly the paper's dense BFGS.
+
+Two choices decide how much the model learns (:meth:`CompactBFGS.update`):
+
+* the **curvature test** a pair must pass. The paper's ``"absolute"`` sᵀy ≥ κ depends on the length of
+  the step: for steps of a trust region's size on a surrogate of small curvature it rarely passes. The
+  scale-free tests are ``"cosine"``, sᵀy ≥ κ‖s‖‖y‖ (the cosine of the angle between s and y), and
+  ``"model"``, sᵀy ≥ κ·sᵀBs (the curvature along s at least κ times what B already predicts). All three
+  skip a pair with sᵀy ≤ 0, which no positive definite B can satisfy. ``"powell"`` never skips: Powell's
+  damping (Nocedal & Wright Procedure 18.2) replaces y by y_θ = θy + (1 − θ)Bs with the largest θ ∈ [0, 1]
+  such that sᵀy_θ ≥ 0.2·sᵀBs, so that B stays positive definite and learns every direction, shrinking
+  where f curves down;
+* the **scale of B₀** (``scale_initial``). With the first accepted pair, B₀ = σI is rescaled to
+  σ = yᵀy / sᵀy (Nocedal & Wright eq. (6.20)), an estimate of the Hessian's size along the step, and an
+  operator B₀ to σ·B₀ with σ = sᵀy / sᵀB₀s, so that the rescaled B₀ has the measured curvature along s.
+  The pairs then enter the rescaled B₀, as in L-BFGS's usual scaling; before the first pair B₀ is as given.
 """
 
 from __future__ import annotations
@@ -49,9 +64,17 @@ class ScaledIdentity:
 
 @dataclass
 class OperatorHessian:
-    """B₀ given by a symmetric positive definite matrix-vector product (e.g. the damped Fisher)."""
+    """B₀ = ``scale`` · M, M a symmetric positive definite matrix-vector product (e.g. the damped Fisher)."""
 
-    matvec: MatVec
+    product: MatVec
+    scale: float = 1.0
+
+    def matvec(self, v: torch.Tensor) -> torch.Tensor:
+        return self.scale * self.product(v)
+
+
+CURVATURE_TESTS = ("absolute", "cosine", "model", "powell")
+POWELL_BOUND = 0.2  # Nocedal & Wright's choice: sᵀy_θ ≥ 0.2·sᵀBs
 
 
 @dataclass
@@ -61,6 +84,9 @@ class CompactBFGS:
     Args:
         initial: B₀, a :class:`ScaledIdentity` or an :class:`OperatorHessian`.
         max_pairs: how many (s, y) pairs to keep; ``None`` keeps all (exact BFGS).
+        curvature_test: ``"absolute"`` (sᵀy ≥ κ, the paper), ``"cosine"`` (sᵀy ≥ κ‖s‖‖y‖), ``"model"``
+            (sᵀy ≥ κ·sᵀBs) or ``"powell"`` (every pair, Powell-damped).
+        scale_initial: rescale B₀ with the first pair that enters (see the module docstring).
         cg_max_iter, cg_tol: conjugate-gradient settings for B⁻¹v when B₀ is an operator.
 
     Counters ``initial_products`` and ``cg_iterations`` record the work done with B₀.
@@ -68,6 +94,8 @@ class CompactBFGS:
 
     initial: ScaledIdentity | OperatorHessian
     max_pairs: int | None = None
+    curvature_test: str = "absolute"
+    scale_initial: bool = False
     cg_max_iter: int = 50
     cg_tol: float = 1e-10
     s: list[torch.Tensor] = field(default_factory=list)
@@ -85,19 +113,47 @@ class CompactBFGS:
         return self.initial.matvec(v)
 
     def update(self, s: torch.Tensor, y: torch.Tensor, min_curvature: float) -> bool:
-        """Add the pair (s, y) if sᵀy ≥ ``min_curvature`` (> 0 keeps B positive definite).
+        """Add the pair (s, y) if it passes the curvature test with κ = ``min_curvature``; sᵀy > 0 is always
+        required, which keeps B positive definite.
 
         Returns whether the update was made; a skipped update leaves B unchanged (B_{k+1} = B_k).
         """
         curvature = float(torch.dot(s, y))
-        if not (curvature >= min_curvature and curvature > 0.0):
+        if self.curvature_test == "powell":
+            bs = self.matvec(s)
+            sbs = float(torch.dot(s, bs))
+            if not sbs > 0.0:
+                return False
+            if curvature < POWELL_BOUND * sbs:
+                theta = (1.0 - POWELL_BOUND) * sbs / (sbs - curvature)
+                y = theta * y + (1.0 - theta) * bs
+                curvature = float(torch.dot(s, y))
+        if not curvature > 0.0:
             return False
+        if self.curvature_test == "powell":
+            threshold = 0.0  # damped to sᵀy = 0.2·sᵀBs > 0 at least: every pair enters
+        elif self.curvature_test == "absolute":
+            threshold = min_curvature
+        elif self.curvature_test == "cosine":
+            threshold = min_curvature * float(torch.linalg.vector_norm(s) * torch.linalg.vector_norm(y))
+        else:
+            threshold = min_curvature * float(torch.dot(s, self.matvec(s)))
+        if not curvature >= threshold:
+            return False
+        if self.scale_initial and not self.s:
+            self._rescale(s, y, curvature)
         self.s.append(s.clone())
         self.y.append(y.clone())
         self.b0s.append(self._b0(s))
         if self.max_pairs is not None and len(self.s) > self.max_pairs:
             del self.s[0], self.y[0], self.b0s[0]
         return True
+
+    def _rescale(self, s: torch.Tensor, y: torch.Tensor, curvature: float) -> None:
+        if isinstance(self.initial, ScaledIdentity):
+            self.initial.sigma = float(torch.dot(y, y)) / curvature
+        else:
+            self.initial.scale *= curvature / float(torch.dot(s, self._b0(s)))
 
     def _stacked(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         return torch.stack(self.s, 1), torch.stack(self.y, 1), torch.stack(self.b0s, 1)

@@ -26,6 +26,11 @@ Choices the paper leaves open (``docs/design.md`` gives the reasons for the defa
   TRPO's natural-gradient step; the default here) or a positive float σ for B₀ = σI (the authors' code,
   σ = 1, and the default of :class:`qntrpo.QNTRPO`, where it is much cheaper).
 * ``initial_radius`` δ₀ (default 0.01, the authors' code).
+* ``curvature_test`` and ``scale_initial`` — when a pair enters B and at what scale B₀ is
+  (:mod:`qntrpo.optim.bfgs`): the paper's sᵀy ≥ κ with B₀ as given by default.
+
+``callback(x, record)``, if given, is called after every iteration with the current (last accepted)
+iterate and the iteration's record; returning True stops the loop with status ``"callback"``.
 """
 
 from __future__ import annotations
@@ -38,7 +43,7 @@ from typing import Literal
 import torch
 
 from ..validation import range_problem
-from .bfgs import CompactBFGS, OperatorHessian, ScaledIdentity
+from .bfgs import CURVATURE_TESTS, CompactBFGS, OperatorHessian, ScaledIdentity
 from .dogleg import DOGLEG, GD, QN, DoglegSubproblem, MatVec
 
 FunAndGrad = Callable[[torch.Tensor], tuple[float, torch.Tensor]]
@@ -65,7 +70,11 @@ class QNTRMOptions:
         expand_ratio: ν̄, enlarge δ if ν ≥ ν̄ and the step is on the boundary (0.75).
         shrink_factor: ω_ ∈ (0, 1), δ ← ω_·δ on rejection (0.3).
         expand_factor: ω̄ > 1, δ ← min(δ̄, ω̄·δ) on expansion (2.0).
-        min_curvature: κ, update BFGS only if sᵀy ≥ κ (1e-3).
+        min_curvature: κ of the curvature test (1e-3).
+        curvature_test: ``"absolute"`` sᵀy ≥ κ (the paper), ``"cosine"`` sᵀy ≥ κ‖s‖‖y‖, ``"model"``
+            sᵀy ≥ κ·sᵀBs, or ``"powell"``: every pair, Powell-damped (:mod:`qntrpo.optim.bfgs`).
+        scale_initial: rescale B₀ with the first pair that enters B (σ = yᵀy/sᵀy for σI; for the metric,
+            σ·B₀ with σ = sᵀy/sᵀB₀s). False (the paper): B₀ as given.
         max_radius: δ̄ (0.1).
         initial_radius: δ₀ ∈ (0, δ̄] (0.01).
         gtol: ε, stop when ‖∇f‖ ≤ ε (1e-8).
@@ -83,6 +92,8 @@ class QNTRMOptions:
     shrink_factor: float = field(default=0.3, metadata={"open_unit": True})
     expand_factor: float = field(default=2.0, metadata={"above": 1})
     min_curvature: float = field(default=1e-3, metadata={"positive": True})
+    curvature_test: str = "absolute"
+    scale_initial: bool = False
     max_radius: float = field(default=0.1, metadata={"positive": True})
     initial_radius: float = field(default=0.01, metadata={"positive": True})
     gtol: float = field(default=1e-8, metadata={"nonneg": True})
@@ -122,6 +133,15 @@ class QNTRMOptions:
                     "lower initial_radius or raise max_radius",
                 )
             )
+        if self.curvature_test not in CURVATURE_TESTS:
+            out.append(
+                (
+                    "curvature_test",
+                    f"curvature_test must be one of {', '.join(CURVATURE_TESTS)}, got {self.curvature_test!r}",
+                )
+            )
+        if not isinstance(self.scale_initial, bool):
+            out.append(("scale_initial", f"scale_initial must be True or False, got {self.scale_initial!r}"))
         if self.constraint not in CONSTRAINTS:
             out.append(("constraint", f"constraint must be one of {', '.join(CONSTRAINTS)}, got {self.constraint!r}"))
         if self.initial_hessian != "metric":
@@ -149,7 +169,8 @@ class IterationRecord:
     """One inner iteration of QNTRM.
 
     ``f`` and ``grad_norm`` are at x_k (before the step); ``radius`` is δ_k (the radius used);
-    ``nu`` the ratio ν_k; ``kind`` the dogleg branch; ``bfgs_updated`` whether (s_k, y_k) entered B;
+    ``nu`` the ratio ν_k; ``kind`` the dogleg branch; ``curvature`` s_kᵀy_k (NaN where the trial gradient is
+    not finite; negative where f curves down along the step); ``bfgs_updated`` whether (s_k, y_k) entered B;
     ``reason`` is empty or says why a step was rejected without a ratio (non-finite trial values).
     """
 
@@ -166,6 +187,7 @@ class IterationRecord:
     predicted_change: float
     actual_change: float
     reason: str = ""
+    curvature: float = math.nan
 
 
 @dataclass
@@ -176,7 +198,8 @@ class QNTRMResult:
         x: the last accepted iterate (x₀ if no step was accepted).
         fun, grad: f and ∇f at ``x``.
         nit: inner iterations performed.
-        status: ``"max_iter"``, ``"gtol"`` or ``"nonfinite_start"`` (f or ∇f at x₀ not finite; x = x₀).
+        status: ``"max_iter"``, ``"gtol"``, ``"callback"`` (the callback stopped it) or ``"nonfinite_start"``
+            (f or ∇f at x₀ not finite; x = x₀).
         radius: the radius δ after the last iteration.
         history: one :class:`IterationRecord` per iteration.
         n_fun: evaluations of f and ∇f (including the one at x₀).
@@ -228,6 +251,7 @@ def minimize_qntrm(
     x0: torch.Tensor,
     metric_at: MetricAt,
     options: QNTRMOptions | None = None,
+    callback: Callable[[torch.Tensor, IterationRecord], bool] | None = None,
 ) -> QNTRMResult:
     """Minimise f from ``x0`` with QNTRM.
 
@@ -236,6 +260,7 @@ def minimize_qntrm(
         x0: the starting point (1-D tensor; float64 recommended). It is not modified.
         metric_at: x ↦ (v ↦ F(x)·v), the undamped metric at x; damping is added here.
         options: :class:`QNTRMOptions`; the paper's values by default.
+        callback: ``(x, record) ↦ stop``, called after every iteration with the current iterate.
     """
     opts = options or QNTRMOptions()
     products = [0]
@@ -246,11 +271,17 @@ def minimize_qntrm(
     n_fun = 1
     metric = _CountingMetric(metric_at(x), opts.damping, products)
     if opts.initial_hessian == "metric":
-        model = CompactBFGS(
-            OperatorHessian(metric), max_pairs=opts.memory, cg_max_iter=opts.bfgs_cg_max_iter, cg_tol=opts.cg_tol
-        )
+        initial: OperatorHessian | ScaledIdentity = OperatorHessian(metric)
     else:
-        model = CompactBFGS(ScaledIdentity(float(opts.initial_hessian)), max_pairs=opts.memory)
+        initial = ScaledIdentity(float(opts.initial_hessian))
+    model = CompactBFGS(
+        initial,
+        max_pairs=opts.memory,
+        curvature_test=opts.curvature_test,
+        scale_initial=opts.scale_initial,
+        cg_max_iter=opts.bfgs_cg_max_iter,
+        cg_tol=opts.cg_tol,
+    )
 
     result = QNTRMResult(x=x, fun=f, grad=g, nit=0, status="max_iter", radius=opts.initial_radius)
     if not (math.isfinite(f) and bool(torch.isfinite(g).all())):
@@ -292,8 +323,9 @@ def minimize_qntrm(
         else:
             radius = opts.shrink_factor * radius
 
-        updated = False
+        updated, curvature = False, math.nan
         if bool(torch.isfinite(g_trial).all()):
+            curvature = float(torch.dot(step.step, g_trial - g))
             updated = model.update(step.step, g_trial - g, opts.min_curvature)
 
         result.history.append(
@@ -311,6 +343,7 @@ def minimize_qntrm(
                 predicted_change=step.predicted_change,
                 actual_change=actual,
                 reason=reason,
+                curvature=curvature,
             )
         )
         if accepted:
@@ -318,6 +351,9 @@ def minimize_qntrm(
             metric = _CountingMetric(metric_at(x), opts.damping, products)
             known = None
         result.nit = k + 1
+        if callback is not None and callback(x, result.history[-1]):
+            result.status = "callback"
+            break
 
     result.x, result.fun, result.grad, result.radius = x, f, g, radius
     result.n_fun = n_fun

@@ -410,7 +410,8 @@ class QNTRPO(PolicyOptimizer):
     config: QNTRPOConfig
 
     def policy_step(self, problem: SurrogateProblem) -> PolicyStep:
-        return qntrpo_step(problem, self.config.qntrm_options(), self.config.final_kl_limit)
+        cfg = self.config
+        return qntrpo_step(problem, cfg.qntrm_options(), cfg.final_kl_limit, cfg.holdout_fraction, self.torch_generator)
 
 
 ALGORITHMS: dict[str, type[PolicyOptimizer]] = {"trpo": TRPO, "qntrpo": QNTRPO}

@@ -31,6 +31,8 @@ QNTRM_NAMES: dict[str, str] = {  # QNTRPOConfig field → QNTRMOptions field
     "shrink_factor": "shrink_factor",
     "expand_factor": "expand_factor",
     "min_curvature": "min_curvature",
+    "curvature_test": "curvature_test",
+    "scale_initial_hessian": "scale_initial",
     "max_radius": "max_radius",
     "initial_radius": "initial_radius",
     "trust_region": "constraint",
@@ -265,6 +267,22 @@ class QNTRPOConfig(CommonConfig):
         default=2.0, metadata=_qntrm_meta("ω̄ > 1, radius factor on expansion", "expand_factor")
     )
     min_curvature: float = field(default=1e-3, metadata=_qntrm_meta("κ, update BFGS only if sᵀy ≥ κ", "min_curvature"))
+    curvature_test: str = field(
+        default="absolute",
+        metadata=_qntrm_meta(
+            "when a BFGS pair enters: absolute (sᵀy ≥ κ, the paper), cosine (sᵀy ≥ κ‖s‖‖y‖), model "
+            "(sᵀy ≥ κ·sᵀBs) or powell (every pair, Powell-damped to sᵀy ≥ 0.2·sᵀBs)",
+            "curvature_test",
+            choices=("absolute", "cosine", "model", "powell"),
+        ),
+    )
+    scale_initial_hessian: bool = field(
+        default=False,
+        metadata=_qntrm_meta(
+            "rescale B₀ with the first BFGS pair (σI with σ = yᵀy/sᵀy; the Fisher by sᵀy/sᵀFs); false = the paper",
+            "scale_initial_hessian",
+        ),
+    )
     trust_region: str = field(
         default="norm",
         metadata=_qntrm_meta(
@@ -284,6 +302,14 @@ class QNTRPOConfig(CommonConfig):
     bfgs_cg_iterations: int = field(
         default=50, metadata=_qntrm_meta("CG iterations for B⁻¹g when B₀ is the Fisher", "bfgs_cg_iterations")
     )
+    holdout_fraction: float = field(
+        default=0.0,
+        metadata=_meta(
+            "if > 0, that fraction of the batch is held out of QNTRM's problem and stops the inner loop at the "
+            "first accepted step that makes its surrogate worse (the best step is kept); 0 = off (the paper)",
+            nonneg=True,
+        ),
+    )
     final_kl_limit: float | None = field(
         default=None,
         metadata=_meta(
@@ -299,6 +325,11 @@ class QNTRPOConfig(CommonConfig):
 
     def _check_relations(self) -> None:
         super()._check_relations()
+        if not self.holdout_fraction < 1:
+            raise ConfigError(
+                f"holdout_fraction must be < 1, got {self.holdout_fraction}: e.g. holdout_fraction=0.2",
+                ("holdout_fraction",),
+            )
         self.qntrm_options()
 
     def qntrm_options(self) -> QNTRMOptions:

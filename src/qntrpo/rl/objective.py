@@ -105,6 +105,17 @@ class SurrogateProblem:
         other.clip, other.entropy_coef = clip, entropy_coef
         return other
 
+    def restricted(self, rows: torch.Tensor) -> SurrogateProblem:
+        """The problem on the samples ``rows`` of the batch: the same policy, θ_old, surrogate options and
+        Fisher sub-sample (the metric needs no advantages), fresh counters."""
+        other = copy.copy(self)
+        other.obs, other.actions, other.advantages = self.obs[rows], self.actions[rows], self.advantages[rows]
+        with torch.no_grad():
+            other.old_params = tuple(t.detach() for t in self._dist_params(self.theta_old, other.obs))
+        other.old_log_prob = self.old_log_prob[rows]
+        other.n_fun = other.n_fvp = 0
+        return other
+
     def _dist_params(self, theta: torch.Tensor, obs: torch.Tensor) -> tuple[torch.Tensor, ...]:
         return functional_call(self.policy, self.flat.unflatten(theta), (obs,))
 

@@ -47,6 +47,7 @@ COLUMNS: tuple[Column, ...] = (
     Column("inner_accepted", "accepted inner steps", ("qntrpo",)),
     Column("inner_rejected", "rejected inner steps", ("qntrpo",)),
     Column("bfgs_updates", "inner iterations whose (s, y) pair entered the BFGS model", ("qntrpo",)),
+    Column("curvature_positive", "inner steps along which the surrogate curved up, sᵀy > 0", ("qntrpo",)),
     Column("steps_qn", "inner steps that were the full quasi-Newton step", ("qntrpo",)),
     Column("steps_gd", "inner steps that were the scaled gradient step", ("qntrpo",)),
     Column("steps_dogleg", "inner steps on the dogleg segment", ("qntrpo",)),

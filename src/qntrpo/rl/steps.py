@@ -5,7 +5,13 @@
   a positive improvement at least ``line_search_accept`` of the linear prediction and a KL within
   ``kl_tolerance · max_kl``; if none qualifies the parameters stay at θ_old.
 * :func:`qntrpo_step` — K iterations of QNTRM (:func:`qntrpo.optim.minimize_qntrm`) on f from θ_old, with
-  the metric F(θ_k) of the current inner iterate; optionally, a final check of the actual KL.
+  the metric F(θ_k) of the current inner iterate; optionally, a final check of the actual KL, and
+  optionally a held-out part of the batch that stops the inner loop (below).
+
+A held-out fraction h answers the failure ``docs/design.md`` found at small batches, inner steps that fit
+the surrogate on a few samples: QNTRM minimises f on the other 1 − h of the batch, each accepted inner
+iterate is scored by f on the held-out part, the loop stops at the first accepted iterate that scores
+worse than the best so far, and the step returns the best one (θ_old if none improved the held-out f).
 
 Both return a :class:`PolicyStep`: the new flat parameters and what the step did. A step whose
 surrogate, gradient or KL is not finite is rejected: θ_old is kept and the reason recorded.
@@ -19,7 +25,7 @@ from typing import Any
 
 import torch
 
-from ..optim import DOGLEG, GD, QN, QNTRMOptions, conjugate_gradient, minimize_qntrm
+from ..optim import DOGLEG, GD, QN, IterationRecord, QNTRMOptions, QNTRMResult, conjugate_gradient, minimize_qntrm
 from ..validation import range_problem
 from .objective import SurrogateProblem
 
@@ -92,13 +98,15 @@ class TRPODetails:
 
 @dataclass(frozen=True)
 class QNTRMDetails:
-    """QNTRM's inner loop: iterations, accepted and rejected steps, BFGS pairs taken, the dogleg branches
-    (quasi-Newton, scaled gradient, dogleg), the radius after the last iteration and the solver's status."""
+    """QNTRM's inner loop: iterations, accepted and rejected steps, BFGS pairs taken, inner steps along which
+    f curved up (sᵀy > 0, the only ones an undamped BFGS can use), the dogleg branches (quasi-Newton, scaled
+    gradient, dogleg), the radius after the last iteration and the solver's status."""
 
     inner_iterations: int
     inner_accepted: int
     inner_rejected: int
     bfgs_updates: int
+    curvature_positive: int
     steps_qn: int
     steps_gd: int
     steps_dogleg: int
@@ -147,16 +155,27 @@ def trpo_step(problem: SurrogateProblem, opts: TRPOStepOptions) -> PolicyStep:
     return rejected("line search found no acceptable step", cg.iterations, opts.line_search_steps)
 
 
-def qntrpo_step(problem: SurrogateProblem, opts: QNTRMOptions, final_kl_limit: float | None = None) -> PolicyStep:
+def qntrpo_step(
+    problem: SurrogateProblem,
+    opts: QNTRMOptions,
+    final_kl_limit: float | None = None,
+    holdout_fraction: float = 0.0,
+    generator: torch.Generator | None = None,
+) -> PolicyStep:
     theta0 = problem.theta_old
-    result = minimize_qntrm(problem.loss_and_grad, theta0, problem.fisher_at, opts)
+    if holdout_fraction > 0:
+        result, theta, f0, f = _qntrm_with_holdout(problem, opts, holdout_fraction, generator)
+    else:
+        result = minimize_qntrm(problem.loss_and_grad, theta0, problem.fisher_at, opts)
+        theta, f = result.x, result.fun
+        f0 = result.history[0].f if result.history else result.fun
     kinds = result.kind_counts()
-    f0 = result.history[0].f if result.history else result.fun
     details = QNTRMDetails(
         inner_iterations=result.nit,
         inner_accepted=result.n_accepted,
         inner_rejected=result.nit - result.n_accepted,
         bfgs_updates=result.n_bfgs_updates,
+        curvature_positive=sum(r.curvature > 0 for r in result.history),
         steps_qn=kinds[QN],
         steps_gd=kinds[GD],
         steps_dogleg=kinds[DOGLEG],
@@ -166,7 +185,6 @@ def qntrpo_step(problem: SurrogateProblem, opts: QNTRMOptions, final_kl_limit: f
     reasons = sorted({r.reason for r in result.history if r.reason})
     if result.status == "nonfinite_start":
         reasons.append("non-finite surrogate or gradient at θ_old")
-    theta, f = result.x, result.fun
     kl = problem.kl(theta) if result.n_accepted else 0.0
     if not _finite(kl):
         reasons.append("non-finite KL")
@@ -176,6 +194,36 @@ def qntrpo_step(problem: SurrogateProblem, opts: QNTRMOptions, final_kl_limit: f
         reasons.append(f"final KL check: step scaled by {fraction:.3g}")
     accepted = bool(result.n_accepted) and not torch.equal(theta, theta0)
     return PolicyStep(theta, -f0, -f, kl, accepted, "; ".join(reasons), result.n_cg_iterations, details)
+
+
+def _qntrm_with_holdout(
+    problem: SurrogateProblem, opts: QNTRMOptions, fraction: float, generator: torch.Generator | None
+) -> tuple[QNTRMResult, torch.Tensor, float, float]:
+    """QNTRM on a random 1 − ``fraction`` of the batch, stopped by the held-out rest: the result, the best
+    iterate by the held-out f, and f on the whole batch at θ_old and there. The sub-problems' evaluations
+    count in ``problem``'s."""
+    n = problem.obs.shape[0]
+    order = torch.randperm(n, generator=generator)
+    cut = min(n - 1, max(1, round(fraction * n)))
+    fit, held = problem.restricted(order[cut:]), problem.restricted(order[:cut])
+    best_x, best_score = problem.theta_old, held.loss(problem.theta_old)
+
+    def stop_when_held_out_worsens(x: torch.Tensor, record: IterationRecord) -> bool:
+        nonlocal best_x, best_score
+        if not record.accepted:
+            return False
+        score = held.loss(x)
+        if score < best_score:
+            best_x, best_score = x, score
+            return False
+        return True
+
+    result = minimize_qntrm(fit.loss_and_grad, problem.theta_old, fit.fisher_at, opts, stop_when_held_out_worsens)
+    theta = best_x
+    f0, f = problem.loss(problem.theta_old), problem.loss(theta)
+    problem.n_fun += fit.n_fun + held.n_fun
+    problem.n_fvp += fit.n_fvp
+    return result, theta, f0, f
 
 
 def _backtrack_to_kl(
