@@ -185,3 +185,132 @@ def test_sampling_workers_exit_when_the_training_process_is_killed(tmp_path):
     proc.wait()
     _gone, alive = psutil.wait_procs(workers, timeout=10)
     assert not alive, f"workers outlived their parent: {alive}"
+
+
+class _Payload:
+    """Unpickling this creates a file: the stand-in for code a hostile model file would run."""
+
+    def __init__(self, path):
+        self.path = str(path)
+
+    def __reduce__(self):
+        return (Path.touch, (Path(self.path),))
+
+
+def test_a_model_file_from_elsewhere_never_unpickles_its_env_state(tmp_path, capsys):
+    import pickle
+
+    from qntrpo.cli import main
+
+    agent = QNTRPO("CartPole-v1", seed=0, batch_size=64, n_envs=2, n_workers=1)
+    agent.learn(64)
+    state = agent.state_dict()
+    assert all("pickle" in env["env"] for env in state["sampler"])  # CartPole has no MuJoCo state: pickled
+    marker = tmp_path / "payload-ran"
+    for env in state["sampler"]:
+        env["env"]["pickle"] = pickle.dumps(_Payload(marker))
+    model = tmp_path / "model.pt"
+    from qntrpo.io import save_checkpoint
+
+    save_checkpoint(model, state)
+    agent.close()
+
+    loaded = QNTRPO.load(model)  # what a user who fine-tunes a model someone sent them does
+    loaded.learn(192)
+    assert loaded.env_steps == 192 and not marker.exists()
+    loaded.close()
+    assert main(["evaluate", str(model), "--episodes", "1"]) == 0
+    assert not marker.exists()
+    capsys.readouterr()
+    # One's own run directory is trusted: --resume continues the saved episodes exactly (the unpickling
+    # is what makes that possible), which is why a run directory must not come from elsewhere.
+    assert QNTRPO.load(model, trusted=True)._sampler_state is not None
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fault", ["progress.csv:3:28", "iter-000002.pt:1:28", "model.pt:1:30", "config.json:1:13"])
+def test_a_failed_write_stops_the_run_in_one_line_and_resume_finishes_it_exactly(tmp_path, fault):
+    """ENOSPC (28), EROFS (30), EACCES (13) injected in the atomic writer at each kind of file a run writes:
+    exit 1 with one line naming the file, nothing written before is lost, and --resume once the fault is
+    gone gives the run that never failed."""
+    import errno
+
+    name, _, code = fault.split(":")
+    train(tmp_path / "whole", "qntrpo", steps=2048)
+    out = tmp_path / "failed"
+    args = [
+        QNTRPO_BIN,
+        "train",
+        "--env",
+        "CartPole-v1",
+        "--algo",
+        "qntrpo",
+        "--total-steps",
+        "2048",
+        "--batch-size",
+        "512",
+        "--n-envs",
+        "4",
+        "--checkpoint-every",
+        "1",
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
+    res = subprocess.run(
+        args, capture_output=True, text=True, timeout=600, env=dict(TEST_ENV_PATH, QNTRPO_FAULT_WRITE_ERROR=fault)
+    )
+    lines = [line for line in res.stderr.strip().splitlines() if not line.startswith("iter ")]  # progress lines
+    assert res.returncode == 1 and len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
+    assert name in lines[0] and os.strerror(int(code)) in lines[0] and "--resume" in lines[0]
+    assert not list(out.rglob("*.tmp")) if out.exists() else True
+    if name == "config.json":  # nothing to resume: the run had not started
+        assert not (out / "config.json").exists()
+        assert int(code) == errno.EACCES
+        return
+    before = pd.read_csv(out / "progress.csv")
+    assert list(before["iteration"]) == list(range(1, len(before) + 1))
+    for path in (out / "checkpoints").glob("*.pt"):
+        QNTRPO.load(path)
+    train(out, "qntrpo", steps=2048, extra=("--resume",))
+    assert_same_run(tmp_path / "whole", out)
+
+
+def test_an_output_directory_that_cannot_be_written_is_refused_before_anything_is_built(tmp_path, capsys):
+    from qntrpo.cli import main
+
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    for out, reason in [
+        ("/proc/qntrpo-run", "No such file or directory"),
+        (blocker / "run", "Not a directory"),
+        (blocker, "is a file"),
+    ]:
+        code = main(["train", "--env", "Hopper-v5", "--algo", "qntrpo", "--total-steps", "1000", "--out", str(out)])
+        err = capsys.readouterr().err
+        assert code == 2 and str(out) in err and reason in err and len(err.strip().splitlines()) == 1, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file"]
+
+
+@pytest.mark.slow
+def test_a_real_full_disk_stops_the_run_and_resume_finishes_it_once_there_is_room(tmp_path):
+    """On a tmpfs of 400 kB the run fills the disk at some checkpoint; after growing it, --resume finishes
+    the run, identical to one that never failed."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=400k", "tmpfs", str(disk)], capture_output=True)
+    if mounted.returncode != 0:
+        pytest.skip(f"cannot mount a small tmpfs here ({mounted.stderr.decode().strip() or 'not permitted'})")
+    try:
+        out = disk / "run"
+        res = train(out, "qntrpo", steps=512 * 12, check=False)
+        errors = [line for line in res.stderr.splitlines() if line.startswith("qntrpo: error")]
+        assert res.returncode == 1 and len(errors) == 1 and "No space left on device" in errors[0], res.stderr
+        kept = pd.read_csv(out / "progress.csv")
+        assert list(kept["iteration"]) == list(range(1, len(kept) + 1)) and len(kept) < 12
+        subprocess.run(["mount", "-o", "remount,size=20m", str(disk)], check=True)
+        train(out, "qntrpo", steps=512 * 12, extra=("--resume",))
+        train(tmp_path / "whole", "qntrpo", steps=512 * 12)
+        assert_same_run(tmp_path / "whole", out)
+    finally:
+        subprocess.run(["umount", str(disk)], capture_output=True)

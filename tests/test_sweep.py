@@ -236,3 +236,78 @@ def test_the_sb3_peer_runs_in_the_same_sweep_and_report(tmp_path):
     # The policy-step table lists our TRPO (no inner steps) but not the peer, whose progress has no step details.
     assert report.count("| sb3-trpo |") == 1 and report.count("| trpo |") == 2
     assert "| trpo | " + "0.0" in report.split("QN steps")[1] and "| — | — | — | — |" in report
+
+
+def _comparable_metrics(path):
+    """metrics.json without the wall times, which no two sweeps share."""
+    import json
+
+    metrics = json.loads(path.read_text())
+    for env in metrics.values():
+        for label in env.values():
+            label.pop("time_per_iteration", None)
+            label.pop("time_per_million", None)
+    return metrics
+
+
+@pytest.mark.slow
+def test_a_sweep_killed_at_random_moments_ends_as_one_never_killed(tmp_path):
+    """≥ 20 SIGKILLs of a local sweep's whole process group (the sweep and its runs; writes are slowed so
+    that some land mid-checkpoint), each followed by the same command: every run finishes, no progress.csv
+    repeats an iteration, and the report equals that of a sweep never killed."""
+    import random
+
+    spec = write_spec(tmp_path, steps=256 * 10)
+    calm = subprocess.run(
+        [
+            QNTRPO_BIN,
+            "sweep",
+            str(spec),
+            "--out",
+            str(tmp_path / "calm"),
+            "--workers",
+            "2",
+            "--report",
+            str(tmp_path / "calm-report"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert calm.returncode == 0, calm.stderr + calm.stdout
+    out, rng, kills = tmp_path / "killed", random.Random(1), 0
+    env = dict(os.environ, QNTRPO_FAULT_WRITE_DELAY="0.03")
+    command = [
+        QNTRPO_BIN,
+        "sweep",
+        str(spec),
+        "--out",
+        str(out),
+        "--workers",
+        "2",
+        "--report",
+        str(tmp_path / "killed-report"),
+    ]
+    for attempt in range(60):
+        proc = subprocess.Popen(
+            command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, start_new_session=True
+        )
+        try:
+            proc.wait(timeout=rng.uniform(1.5, 6.0) if kills < 20 else 600)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+            kills += 1
+            for progress in out.rglob("progress.csv"):
+                frame = pd.read_csv(progress)
+                assert list(frame["iteration"]) == list(range(1, len(frame) + 1)), progress
+                assert frame["env_steps"].is_monotonic_increasing and frame["env_steps"].is_unique
+            continue
+        assert proc.returncode == 0, f"attempt {attempt} failed"
+        break
+    assert kills >= 20, f"only {kills} kills landed"
+    check_complete(out, steps=256 * 10)
+    assert not list(out.rglob("*.tmp"))
+    assert _comparable_metrics(tmp_path / "killed-report" / "metrics.json") == _comparable_metrics(
+        tmp_path / "calm-report" / "metrics.json"
+    )

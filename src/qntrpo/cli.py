@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from dataclasses import fields
 from typing import TYPE_CHECKING, Any, NoReturn
 
-from .errors import CheckpointError, ConfigError, SamplerError, flag
+from .errors import CheckpointError, ConfigError, SamplerError, WriteError, flag
 from .rl.config import CONFIGS, CommonConfig, QNTRPOConfig, TRPOConfig, parse_int
 
 if TYPE_CHECKING:
@@ -282,15 +282,18 @@ def _sweep(args: argparse.Namespace) -> int:
 
     from .experiments.spec import load_spec
     from .experiments.sweep import check_existing, run_local, run_ray, summarize
-    from .io import atomic_write_text
+    from .io import atomic_write_text, check_writable_directory, exclusive, remove_stale_temporaries
 
     spec = load_spec(args.spec)
     workers = parse_int("workers", args.workers, 1) if args.workers is not None else (os.cpu_count() or 1)
     retries = parse_int("retries", args.retries, 0)
     root = Path(args.out).resolve()
     check_existing(spec.cells, root)
+    check_writable_directory(root, "sweep directory")
     root.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(root / "spec.yaml", Path(args.spec).read_text())
+    with exclusive(root / ".sweep.lock"):  # sweeps of other cells into the same DIR may run side by side
+        remove_stale_temporaries(root)  # of a sweep killed while writing its spec
+        atomic_write_text(root / "spec.yaml", Path(args.spec).read_text())
 
     def done(outcome) -> None:
         c = outcome.cell
@@ -365,6 +368,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"qntrpo: error: {exc.for_cli()}", file=sys.stderr)
     except CheckpointError as exc:
         print(f"qntrpo: error: {exc}", file=sys.stderr)
+    except WriteError as exc:
+        print(
+            f"qntrpo: error: {exc}; everything written before is intact (continue with --resume once the "
+            f"disk has room or the place is writable again)",
+            file=sys.stderr,
+        )
+        return 1
     except SamplerError as exc:
         print(
             f"qntrpo: error: {exc}; the run directory keeps everything up to its last checkpoint "

@@ -42,5 +42,14 @@ class CheckpointError(ValueError):
     """A checkpoint is missing, corrupt, of a newer format, or does not match what was asked for."""
 
 
+class WriteError(RuntimeError):
+    """A file could not be written (a full disk, a read-only place, no permission): the message names the
+    path and the system's reason. What was written before is intact."""
+
+    def __init__(self, path: str, error: OSError):
+        super().__init__(f"cannot write {path}: {error.strerror or error}")
+        self.path, self.errno = path, error.errno
+
+
 class SamplerError(RuntimeError):
     """An environment failed while sampling (in this process or a worker); the message says how."""

@@ -2,37 +2,58 @@
 
 Every file is written to a temporary file in the same directory, flushed and fsync'd, then renamed over
 its destination (``os.replace`` is atomic on POSIX): a process killed at any moment leaves either the old
-file or the new one, never a torn one.
+file or the new one, never a torn one. A write that fails (a full disk, a read-only file system, no
+permission) removes its temporary file, leaves the destination as it was and raises :class:`WriteError`
+naming the path.
 """
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import os
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import torch
 
-from .errors import CheckpointError
+from .errors import CheckpointError, ConfigError, WriteError
 
 CHECKPOINT_FORMAT = "qntrpo-checkpoint"
 CHECKPOINT_VERSION = 1
 
 
 # Fault injection for tests: seconds to wait between writing a temporary file and renaming it, to widen
-# the window in which a kill lands mid-write.
+# the window in which a kill lands mid-write; and "NAME:N:ERRNO", which fails the N-th write (from 1) of a
+# file called NAME with that OSError, as a full disk would.
 _WRITE_DELAY = float(os.environ.get("QNTRPO_FAULT_WRITE_DELAY", "0") or 0)
+_WRITE_FAULT = os.environ.get("QNTRPO_FAULT_WRITE_ERROR", "")
+_writes: dict[str, int] = {}
+
+
+def _injected_fault(path: Path) -> None:
+    name, nth, code = _WRITE_FAULT.rsplit(":", 2)
+    if not path.name.startswith(name):
+        return
+    _writes[name] = _writes.get(name, 0) + 1
+    if _writes[name] == int(nth):
+        raise OSError(int(code), os.strerror(int(code)), str(path))
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise WriteError(str(path), exc) from None
     try:
         with os.fdopen(fd, "wb") as fh:
+            if _WRITE_FAULT:
+                _injected_fault(path)
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
@@ -41,9 +62,35 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
 
             time.sleep(_WRITE_DELAY)
         os.replace(tmp, path)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise WriteError(str(path), exc) from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def check_writable_directory(path: str | Path, what: str = "output directory") -> None:
+    """Refuse, as bad input, a directory that cannot be created or written: a file in the way, a parent
+    that cannot be made, a read-only or full place. The probe (creating the missing directories and a
+    file in the deepest) is undone, so nothing is left behind."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"{what} {path} is a file, not a directory: choose another out", ("out",))
+    created = []
+    try:
+        for parent in reversed([path, *path.parents]):
+            if not parent.exists():
+                parent.mkdir()
+                created.append(parent)
+        fd, probe = tempfile.mkstemp(dir=path, prefix=".qntrpo-probe.")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ConfigError(f"cannot write {what} {path}: {exc.strerror or exc}; choose another out", ("out",)) from None
+    finally:
+        for directory in reversed(created):
+            directory.rmdir()
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:
@@ -52,6 +99,26 @@ def atomic_write_text(path: str | Path, text: str) -> None:
 
 def atomic_write_json(path: str | Path, obj: Any) -> None:
     atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True) + "\n")
+
+
+def remove_stale_temporaries(directory: str | Path) -> None:
+    """Delete the temporary files a killed writer left in ``directory`` (not below it). Call it only while no
+    other process writes there (holding the directory's lock)."""
+    for stale in Path(directory).glob(".*.tmp*"):
+        stale.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def exclusive(lock_path: str | Path) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on ``lock_path`` (created if missing) for the ``with`` block."""
+    import fcntl
+
+    fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing releases the lock
 
 
 def save_checkpoint(path: str | Path, state: dict) -> None:

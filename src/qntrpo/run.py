@@ -23,7 +23,7 @@ from typing import Any
 import pandas as pd
 
 from .errors import CheckpointError, ConfigError
-from .io import atomic_write_json, atomic_write_text
+from .io import atomic_write_json, atomic_write_text, check_writable_directory
 from .rl.agent import ALGORITHMS, PolicyOptimizer, versions
 from .rl.config import CONFIGS, check_total_steps
 
@@ -146,6 +146,7 @@ def prepare_run(
     run = RunDirectory(out)
     if resume and overwrite:
         raise ConfigError("resume and overwrite contradict each other: choose one", ("resume", "overwrite"))
+    check_writable_directory(run.path)
     if resume and run.path.exists():
         run.lock()
         if run.exists():
@@ -160,8 +161,6 @@ def prepare_run(
             f"pass overwrite to replace it, resume to continue it, or choose another out",
             ("overwrite", "resume", "out"),
         )
-    if run.path.exists() and not run.path.is_dir():
-        raise ConfigError(f"output path {run.path} is a file, not a directory: choose another out", ("out",))
     agent = ALGORITHMS[algo](env_id, seed=seed, **hyperparameters)  # validates config, env id and spaces
     if run.path.exists():
         shutil.rmtree(run.path)
@@ -210,7 +209,7 @@ def _resume(
     agent: PolicyOptimizer | None = None
     for path in reversed(run.checkpoints()):  # newest loadable checkpoint; a damaged newest one is skipped
         try:
-            agent = ALGORITHMS[algo].load(path)
+            agent = ALGORITHMS[algo].load(path, trusted=True)  # one's own run directory
             break
         except CheckpointError:
             continue

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
-from ..io import atomic_write_json, atomic_write_text
+from ..io import atomic_write_json, atomic_write_text, remove_stale_temporaries
 from ..run import RunDirectory
 
 
@@ -158,6 +158,7 @@ def build_report(
             continue
         groups[run.path.parent.parent.name][run.path.parent.name].append(run)
     out.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(out)  # of a report killed while it was being written
     lines = [f"# Results: {root.name}", ""]
     if command:
         lines += [f"Produced by `{command}`.", ""]

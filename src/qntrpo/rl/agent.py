@@ -345,9 +345,15 @@ class PolicyOptimizer:
         save_checkpoint(path, self.state_dict())
 
     @classmethod
-    def load(cls, path: str | Path) -> PolicyOptimizer:
+    def load(cls, path: str | Path, trusted: bool = False) -> PolicyOptimizer:
         """Load a model saved by :meth:`save` (``QNTRPO.load`` refuses a TRPO checkpoint and vice versa;
-        ``PolicyOptimizer.load`` takes either)."""
+        ``PolicyOptimizer.load`` takes either).
+
+        Nothing in the file is unpickled: it is read with ``torch.load(weights_only=True)``. A checkpoint of
+        an env without MuJoCo state carries the env pickled, to continue its episodes exactly; that state is
+        used only with ``trusted=True`` (``qntrpo train --resume`` of one's own run directory). Otherwise
+        training on starts fresh episodes. MuJoCo states are plain numbers and are always used.
+        """
         state = load_checkpoint(path)
         algo = str(state.get("algo"))
         target = ALGORITHMS.get(algo) if cls is PolicyOptimizer else cls
@@ -360,7 +366,7 @@ class PolicyOptimizer:
             )
         try:
             agent = target(state["env_id"], seed=int(state["seed"]), **state["config"])
-            agent.load_state_dict(state)
+            agent.load_state_dict(state, trusted)
         except (KeyError, RuntimeError, TypeError, ValueError) as exc:
             if isinstance(exc, ConfigError):
                 raise
@@ -369,7 +375,8 @@ class PolicyOptimizer:
             ) from None
         return agent
 
-    def load_state_dict(self, state: dict[str, Any]) -> None:
+    def load_state_dict(self, state: dict[str, Any], trusted: bool = False) -> None:
+        """Restore the training state; pickled env states are used only if ``trusted`` (see :meth:`load`)."""
         self.policy.load_state_dict(state["policy"])
         self.value.load_state_dict(state["value"])
         self.critic.load_state_dict(state.get("critic") or {})
@@ -383,7 +390,11 @@ class PolicyOptimizer:
             self._sampler.close()
             self._sampler = None
         saved = state.get("sampler")
-        self._sampler_state = _from_tensors(saved) if saved and len(saved) == self.config.n_envs else None
+        if not saved or len(saved) != self.config.n_envs:
+            saved = None
+        elif not trusted and any("pickle" in env["env"] for env in saved):
+            saved = None  # from elsewhere: never unpickle; training on starts fresh episodes
+        self._sampler_state = _from_tensors(saved) if saved else None
 
     def close(self) -> None:
         if self._sampler is not None:
