@@ -311,3 +311,84 @@ def test_a_sweep_killed_at_random_moments_ends_as_one_never_killed(tmp_path):
     assert _comparable_metrics(tmp_path / "killed-report" / "metrics.json") == _comparable_metrics(
         tmp_path / "calm-report" / "metrics.json"
     )
+
+
+def _sweep(spec, out, *extra):
+    res = subprocess.run(
+        [QNTRPO_BIN, "sweep", str(spec), "--out", str(out), "--workers", "2", *extra],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert res.returncode == 0, res.stderr + res.stdout
+    return res
+
+
+@pytest.mark.slow
+def test_a_sweep_extended_in_stages_equals_one_run_straight_through_and_survives_pack_and_unpack(tmp_path):
+    from test_reliability import assert_same_run
+
+    staged, straight = tmp_path / "staged", tmp_path / "straight"
+    _sweep(write_spec(tmp_path, steps=512), staged)
+    check_complete(staged, steps=512)
+    archive = tmp_path / "stage-1.tar.gz"  # the first stage, carried to another machine
+    res = subprocess.run([QNTRPO_BIN, "pack", str(staged), "--out", str(archive)], capture_output=True, text=True)
+    assert res.returncode == 0 and "4 runs" in res.stdout, res.stderr
+    carried = tmp_path / "carried"
+    res = subprocess.run([QNTRPO_BIN, "unpack", str(archive), "--out", str(carried)], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    assert not list(carried.rglob("logs")) and len(list(carried.rglob("*.pt"))) == 8  # final checkpoint + model
+    spec = write_spec(tmp_path, steps=1024)
+    res = _sweep(spec, carried)
+    assert sorted(line.split()[0] for line in res.stdout.splitlines() if "(attempts" in line) == ["done"] * 4
+    _sweep(spec, straight)
+    for label in ("trpo", "qntrpo-kl"):
+        for seed in (0, 1):
+            run = Path("CartPole-v1") / label / f"seed-{seed}"
+            assert_same_run(straight / run, carried / run)
+
+
+@pytest.mark.slow
+def test_an_archive_round_trip_gives_the_same_report_and_a_damaged_archive_is_refused(tmp_path):
+    out = tmp_path / "sweep"
+    _sweep(write_spec(tmp_path, steps=512), out, "--report", str(tmp_path / "report"))
+    archive = tmp_path / "sweep.tar.gz"
+    assert subprocess.run([QNTRPO_BIN, "pack", str(out), "--out", str(archive)]).returncode == 0
+    subprocess.run([QNTRPO_BIN, "unpack", str(archive), "--out", str(tmp_path / "again")], check=True)
+    subprocess.run(
+        [QNTRPO_BIN, "report", str(tmp_path / "again"), "--out", str(tmp_path / "report-again")],
+        check=True,
+        capture_output=True,
+    )
+    # The same numbers (the evaluations come from the packed eval.json, valid for the same model bytes) and
+    # the same text, but for the line naming the command that made it.
+    import json
+
+    def text(report):
+        lines = (report / "report.md").read_text().splitlines()
+        return [line for line in lines[1:] if "Produced by" not in line]  # the title names the directory
+
+    assert json.loads((tmp_path / "report-again" / "metrics.json").read_text()) == json.loads(
+        (tmp_path / "report" / "metrics.json").read_text()
+    )
+    assert text(tmp_path / "report-again") == text(tmp_path / "report")
+    data = archive.read_bytes()
+    damaged = {"truncated.tar.gz": data[: len(data) // 2], "noise.tar.gz": b"not an archive at all"}
+    import gzip
+    import io
+    import tarfile
+
+    raw = bytearray(gzip.decompress(data))  # a member's bytes changed, the gzip layer intact
+    with tarfile.open(fileobj=io.BytesIO(bytes(raw))) as tar:
+        member = next(m for m in tar.getmembers() if m.name.endswith("progress.csv"))
+    raw[member.offset_data + 10] ^= 0x01
+    damaged["flipped.tar.gz"] = gzip.compress(bytes(raw))
+    for name, content in damaged.items():
+        (tmp_path / name).write_bytes(content)
+        target = tmp_path / f"out-{name}"
+        res = subprocess.run(
+            [QNTRPO_BIN, "unpack", str(tmp_path / name), "--out", str(target)], capture_output=True, text=True
+        )
+        lines = res.stderr.strip().splitlines()
+        assert res.returncode == 2 and len(lines) == 1 and "damaged" in lines[0], (name, res.stderr)
+        assert not target.exists(), name

@@ -109,7 +109,7 @@ def build_parser() -> Parser:
         "sweep",
         help="run a grid of training runs from a YAML spec",
         description="Run envs × algos × seeds (× overrides) from SPEC into DIR/<env>/<label>/seed-<s>/. "
-        "Rerunning skips finished runs and resumes unfinished ones.",
+        "Rerunning skips finished runs, resumes unfinished ones and extends finished ones whose total_steps grew.",
     )
     sweep.add_argument("spec", help="YAML spec (see experiments/1m.yaml)")
     sweep.add_argument("--out", required=True, help="sweep directory")
@@ -135,6 +135,23 @@ def build_parser() -> Parser:
     report.add_argument(
         "--spec", default=None, help="spec with budgets/thresholds/eval_episodes (default: DIR/spec.yaml)"
     )
+
+    pack = sub.add_parser(
+        "pack",
+        help="pack a sweep directory into a compact archive (configs, progress, evaluations, final states)",
+        description="Write a .tar.gz that `qntrpo unpack` turns back into a sweep directory that `qntrpo report` "
+        "reads and `qntrpo sweep` resumes or extends; intermediate checkpoints and logs are left out.",
+    )
+    pack.add_argument("sweep_dir", help="a sweep directory")
+    pack.add_argument("--out", required=True, help="archive to write, e.g. docs/results/parity/runs.tar.gz")
+    unpack = sub.add_parser(
+        "unpack",
+        help="unpack a sweep archive into a new directory",
+        description="Check every member of an archive made by `qntrpo pack` against its manifest, then write the "
+        "sweep directory tree; a damaged archive is refused before anything is written.",
+    )
+    unpack.add_argument("archive", help="an archive made by qntrpo pack")
+    unpack.add_argument("--out", required=True, help="directory to create (new or empty)")
 
     presets = sub.add_parser(
         "presets",
@@ -334,6 +351,25 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _pack(args: argparse.Namespace) -> int:
+    from .experiments.archive import pack
+
+    held = pack(args.sweep_dir, args.out)
+    print(
+        f"wrote {args.out}: {held['runs']} runs, {held['bytes'] / 1e6:.2f} MB "
+        f"({held['bytes_per_run'] / 1e3:.0f} kB per run)"
+    )
+    return 0
+
+
+def _unpack(args: argparse.Namespace) -> int:
+    from .experiments.archive import unpack
+
+    held = unpack(args.archive, args.out)
+    print(f"unpacked {held['runs']} runs into {args.out}")
+    return 0
+
+
 def _presets(args: argparse.Namespace) -> int:
     from .rl.presets import describe
 
@@ -360,6 +396,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             "sweep": _sweep,
             "report": _report,
             "presets": _presets,
+            "pack": _pack,
+            "unpack": _unpack,
         }
         return commands[args.command](args)
     except UsageError as exc:

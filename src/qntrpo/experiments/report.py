@@ -38,12 +38,17 @@ def find_runs(root: Path) -> list[RunDirectory]:
 
 
 def evaluate_run(run: RunDirectory, episodes: int) -> dict[str, Any]:
-    """Deterministic evaluation of a finished run, cached in ``eval.json`` next to its model."""
+    """Deterministic evaluation of a finished run, cached in ``eval.json`` next to its model (valid while the
+    model file's SHA-256 and the number of episodes are those it was computed for, so that it survives
+    ``qntrpo pack`` and ``unpack``)."""
+    import hashlib
+
     cache = run.path / "eval.json"
     model = run.model_path if run.model_path.exists() else run.peer_model_path
+    digest = hashlib.sha256(model.read_bytes()).hexdigest()
     if cache.exists():
         cached = json.loads(cache.read_text())
-        if cached.get("episodes") == episodes and cached.get("model_mtime") == model.stat().st_mtime:
+        if cached.get("episodes") == episodes and cached.get("model_sha256") == digest:
             return cached
     config = run.read_config()
     if config["algo"] == "sb3-trpo":
@@ -63,7 +68,7 @@ def evaluate_run(run: RunDirectory, episodes: int) -> dict[str, Any]:
         "returns": returns,
         "mean_return": float(np.mean(returns)),
         "std_return": float(np.std(returns)),
-        "model_mtime": model.stat().st_mtime,
+        "model_sha256": digest,
     }
     atomic_write_json(cache, result)
     return result

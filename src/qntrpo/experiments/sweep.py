@@ -107,8 +107,8 @@ def run_cell(
 ) -> CellOutcome:
     """Run one cell to completion in a subprocess, resuming from its checkpoint after a crash."""
     run = RunDirectory(cell.path(root))
-    if run.is_complete():
-        return CellOutcome(cell, "skipped", 0, 0)
+    if run.is_complete() and _steps_done(run) >= cell.total_steps:
+        return CellOutcome(cell, "skipped", 0, 0)  # a finished run whose budget grew is extended below
     log = root / "logs" / f"{cell.env}-{cell.label}-seed-{cell.seed}.log"
     log.parent.mkdir(parents=True, exist_ok=True)
     returncode = -1
@@ -130,6 +130,11 @@ def run_cell(
         if returncode == USAGE_ERROR:
             break
     return CellOutcome(cell, "failed", attempt, returncode)
+
+
+def _steps_done(run: RunDirectory) -> int:
+    progress = run.read_progress()
+    return 0 if progress.empty else int(progress["env_steps"].max())
 
 
 def _child_env() -> dict[str, str]:
