@@ -12,6 +12,8 @@ Everything is measured side by side in one run and reported as ratios, because a
 2. sampling: env steps per second during training against the physics-only rate of the same
    trajectories (time inside ``mujoco.mj_step``, recorded while sampling), and with 2 workers against 1;
 3. end to end against sb3-contrib's TRPO (rl-zoo hyperparameters) on Hopper-v5, same env steps;
+   and (``defaults``) whole processes with the settings a user gets: QNTRPO against TRPO with no flags,
+   sb3-contrib's TRPO at the same batch, and our TRPO with ``--preset zoo`` against sb3-contrib's zoo run;
 4. peak RSS of a Humanoid-v5 QNTRPO run at batch 15000 (main process and workers together).
 
 Writes ``bench/results/NAME.json`` and ``bench/results/NAME.md``.
@@ -33,7 +35,7 @@ import numpy as np
 RESULTS = Path(__file__).resolve().parent / "results"
 ENVS = ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5", "Humanoid-v5"]
 SETTINGS = {"batch_size": 15000, "n_envs": 8, "n_workers": 2, "fisher_fraction": 0.1, "fisher_precision": "float32"}
-PARTS = ("solvers", "speedups", "envloop", "sampling", "peer", "memory")
+PARTS = ("solvers", "speedups", "envloop", "sampling", "peer", "defaults", "memory")
 
 
 def machine() -> dict:
@@ -309,6 +311,68 @@ def peer(steps: int) -> dict:
     return out
 
 
+def defaults(steps: int, zoo_steps: int) -> dict:
+    """Whole-process wall time with the settings a user gets: ``qntrpo train`` with no flags for QNTRPO and
+    TRPO (batch 15000), sb3-contrib's TRPO at the same batch (rl-zoo settings, 2 envs × 7500 steps); and
+    like for like with the zoo settings, our TRPO with ``--preset zoo`` against sb3-contrib's."""
+
+    def qntrpo_train(algo: str, total: int, *flags: str) -> list[str]:
+        return [
+            sys.executable,
+            "-m",
+            "qntrpo.cli",
+            "train",
+            "--env",
+            "Hopper-v5",
+            "--algo",
+            algo,
+            "--total-steps",
+            str(total),
+            "--out",
+            algo,
+            "--no-progress",
+            *flags,
+        ]
+
+    def sb3_train(total: int, *flags: str) -> list[str]:
+        return [
+            sys.executable,
+            "-m",
+            "qntrpo.experiments.peer",
+            "--env",
+            "Hopper-v5",
+            "--total-steps",
+            str(total),
+            "--out",
+            "sb3",
+            "--eval-every",
+            "1000000",
+            *flags,
+        ]
+
+    commands = {
+        "qntrpo": qntrpo_train("qntrpo", steps),
+        "trpo": qntrpo_train("trpo", steps),
+        "sb3_trpo_same_batch": sb3_train(steps, "--n-steps", "7500"),
+        "trpo_zoo": qntrpo_train("trpo", zoo_steps, "--preset", "zoo"),
+        "sb3_trpo_zoo": sb3_train(zoo_steps),
+    }
+    out: dict = {
+        "env_steps": steps,
+        "zoo_env_steps": zoo_steps,
+        "commands": {k: " ".join(v[2:]) for k, v in commands.items()},
+    }
+    for name, command in commands.items():
+        with tempfile.TemporaryDirectory() as tmp:
+            started = time.perf_counter()
+            subprocess.run(command, check=True, capture_output=True, cwd=tmp)
+            out[f"{name}_seconds"] = time.perf_counter() - started
+    out["qntrpo_over_trpo"] = out["qntrpo_seconds"] / out["trpo_seconds"]
+    out["sb3_over_qntrpo_same_batch"] = out["sb3_trpo_same_batch_seconds"] / out["qntrpo_seconds"]
+    out["sb3_over_trpo_zoo"] = out["sb3_trpo_zoo_seconds"] / out["trpo_zoo_seconds"]
+    return out
+
+
 def memory(steps: int) -> dict:
     """Peak resident memory of a Humanoid-v5 QNTRPO run (sum over the process and its workers)."""
     import psutil
@@ -474,6 +538,20 @@ def markdown(results: dict) -> str:
             f"{p['qntrpo_seconds']:.1f} s: **{p['speedup']:.1f}x** faster (target ≥ 4x).",
             f"Commands: `{p['commands']['sb3_trpo']}` and `{p['commands']['qntrpo']}`.",
         ]
+    if "defaults" in results:
+        d = results["defaults"]
+        lines += [
+            "",
+            "## 3b. With the defaults a user gets (whole processes, Hopper-v5)",
+            "",
+            f"{d['env_steps']} env steps, no flags (batch 15000): QNTRPO {d['qntrpo_seconds']:.1f} s, TRPO "
+            f"{d['trpo_seconds']:.1f} s: QNTRPO/TRPO **{d['qntrpo_over_trpo']:.2f}**; sb3-contrib TRPO at the same "
+            f"batch {d['sb3_trpo_same_batch_seconds']:.1f} s: qntrpo QNTRPO **{d['sb3_over_qntrpo_same_batch']:.1f}x** "
+            f"faster. {d['zoo_env_steps']} env steps with the rl-zoo settings on both sides: our TRPO "
+            f"(`--preset zoo`) {d['trpo_zoo_seconds']:.1f} s, sb3-contrib's {d['sb3_trpo_zoo_seconds']:.1f} s: "
+            f"**{d['sb3_over_trpo_zoo']:.1f}x**.",
+            "Commands: " + "; ".join(f"`{c}`" for c in d["commands"].values()) + ".",
+        ]
     if "memory" in results:
         mm = results["memory"]
         lines += [
@@ -494,6 +572,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--skip", default="", help=f"comma-separated parts to skip: {', '.join(PARTS)}")
     parser.add_argument("--peer-steps", type=int, default=150000, help="env steps of the sb3-contrib comparison")
     parser.add_argument("--memory-steps", type=int, default=45000)
+    parser.add_argument("--defaults-steps", type=int, default=60000, help="env steps of the runs with defaults")
+    parser.add_argument("--zoo-steps", type=int, default=40960, help="env steps of the zoo-settings comparison")
     args = parser.parse_args(argv)
     import torch
 
@@ -539,6 +619,10 @@ def main(argv: list[str] | None = None) -> int:
     if "peer" not in skip:
         print("peer: Hopper-v5", flush=True)
         results["peer"] = peer(args.peer_steps)
+        save()
+    if "defaults" not in skip:
+        print("defaults: Hopper-v5", flush=True)
+        results["defaults"] = defaults(args.defaults_steps, args.zoo_steps)
         save()
     if "memory" not in skip:
         print("memory: Humanoid-v5", flush=True)
