@@ -150,3 +150,34 @@ def test_sampling_workers_default_to_the_usable_cores_and_an_explicit_count_wins
     assert TRPO("CartPole-v1", batch_size=64, n_envs=8, n_workers=1).config.n_workers == 1
     assert TRPO("CartPole-v1", batch_size=64, n_envs=1).config.n_workers == 1
     auto.close()
+
+
+def test_kl_per_action_dimension_is_what_sb3_contrib_bounds_and_its_step_is_sb3s():
+    """sb3-contrib's TRPO averages the KL of a Box policy over action dimensions: our D̄_KL with
+    kl_per_action_dim equals its kl_divergence(...).mean(), and the TRPO step equals ours with the joint KL
+    bounded by A·max_kl and the damping A·λ."""
+    from stable_baselines3.common.distributions import DiagGaussianDistribution, kl_divergence
+
+    from qntrpo.rl.objective import SurrogateProblem
+    from qntrpo.rl.steps import TRPOStepOptions, trpo_step
+    from test_rl import gaussian_problem
+
+    joint = gaussian_problem(n=400)
+    A = joint.actions.shape[1]
+    per_dim = SurrogateProblem(joint.policy, joint.obs, joint.actions, joint.advantages, kl_scale=1.0 / A)
+    theta = joint.theta_old + 0.05 * torch.randn(
+        joint.theta_old.shape, generator=torch.Generator().manual_seed(0), dtype=joint.theta_old.dtype
+    )
+    old, new = joint.old_params, joint._dist_params(theta, joint.obs)
+
+    def sb3(params):
+        return DiagGaussianDistribution(A).proba_distribution(params[0], params[1])
+
+    with torch.no_grad():
+        expected = float(kl_divergence(sb3(old), sb3(new)).mean())
+    assert per_dim.kl(theta) == pytest.approx(expected, rel=1e-10)
+    assert joint.kl(theta) == pytest.approx(A * expected, rel=1e-10)
+    a = trpo_step(per_dim, TRPOStepOptions(max_kl=0.01, cg_damping=0.1, cg_iterations=50))
+    b = trpo_step(joint.twin(), TRPOStepOptions(max_kl=0.01 * A, cg_damping=0.1 * A, cg_iterations=50))
+    torch.testing.assert_close(a.theta, b.theta, rtol=1e-6, atol=1e-9)
+    assert a.kl == pytest.approx(b.kl / A, rel=1e-9)

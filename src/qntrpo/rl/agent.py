@@ -266,6 +266,7 @@ class PolicyOptimizer:
             fisher_dtype=getattr(torch, cfg.fisher_precision),
             clip=cfg.surrogate_clip,
             entropy_coef=cfg.entropy_coef,
+            kl_scale=1.0 / self.env_info.act_dim if cfg.kl_per_action_dim and not self.env_info.discrete else 1.0,
         )
         step = self.policy_step(problem)
         stepped = time.perf_counter()

@@ -96,6 +96,13 @@ class CommonConfig:
     )
     reward_clip: float = field(default=10.0, metadata=_meta("clip normalised rewards to ±reward_clip", positive=True))
     normalize_advantages: bool = field(default=True, metadata=_meta("standardise advantages per batch"))
+    kl_per_action_dim: bool = field(
+        default=False,
+        metadata=_meta(
+            "measure a Box policy's KL as the mean over its A action dimensions, not their sum, as sb3-contrib's "
+            "TRPO does: max_kl then allows a joint KL of A·max_kl and the damping acts as A·cg_damping"
+        ),
+    )
     policy_head_gain: float | None = field(
         default=None,
         metadata=_meta(

@@ -63,6 +63,9 @@ class SurrogateProblem:
             otherwise exploits on a few samples. None (default): the paper's mean(r·Â).
         entropy_coef: c ≥ 0 of an entropy bonus: f = −(L + c·H̄(π_θ)), H̄ the batch-mean entropy. 0 (default):
             the paper's f = −L.
+        kl_scale: a factor on the KL and its Fisher: 1/A (with A action dimensions) makes D̄_KL the mean KL
+            per action dimension, which is what sb3-contrib's TRPO bounds for Box actions. 1 (default): the
+            KL of the joint action distribution.
     """
 
     def __init__(
@@ -77,6 +80,7 @@ class SurrogateProblem:
         fisher_dtype: torch.dtype = torch.float64,
         clip: float | None = None,
         entropy_coef: float = 0.0,
+        kl_scale: float = 1.0,
     ):
         self.policy = policy
         self.dist: Distribution = policy.distribution  # type: ignore[assignment]  # an nn.Module attribute
@@ -96,6 +100,7 @@ class SurrogateProblem:
         self.analytic = analytic and supports_analytic_fisher(policy)
         self.fisher_dtype = fisher_dtype
         self.clip, self.entropy_coef = clip, entropy_coef
+        self.kl_scale = kl_scale
 
     def twin(self, clip: float | None = None, entropy_coef: float = 0.0) -> SurrogateProblem:
         """The same batch, θ_old and Fisher sub-sample, with fresh counters and the given surrogate options:
@@ -146,9 +151,10 @@ class SurrogateProblem:
         return float(loss.detach()), grad
 
     def kl(self, theta: torch.Tensor) -> float:
-        """D̄_KL(θ) = mean KL(π_old ‖ π_θ) over the batch."""
+        """D̄_KL(θ) = mean KL(π_old ‖ π_θ) over the batch (times ``kl_scale``)."""
         with torch.no_grad():
-            return float(self.dist.kl(self.old_params, self._dist_params(theta, self.obs)).mean())
+            kl = self.dist.kl(self.old_params, self._dist_params(theta, self.obs)).mean()
+            return float(kl) * self.kl_scale
 
     def entropy(self, theta: torch.Tensor) -> float:
         with torch.no_grad():
@@ -158,8 +164,10 @@ class SurrogateProblem:
         """v ↦ F(θ)·v, undamped, with the forward pass at θ cached for repeated products.
 
         Uses the hand-written Gauss-Newton product of :mod:`qntrpo.rl.fisher` for the tanh-MLP policies
-        and ``torch.func`` (forward-mode J·v, reverse-mode Jᵀ·w) for any other policy module.
+        and ``torch.func`` (forward-mode J·v, reverse-mode Jᵀ·w) for any other policy module. With a
+        ``kl_scale`` the product is that of the scaled KL's Hessian, ``kl_scale``·F.
         """
+        product: Callable[[torch.Tensor], torch.Tensor]
         if self.analytic:
             inner = analytic_fisher(self.policy, theta, self.fisher_obs, self.fisher_dtype)
 
@@ -167,8 +175,13 @@ class SurrogateProblem:
                 self.n_fvp += 1
                 return inner(v)
 
-            return counted
-        return self.fisher_autodiff(theta)
+            product = counted
+        else:
+            product = self.fisher_autodiff(theta)
+        if self.kl_scale == 1.0:
+            return product
+        scale = self.kl_scale
+        return lambda v: scale * product(v)
 
     def fisher_autodiff(self, theta: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
         """v ↦ F(θ)·v by ``torch.func`` Jacobian products (any policy module)."""

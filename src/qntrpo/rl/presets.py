@@ -14,7 +14,8 @@ name before the version (``HalfCheetah`` for ``HalfCheetah-v5``). ``qntrpo prese
   the parts of sb3-contrib's step that differ from ours (line search, initialisation; ``docs/design.md``,
   "Parity with sb3-contrib's TRPO"): 2 envs × 1024 steps, λ 0.95, observation (clip 10) and reward
   normalisation, an Adam critic (20 epochs of minibatch 128 at 1e-3), CG 25 with damping 0.1, the Fisher
-  on the whole batch, target KL 0.01 (HalfCheetah 0.04).
+  on the whole batch, target KL 0.01 (HalfCheetah 0.04) measured as sb3-contrib measures it for Box
+  actions, per action dimension (``kl_per_action_dim``).
 """
 
 from __future__ import annotations
@@ -94,6 +95,7 @@ PRESETS: dict[str, Preset] = {
                 "line_search_shrink": 0.8,
                 "line_search_accept": 0.0,
                 "kl_tolerance": 1.0,
+                "kl_per_action_dim": True,
             },
             per_env={"HalfCheetah": {"max_kl": 0.04}},
         ),
