@@ -216,7 +216,7 @@ def test_the_sb3_peer_runs_in_the_same_sweep_and_report(tmp_path):
     pytest.importorskip("sb3_contrib")
     spec = tmp_path / "peer.yaml"
     spec.write_text(
-        "envs: [CartPole-v1]\nalgos: [trpo, sb3-trpo]\nseeds: [0]\ntotal_steps: 4096\n"
+        "envs: [CartPole-v1]\nalgos: [trpo, sb3-trpo, sb3-qntrpo]\nseeds: [0]\ntotal_steps: 4096\n"
         "batch_size: 1024\nn_envs: 2\neval_episodes: 1\nbudgets: [2048]\n"
     )
     out = tmp_path / "sweep"
@@ -231,8 +231,9 @@ def test_the_sb3_peer_runs_in_the_same_sweep_and_report(tmp_path):
     progress = pd.read_csv(peer / "progress.csv")
     assert list(progress["env_steps"]) == [2048, 4096]  # rl-zoo: 2 envs × 1024 steps per iteration
     assert (peer / "model.zip").exists()
+    assert (out / "CartPole-v1" / "sb3-qntrpo" / "seed-0" / "model.zip").exists()  # QNTRM's step inside SB3
     report = (tmp_path / "report" / "report.md").read_text()
-    assert "| sb3-trpo | 1/1 |" in report and "| trpo | 1/1 |" in report
+    assert "| sb3-trpo | 1/1 |" in report and "| trpo | 1/1 |" in report and "| sb3-qntrpo | 1/1 |" in report
     # The policy-step table lists our TRPO (no inner steps) but not the peer, whose progress has no step details.
     assert report.count("| sb3-trpo |") == 1 and report.count("| trpo |") == 2
     assert "| trpo | " + "0.0" in report.split("QN steps")[1] and "| — | — | — | — |" in report

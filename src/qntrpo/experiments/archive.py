@@ -24,6 +24,7 @@ from typing import Any
 from ..errors import ConfigError
 from ..io import atomic_write_bytes
 from ..run import RunDirectory
+from .peer import PEERS
 
 FORMAT, VERSION = "qntrpo-sweep-archive", 1
 PEER_FILES = ("model.zip", "model-vecnormalize.pkl")
@@ -33,7 +34,7 @@ PEER_CHECKPOINTS = ("checkpoints/latest.zip", "checkpoints/latest-vecnormalize.p
 def _run_members(run: RunDirectory) -> dict[str, Path]:
     """Archive name (relative to the run) → file, for one run directory."""
     members = {name: run.path / name for name in ("config.json", "progress.csv", "eval.json")}
-    if run.read_config().get("algo") == "sb3-trpo":
+    if run.read_config().get("algo") in PEERS:
         finished = all((run.path / name).exists() for name in PEER_FILES)
         for name, source in zip(PEER_FILES, PEER_CHECKPOINTS):
             members[name] = run.path / (name if finished else source)

@@ -41,6 +41,21 @@ ZOO_MUJOCO = {
 ZOO_OVERRIDES = {"HalfCheetah": {"target_kl": 0.04}}
 
 
+PEERS = ("sb3-trpo", "sb3-qntrpo")
+
+
+def peer_class(algo: str) -> Any:
+    """The Stable-Baselines3 algorithm class of a peer: sb3-contrib's TRPO, or the same with QNTRM's step."""
+    _require_sb3()
+    if algo == "sb3-qntrpo":
+        from ..sb3 import QNTRPO
+
+        return QNTRPO
+    from sb3_contrib import TRPO
+
+    return TRPO
+
+
 def zoo_hyperparameters(env_id: str) -> dict[str, Any]:
     params = dict(ZOO_MUJOCO)
     params.update(ZOO_OVERRIDES.get(env_id.split("-")[0], {}))
@@ -79,12 +94,11 @@ def evaluate_peer(run_dir: str | Path, episodes: int, seed: int = 1_000_003) -> 
     """Deterministic returns of a finished peer run, with its normalisation statistics frozen."""
     import pickle
 
-    from sb3_contrib import TRPO as SB3TRPO
-
     run_dir = Path(run_dir)
-    env_id = json.loads((run_dir / "config.json").read_text())["env_id"]
+    config = json.loads((run_dir / "config.json").read_text())
+    env_id, algorithm = config["env_id"], peer_class(config["algo"])
     vecnorm = pickle.loads((run_dir / "model-vecnormalize.pkl").read_bytes())
-    model = SB3TRPO.load(run_dir / "model.zip", device="cpu")
+    model = algorithm.load(run_dir / "model.zip", device="cpu")
     return deterministic_returns(model, vecnorm, env_id, episodes, seed)
 
 
@@ -114,7 +128,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--total-steps", type=int, required=True)
     parser.add_argument("--out", required=True)
-    parser.add_argument("--label", default="sb3-trpo")
+    parser.add_argument("--label", default=None, help="the run's name in reports (default: the algorithm)")
+    parser.add_argument(
+        "--algo",
+        default="sb3-trpo",
+        choices=PEERS,
+        help="sb3-trpo (sb3-contrib's TRPO) or sb3-qntrpo (qntrpo.sb3.QNTRPO, its policy step QNTRM)",
+    )
     parser.add_argument("--eval-every", type=int, default=10, help="iterations between deterministic evaluations")
     parser.add_argument("--eval-episodes", type=int, default=5)
     parser.add_argument("--checkpoint-every", type=int, default=10)
@@ -124,7 +144,6 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     _require_sb3()
     import torch
-    from sb3_contrib import TRPO as SB3TRPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -146,17 +165,17 @@ def main(argv: list[str] | None = None) -> int:
         vecnorm = pickle.loads((checkpoints / "latest-vecnormalize.pkl").read_bytes())
         vecnorm.set_venv(_vec_env(args.env, n_envs, args.seed + 7919))
         train_env = vecnorm
-        model = SB3TRPO.load(latest, env=train_env, device="cpu")
+        model = peer_class(args.algo).load(latest, env=train_env, device="cpu")
         progress = run.read_progress()
         rows = [r for r in progress.to_dict("records") if r["env_steps"] <= model.num_timesteps]
     else:
         run.path.mkdir(parents=True, exist_ok=True)
-        model = SB3TRPO("MlpPolicy", train_env, seed=args.seed, device="cpu", **params)
+        model = peer_class(args.algo)("MlpPolicy", train_env, seed=args.seed, device="cpu", **params)
         atomic_write_json(
             run.config_path,
             {
-                "algo": "sb3-trpo",
-                "label": args.label,
+                "algo": args.algo,
+                "label": args.label or args.algo,
                 "env_id": args.env,
                 "seed": args.seed,
                 "total_steps": args.total_steps,

@@ -12,7 +12,7 @@ import pandas as pd
 from ..errors import ConfigError
 from ..run import RunDirectory
 
-COLORS = {"qntrpo": "tab:red", "trpo": "tab:blue", "sb3-trpo": "tab:green"}
+COLORS = {"qntrpo": "tab:red", "trpo": "tab:blue", "sb3-trpo": "tab:green", "sb3-qntrpo": "tab:orange"}
 
 
 def load_curves(run_dirs: Sequence[str | Path]) -> dict[str, dict[str, list[pd.DataFrame]]]:

@@ -31,6 +31,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..io import atomic_write_json, atomic_write_text, remove_stale_temporaries
 from ..run import RunDirectory
+from .peer import PEERS
 
 
 def find_runs(root: Path) -> list[RunDirectory]:
@@ -51,7 +52,7 @@ def evaluate_run(run: RunDirectory, episodes: int) -> dict[str, Any]:
         if cached.get("episodes") == episodes and cached.get("model_sha256") == digest:
             return cached
     config = run.read_config()
-    if config["algo"] == "sb3-trpo":
+    if config["algo"] in PEERS:
         from .peer import evaluate_peer
 
         returns = evaluate_peer(run.path, episodes)

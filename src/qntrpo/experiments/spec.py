@@ -43,7 +43,7 @@ from ..errors import ConfigError
 from ..rl.config import CONFIGS
 from ..rl.presets import resolve
 
-PEER_ALGOS = ("sb3-trpo",)
+PEER_ALGOS = ("sb3-trpo", "sb3-qntrpo")
 REPORT_KEYS = {"budgets", "thresholds", "eval_episodes"}
 CELL_KEYS = {"total_steps", "preset"}
 

@@ -52,7 +52,7 @@ def train_command(cell: Cell, root: Path, n_workers: int | None = None) -> list[
         if n_workers is not None and "n_workers" not in cell.hyperparameters:
             cmd += ["--n-workers", str(n_workers)]
     else:
-        cmd = [sys.executable, "-m", "qntrpo.experiments.peer", *common]
+        cmd = [sys.executable, "-m", "qntrpo.experiments.peer", "--algo", cell.algo, *common]
     for key, value in sorted(cell.hyperparameters.items()):
         text = "none" if value is None else ",".join(map(str, value)) if isinstance(value, list | tuple) else str(value)
         cmd += [flag(key), text]

@@ -20,14 +20,30 @@ surrogate, gradient or KL is not finite is rejected: θ_old is kept and the reas
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import Any, Protocol
 
 import torch
 
 from ..optim import DOGLEG, GD, QN, IterationRecord, QNTRMOptions, QNTRMResult, conjugate_gradient, minimize_qntrm
 from ..validation import range_problem
-from .objective import SurrogateProblem
+
+
+class PolicyProblem(Protocol):
+    """What the two steps need of a policy problem: :class:`~qntrpo.rl.objective.SurrogateProblem` is one,
+    and so is the rollout problem of :class:`qntrpo.sb3.QNTRPO`."""
+
+    theta_old: torch.Tensor
+    obs: torch.Tensor
+    n_fun: int
+    n_fvp: int
+
+    def loss(self, theta: torch.Tensor) -> float: ...
+    def loss_and_grad(self, theta: torch.Tensor) -> tuple[float, torch.Tensor]: ...
+    def kl(self, theta: torch.Tensor) -> float: ...
+    def fisher_at(self, theta: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]: ...
+    def restricted(self, rows: torch.Tensor) -> PolicyProblem: ...
 
 
 @dataclass(frozen=True)
@@ -118,7 +134,7 @@ def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
-def trpo_step(problem: SurrogateProblem, opts: TRPOStepOptions) -> PolicyStep:
+def trpo_step(problem: PolicyProblem, opts: TRPOStepOptions) -> PolicyStep:
     theta0 = problem.theta_old
     f0, grad = problem.loss_and_grad(theta0)
 
@@ -156,7 +172,7 @@ def trpo_step(problem: SurrogateProblem, opts: TRPOStepOptions) -> PolicyStep:
 
 
 def qntrpo_step(
-    problem: SurrogateProblem,
+    problem: PolicyProblem,
     opts: QNTRMOptions,
     final_kl_limit: float | None = None,
     holdout_fraction: float = 0.0,
@@ -197,7 +213,7 @@ def qntrpo_step(
 
 
 def _qntrm_with_holdout(
-    problem: SurrogateProblem, opts: QNTRMOptions, fraction: float, generator: torch.Generator | None
+    problem: PolicyProblem, opts: QNTRMOptions, fraction: float, generator: torch.Generator | None
 ) -> tuple[QNTRMResult, torch.Tensor, float, float]:
     """QNTRM on a random 1 − ``fraction`` of the batch, stopped by the held-out rest: the result, the best
     iterate by the held-out f, and f on the whole batch at θ_old and there. The sub-problems' evaluations
@@ -227,7 +243,7 @@ def _qntrm_with_holdout(
 
 
 def _backtrack_to_kl(
-    problem: SurrogateProblem,
+    problem: PolicyProblem,
     theta0: torch.Tensor,
     step: torch.Tensor,
     f0: float,

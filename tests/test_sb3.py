@@ -1,0 +1,41 @@
+"""qntrpo.sb3.QNTRPO: sb3-contrib's TRPO with QNTRM as its policy step, in Stable-Baselines3's own tools."""
+
+import numpy as np
+import pytest
+import torch
+
+pytest.importorskip("sb3_contrib")
+
+
+from qntrpo.errors import ConfigError
+from qntrpo.sb3 import QNTRPO
+
+
+def test_save_load_gives_the_same_actions_and_a_seed_repeats(tmp_path):
+    def trained():
+        model = QNTRPO("MlpPolicy", "Pendulum-v1", n_steps=256, seed=3, device="cpu", inner_iterations=3)
+        return model.learn(512)
+
+    a, b = trained(), trained()
+    for pa, pb in zip(a.policy.parameters(), b.policy.parameters()):
+        assert torch.equal(pa, pb)
+    a.save(tmp_path / "model.zip")
+    loaded = QNTRPO.load(tmp_path / "model.zip", device="cpu")
+    obs = np.random.default_rng(0).normal(size=(7, 3)).astype(np.float32)
+    np.testing.assert_array_equal(a.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
+    assert loaded.qntrm_settings["inner_iterations"] == 3
+
+
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"max_radius": -1.0}, "max_radius"),
+        ({"initial_radius": 0.5}, "initial_radius"),
+        ({"trust_region": "box"}, "trust_region"),
+        ({"cg_damping": -0.1}, "cg_damping"),
+    ],
+)
+def test_bad_arguments_are_refused_naming_the_argument(kwargs, name):
+    with pytest.raises(ConfigError, match=name) as raised:
+        QNTRPO("MlpPolicy", "CartPole-v1", device="cpu", **kwargs)
+    assert "--" not in str(raised.value)
