@@ -37,7 +37,7 @@ COLUMNS: tuple[Column, ...] = (
     Column("fisher_products", "Fisher-vector products in the policy step"),
     Column("surrogate_before", "surrogate L at θ_old"),
     Column("surrogate_after", "surrogate L after the step"),
-    Column("kl", "actual mean KL(π_old ‖ π_new) over the batch"),
+    Column("kl", "actual mean KL(π_old ‖ π_new) over the batch (per action dimension with kl_per_action_dim)"),
     Column("step_accepted", "whether the parameters moved"),
     Column("step_reason", "why a step was rejected or shortened (empty if neither)"),
     Column("cg_iterations", "conjugate-gradient iterations of the step"),
