@@ -22,7 +22,9 @@ TIME_COLUMNS = {"time_total", "time_sampling", "time_advantages", "time_value", 
 TEST_ENV_PATH = {**os.environ, "PYTHONPATH": str(Path(__file__).parent)}
 
 
-def train(out, algo="qntrpo", steps=2048, extra=(), env_id="CartPole-v1", check=True, **popen):
+def train(out, algo="qntrpo", steps=2048, extra=(), env_id="CartPole-v1", check=True, faults=None, **popen):
+    """A CLI training run: waited for (``faults`` adds QNTRPO_FAULT_* variables), or started and returned as a
+    process if any ``popen`` argument is given."""
     args = [
         QNTRPO_BIN,
         "train",
@@ -45,7 +47,7 @@ def train(out, algo="qntrpo", steps=2048, extra=(), env_id="CartPole-v1", check=
     ]
     if popen:
         return subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, **popen)
-    res = subprocess.run(args, capture_output=True, text=True, timeout=600, env=TEST_ENV_PATH)
+    res = subprocess.run(args, capture_output=True, text=True, timeout=600, env={**TEST_ENV_PATH, **(faults or {})})
     if check:
         assert res.returncode == 0, res.stderr
     return res
@@ -238,28 +240,7 @@ def test_a_failed_write_stops_the_run_in_one_line_and_resume_finishes_it_exactly
     name, _, code = fault.split(":")
     train(tmp_path / "whole", "qntrpo", steps=2048)
     out = tmp_path / "failed"
-    args = [
-        QNTRPO_BIN,
-        "train",
-        "--env",
-        "CartPole-v1",
-        "--algo",
-        "qntrpo",
-        "--total-steps",
-        "2048",
-        "--batch-size",
-        "512",
-        "--n-envs",
-        "4",
-        "--checkpoint-every",
-        "1",
-        "--out",
-        str(out),
-        "--no-progress",
-    ]
-    res = subprocess.run(
-        args, capture_output=True, text=True, timeout=600, env=dict(TEST_ENV_PATH, QNTRPO_FAULT_WRITE_ERROR=fault)
-    )
+    res = train(out, "qntrpo", steps=2048, check=False, faults={"QNTRPO_FAULT_WRITE_ERROR": fault})
     lines = [line for line in res.stderr.strip().splitlines() if not line.startswith("iter ")]  # progress lines
     assert res.returncode == 1 and len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
     assert name in lines[0] and os.strerror(int(code)) in lines[0] and "--resume" in lines[0]

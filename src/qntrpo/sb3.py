@@ -39,6 +39,7 @@ from torch.nn import functional as F
 
 from .errors import ConfigError
 from .rl.config import QNTRM_NAMES, QNTRPOConfig
+from .rl.objective import Surrogate
 from .rl.steps import QNTRMDetails, qntrpo_step
 
 QNTRM_ARGUMENTS = (
@@ -60,7 +61,7 @@ class _Distribution(nn.Module):
         return self.policy.get_distribution(obs)  # type: ignore[operator]
 
 
-class _RolloutProblem:
+class _RolloutProblem(Surrogate):
     """The surrogate problem of one rollout for :func:`qntrpo_step`, on the flat vector θ of the actor's
     parameters (in float64 for the solver; the policy computes in its own dtype)."""
 
@@ -93,18 +94,6 @@ class _RolloutProblem:
         dist = self._distribution(theta, self.obs)
         ratio = torch.exp(dist.log_prob(self.actions) - self.old_log_prob)
         return -(ratio * self.advantages).mean()
-
-    def loss(self, theta: torch.Tensor) -> float:
-        self.n_fun += 1
-        with torch.no_grad():
-            return float(self._loss(theta))
-
-    def loss_and_grad(self, theta: torch.Tensor) -> tuple[float, torch.Tensor]:
-        self.n_fun += 1
-        theta = theta.detach().requires_grad_(True)
-        loss = self._loss(theta)
-        (grad,) = torch.autograd.grad(loss, theta)
-        return float(loss.detach()), grad
 
     def kl(self, theta: torch.Tensor) -> float:
         """KL(π_old ‖ π_θ), averaged as sb3-contrib's TRPO averages it."""

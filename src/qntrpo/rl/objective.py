@@ -47,7 +47,31 @@ class FlatParameters:
         torch.nn.utils.vector_to_parameters(theta.detach().clone(), module.parameters())
 
 
-class SurrogateProblem:
+class Surrogate:
+    """f(θ) and ∇f(θ) from a subclass's differentiable ``_loss``, each from a fresh evaluation at θ, counted
+    in ``n_fun``."""
+
+    n_fun: int = 0
+
+    def _loss(self, theta: torch.Tensor) -> torch.Tensor:
+        raise NotImplementedError
+
+    def loss(self, theta: torch.Tensor) -> float:
+        """f(θ) = −L(θ)."""
+        self.n_fun += 1
+        with torch.no_grad():
+            return float(self._loss(theta))
+
+    def loss_and_grad(self, theta: torch.Tensor) -> tuple[float, torch.Tensor]:
+        """(f(θ), ∇f(θ)) from a fresh forward and backward pass at θ."""
+        self.n_fun += 1
+        theta = theta.detach().requires_grad_(True)
+        loss = self._loss(theta)
+        (grad,) = torch.autograd.grad(loss, theta)
+        return float(loss.detach()), grad
+
+
+class SurrogateProblem(Surrogate):
     """f, ∇f, D̄_KL and F·v for one batch.
 
     Args:
@@ -135,20 +159,6 @@ class SurrogateProblem:
         if self.entropy_coef:
             loss = loss - self.entropy_coef * self.dist.entropy(params).mean()
         return loss
-
-    def loss(self, theta: torch.Tensor) -> float:
-        """f(θ) = −L(θ)."""
-        self.n_fun += 1
-        with torch.no_grad():
-            return float(self._loss(theta))
-
-    def loss_and_grad(self, theta: torch.Tensor) -> tuple[float, torch.Tensor]:
-        """(f(θ), ∇f(θ)) from a fresh forward and backward pass at θ."""
-        self.n_fun += 1
-        theta = theta.detach().requires_grad_(True)
-        loss = self._loss(theta)
-        (grad,) = torch.autograd.grad(loss, theta)
-        return float(loss.detach()), grad
 
     def kl(self, theta: torch.Tensor) -> float:
         """D̄_KL(θ) = mean KL(π_old ‖ π_θ) over the batch (times ``kl_scale``)."""
