@@ -11,6 +11,19 @@ from qntrpo.errors import ConfigError
 from qntrpo.sb3 import QNTRPO
 
 
+@pytest.mark.slow
+def test_learns_inverted_pendulum_with_vecnormalize_and_logs_its_solver():
+    env = VecNormalize(DummyVecEnv([lambda: gym.make("InvertedPendulum-v5")] * 2), gamma=0.99, norm_reward=False)
+    model = QNTRPO("MlpPolicy", env, n_steps=1024, seed=0, device="cpu", final_kl_limit=0.02)
+    model.learn(30_720)
+    assert {"train/bfgs_updates", "train/steps_dogleg", "train/final_radius", "train/kl_divergence_loss"} <= set(
+        model.logger.name_to_value
+    )
+    env.training = False
+    mean, _ = evaluate_policy(model, env, n_eval_episodes=5, deterministic=True)
+    assert mean >= 950, mean
+
+
 def test_save_load_gives_the_same_actions_and_a_seed_repeats(tmp_path):
     def trained():
         model = QNTRPO("MlpPolicy", "Pendulum-v1", n_steps=256, seed=3, device="cpu", inner_iterations=3)
