@@ -231,14 +231,13 @@ def test_a_model_file_from_elsewhere_never_unpickles_its_env_state(tmp_path, cap
 
 @pytest.mark.slow
 @pytest.mark.parametrize("fault", ["progress.csv:3:28", "iter-000002.pt:1:28", "model.pt:1:30", "config.json:1:13"])
-def test_a_failed_write_stops_the_run_in_one_line_and_resume_finishes_it_exactly(tmp_path, fault):
+def test_a_failed_write_stops_the_run_in_one_line_and_resume_finishes_it_exactly(tmp_path, fault, uninterrupted):
     """ENOSPC (28), EROFS (30), EACCES (13) injected in the atomic writer at each kind of file a run writes:
     exit 1 with one line naming the file, nothing written before is lost, and --resume once the fault is
     gone gives the run that never failed."""
     import errno
 
     name, _, code = fault.split(":")
-    train(tmp_path / "whole", "qntrpo", steps=2048)
     out = tmp_path / "failed"
     res = train(out, "qntrpo", steps=2048, check=False, faults={"QNTRPO_FAULT_WRITE_ERROR": fault})
     lines = [line for line in res.stderr.strip().splitlines() if not line.startswith("iter ")]  # progress lines
@@ -254,7 +253,15 @@ def test_a_failed_write_stops_the_run_in_one_line_and_resume_finishes_it_exactly
     for path in (out / "checkpoints").glob("*.pt"):
         QNTRPO.load(path)
     train(out, "qntrpo", steps=2048, extra=("--resume",))
-    assert_same_run(tmp_path / "whole", out)
+    assert_same_run(uninterrupted, out)
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    """One CartPole QNTRPO run of 2048 steps that nothing interrupted, shared by the tests that compare."""
+    out = tmp_path_factory.mktemp("uninterrupted") / "run"
+    train(out, "qntrpo", steps=2048)
+    return out
 
 
 def test_an_output_directory_that_cannot_be_written_is_refused_before_anything_is_built(tmp_path, capsys):

@@ -6,6 +6,9 @@ import torch
 
 pytest.importorskip("sb3_contrib")
 
+import gymnasium as gym
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from qntrpo.errors import ConfigError
 from qntrpo.sb3 import QNTRPO
