@@ -393,3 +393,32 @@ def test_an_archive_round_trip_gives_the_same_report_and_a_damaged_archive_is_re
         lines = res.stderr.strip().splitlines()
         assert res.returncode == 2 and len(lines) == 1 and "damaged" in lines[0], (name, res.stderr)
         assert not target.exists(), name
+
+
+def test_a_grid_expands_into_one_label_per_point_and_the_report_draws_its_heatmap(tmp_path):
+    spec = tmp_path / "grid.yaml"
+    spec.write_text(
+        "envs: [CartPole-v1]\nalgos:\n  qntrpo: {grid: {max_radius: [0.05, 0.1], inner_iterations: [2, 3]}}\n"
+        "seeds: [0]\ntotal_steps: 256\nbatch_size: 128\nn_envs: 2\neval_episodes: 1\nbudgets: [128]\n"
+    )
+    cells = load_spec(spec).cells
+    assert sorted(c.label for c in cells) == [
+        "qntrpo--max_radius=0.05--inner_iterations=2",
+        "qntrpo--max_radius=0.05--inner_iterations=3",
+        "qntrpo--max_radius=0.1--inner_iterations=2",
+        "qntrpo--max_radius=0.1--inner_iterations=3",
+    ]
+    assert {(c.hyperparameters["max_radius"], c.hyperparameters["inner_iterations"]) for c in cells} == {
+        (0.05, 2),
+        (0.05, 3),
+        (0.1, 2),
+        (0.1, 3),
+    }
+    _sweep(spec, tmp_path / "sweep", "--report", str(tmp_path / "report"))
+    report = (tmp_path / "report" / "report.md").read_text()
+    assert "Grid of `qntrpo` over max_radius, inner_iterations (4 points)" in report
+    assert (tmp_path / "report" / "CartPole-v1-qntrpo-grid.png").stat().st_size > 0
+    with pytest.raises(ConfigError, match="grid"):
+        bad = tmp_path / "bad.yaml"
+        bad.write_text("envs: [CartPole-v1]\nalgos:\n  qntrpo: {grid: {max_radius: []}}\nseeds: [0]\ntotal_steps: 64\n")
+        load_spec(bad)

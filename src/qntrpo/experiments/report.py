@@ -32,6 +32,7 @@ from ..errors import ConfigError
 from ..io import atomic_write_json, atomic_write_text, remove_stale_temporaries
 from ..run import RunDirectory
 from .peer import PEERS
+from .spec import parse_grid_label
 
 
 def find_runs(root: Path) -> list[RunDirectory]:
@@ -141,6 +142,66 @@ def step_metrics(runs: list[RunDirectory]) -> dict[str, list[float]] | None:
     return out
 
 
+def grid_section(
+    env: str, base: str, points: dict[str, dict[str, Any]], metrics: dict[str, Any], out: Path
+) -> list[str]:
+    """A grid's points ranked by AUC, and for a grid over one or two settings a heatmap of the final return
+    and of the AUC (means over seeds), ``out/<env>-<base>-grid.png``."""
+    ranked = sorted(points, key=lambda label: -float(np.mean(metrics[label]["auc"])))
+    keys = list(next(iter(points.values())))
+    lines = [f"Grid of `{base}` over {', '.join(keys)} ({len(points)} points), best AUC first:", ""]
+    lines += ["| " + " | ".join([*keys, "seeds", "final eval return", "AUC"]) + " |", "|" + "---|" * (len(keys) + 3)]
+    for label in ranked:
+        m = metrics[label]
+        lines.append(
+            "| "
+            + " | ".join([*(str(points[label][k]) for k in keys), str(m["seeds"]), _pm(m["final"]), _pm(m["auc"])])
+            + " |"
+        )
+    lines.append("")
+    if len(keys) <= 2:
+        figure = out / f"{env}-{base}-grid.png"
+        _heatmaps(points, keys, metrics, figure, f"{env}: {base}")
+        lines += [f"![{base} grid]({figure.name})", ""]
+    return lines
+
+
+def _heatmaps(
+    points: dict[str, dict[str, Any]], keys: list[str], metrics: dict[str, Any], path: Path, title: str
+) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = sorted({p[keys[0]] for p in points.values()}, key=str)
+    cols = sorted({p[keys[1]] for p in points.values()}, key=str) if len(keys) == 2 else [None]
+    fig, axes = plt.subplots(1, 2, figsize=(5 + 1.2 * len(cols), 1.5 + 0.6 * len(rows)), squeeze=False)
+    for ax, (name, field) in zip(axes[0], [("final eval return", "final"), ("AUC (mean return)", "auc")]):
+        grid = np.full((len(rows), len(cols)), np.nan)
+        for label, point in points.items():
+            values = metrics[label][field]
+            if values:
+                col = cols.index(point[keys[1]]) if len(keys) == 2 else 0
+                grid[rows.index(point[keys[0]]), col] = float(np.mean(values))
+        image = ax.imshow(grid, cmap="viridis", aspect="auto")
+        for (i, j), value in np.ndenumerate(grid):
+            if not np.isnan(value):
+                ax.text(j, i, f"{value:.0f}", ha="center", va="center", color="white", fontsize=9)
+        ax.set_yticks(range(len(rows)), [str(r) for r in rows])
+        ax.set_ylabel(keys[0])
+        ax.set_xticks(range(len(cols)), [str(c) for c in cols] if len(keys) == 2 else [""])
+        ax.set_xlabel(keys[1] if len(keys) == 2 else "")
+        ax.set_title(name)
+        fig.colorbar(image, ax=ax)
+    fig.suptitle(title)
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)
+
+
 def build_report(
     root: str | Path,
     out: str | Path,
@@ -230,6 +291,13 @@ def build_report(
                     f"{_pm(m['dogleg'], 2)} | {_pm(m['gd'], 2)} | {_pm(m['shortened'], 2)} |"
                 )
             lines.append("")
+        grids: dict[str, dict[str, dict[str, Any]]] = defaultdict(dict)
+        for label in metrics[env]:
+            base, point = parse_grid_label(label)
+            if point:
+                grids[base][label] = point
+        for base, points in grids.items():
+            lines += grid_section(env, base, points, metrics[env], out)
     atomic_write_json(out / "metrics.json", metrics)
     report = out / "report.md"
     atomic_write_text(report, "\n".join(lines) + "\n")

@@ -27,6 +27,12 @@ An env's overrides may nest a mapping under an algorithm label, for that pair on
 override it.
 Precedence: top level < env < algo < env.algo. ``skip: [label, ...]`` under an env leaves those cells
 out. Each cell runs as ``qntrpo train`` into ``DIR/<env>/<label>/seed-<s>/``.
+``grid: {name: [values], ...}`` under an algorithm label expands it into one label per point of the grid,
+``LABEL--name=value--name=value``; ``qntrpo report`` draws a heatmap over a two-parameter grid::
+
+    algos:
+      qntrpo: {grid: {max_radius: [0.05, 0.1, 0.2], batch_size: [2048, 5000, 15000]}}
+
 Report settings: ``budgets`` (env steps at which to read the return, default 250k/500k/1M),
 ``thresholds`` (env → return, for steps-to-threshold) and ``eval_episodes`` (default 10).
 """
@@ -107,6 +113,40 @@ def _check_keys(values: dict[str, Any], where: str, allowed: set[str]) -> None:
             raise ConfigError(f"unknown key {key!r} in {where}{hint}")
 
 
+def grid_label(label: str, point: dict[str, Any]) -> str:
+    """The label of one grid point: ``LABEL--name=value--...``."""
+    return label + "".join(f"--{k}={'none' if v is None else v}" for k, v in point.items())
+
+
+def parse_grid_label(label: str) -> tuple[str, dict[str, Any]]:
+    """(base label, the point's values) of a grid label; (label, {}) for any other label."""
+    base, *pairs = label.split("--")
+    point = {}
+    for pair in pairs:
+        key, _, text = pair.partition("=")
+        point[key] = yaml.safe_load(text)
+    return base, point
+
+
+def _expand_grids(algos: dict[str, dict[str, Any]], hyper: set[str]) -> dict[str, tuple[str, dict[str, Any]]]:
+    """label → (base label, overrides), with every ``grid`` expanded into its points."""
+    import itertools
+
+    out = {}
+    for label, over in algos.items():
+        grid = over.get("grid")
+        over = {k: v for k, v in over.items() if k != "grid"}
+        if grid is None:
+            out[label] = (label, over)
+            continue
+        if not isinstance(grid, dict) or not grid or not all(isinstance(v, list) and v for v in grid.values()):
+            raise ConfigError(f"spec algos.{label}.grid must map hyperparameters to non-empty lists of values")
+        _check_keys(grid, f"algos.{label}.grid", hyper)
+        for values in itertools.product(*grid.values()):
+            out[grid_label(label, dict(zip(grid, values)))] = (label, over)
+    return out
+
+
 def load_spec(path: str | Path) -> Spec:
     """Parse and validate a spec file; every cell's configuration is checked before anything runs."""
     from ..rl.envs import check_env_id
@@ -134,6 +174,7 @@ def load_spec(path: str | Path) -> Spec:
     ):
         raise ConfigError("spec key seeds must be a count or a non-empty list of non-negative integers")
     top = {k: v for k, v in raw.items() if k in hyper or k in CELL_KEYS}
+    points = _expand_grids(algos, hyper)
     cells = []
     for env, env_over in envs.items():
         check_env_id(env)
@@ -146,24 +187,25 @@ def load_spec(path: str | Path) -> Spec:
             if not isinstance(over, dict):
                 raise ConfigError(f"spec envs.{env}.{label} must be a mapping of overrides, got {over!r}")
             _check_keys(over, f"envs.{env}.{label}", hyper | CELL_KEYS)
-        for label, algo_over in algos.items():
-            if label in skip:
+        for label, (base, algo_over) in points.items():
+            if base in skip:
                 continue
-            algo = algo_over.get("algo", label)
+            algo = algo_over.get("algo", base)
             if algo not in CONFIGS and algo not in PEER_ALGOS:
                 raise ConfigError(
-                    f"algos.{label}: unknown algorithm {algo!r}; choose from "
+                    f"algos.{base}: unknown algorithm {algo!r}; choose from "
                     f"{', '.join([*CONFIGS, *PEER_ALGOS])} (or set its algo key)"
                 )
             from .peer import ZOO_MUJOCO
 
             peer_keys = set(ZOO_MUJOCO) if algo in PEER_ALGOS else set()
-            _check_keys(algo_over, f"algos.{label}", hyper | CELL_KEYS | {"algo"} | peer_keys)
+            _check_keys(algo_over, f"algos.{base}", hyper | CELL_KEYS | {"algo"} | peer_keys)
             merged = {
                 **top,
                 **env_over,
                 **{k: v for k, v in algo_over.items() if k != "algo"},
-                **pair_overrides.get(label, {}),
+                **pair_overrides.get(base, {}),
+                **parse_grid_label(label)[1],  # a grid point's values win over every other level
             }
             total = merged.pop("total_steps", None)
             preset = merged.pop("preset", None) if algo in CONFIGS else None
