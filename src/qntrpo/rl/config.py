@@ -2,7 +2,10 @@
 
 The defaults are the paper's (batch 15000, γ 0.99, λ 0.97, K 10, ν̄ 0.75, ν_ 0.1, ω_ 0.3, ω̄ 2, κ 1e-3, δ̄ 0.1)
 and, where the paper is silent, the authors' released code (64-64 tanh networks, observations normalised
-and clipped to ±5, advantages normalised, value function fitted by 25 L-BFGS iterations with L2 1e-3).
+and clipped to ±5, advantages normalised, value function fitted by 25 L-BFGS iterations with L2 1e-3),
+with two speed settings whose harmlessness is measured: Fisher products on a fifth of the batch and one
+sampling process per usable core. The paper's exact settings are the ``paper`` preset
+(:mod:`qntrpo.rl.presets`).
 Field names are the Python keyword arguments; the CLI flag is the name with dashes (``batch_size`` →
 ``--batch-size``).
 
