@@ -153,12 +153,11 @@ def build_parser() -> Parser:
     unpack.add_argument("archive", help="an archive made by qntrpo pack")
     unpack.add_argument("--out", required=True, help="directory to create (new or empty)")
 
-    presets = sub.add_parser(
+    sub.add_parser(
         "presets",
         help="the named bundles of settings --preset takes, with their values",
         description="Print every preset and the values it sets; flags given to `qntrpo train` override them.",
     )
-    presets.set_defaults(command="presets")
 
     plot = sub.add_parser(
         "plot",
@@ -189,7 +188,7 @@ def _train(args: argparse.Namespace) -> int:
             other = next(a for a, c in CONFIGS.items() if name in c.field_names())
             raise ConfigError(f"{name} applies to algo {other} only: remove it or use algo {other}", (name, "algo"))
     hyperparameters = resolve(args.preset, args.algo, args.env, given)
-    config_class.from_dict(hyperparameters)  # every hyperparameter checked before the env id and the output
+    config_class.from_dict(hyperparameters)  # every hyperparameter checked before the env and the output dir
     check_env_id(args.env)
     agent, run, rows = prepare_run(
         args.out,

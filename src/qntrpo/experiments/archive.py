@@ -38,9 +38,8 @@ def _run_members(run: RunDirectory) -> dict[str, Path]:
         finished = all((run.path / name).exists() for name in PEER_FILES)
         for name, source in zip(PEER_FILES, PEER_CHECKPOINTS):
             members[name] = run.path / (name if finished else source)
-    elif run.checkpoints():
-        newest = run.checkpoints()[-1]
-        members[f"checkpoints/{newest.name}"] = newest
+    elif checkpoints := run.checkpoints():
+        members[f"checkpoints/{checkpoints[-1].name}"] = checkpoints[-1]
     return {name: path for name, path in members.items() if path.exists()}
 
 
