@@ -255,59 +255,50 @@ def _comparable_metrics(path):
 def test_a_sweep_killed_at_random_moments_ends_as_one_never_killed(tmp_path):
     """≥ 20 SIGKILLs of a local sweep's whole process group (the sweep and its runs; writes are slowed so
     that some land mid-checkpoint), each followed by the same command: every run finishes, no progress.csv
-    repeats an iteration, and the report equals that of a sweep never killed."""
+    repeats an iteration, and the report equals that of a sweep never killed.
+
+    A quarter of the kills come at a random moment after the launch (most land while the processes start);
+    the rest shortly after the first new row of progress since the launch, so that they land mid-iteration
+    and move the sweep on by about one iteration each whatever the machine's speed: the 80 iterations of
+    the sweep leave room for the 20 kills."""
     import random
 
-    spec = write_spec(tmp_path, steps=256 * 10)
-    calm = subprocess.run(
-        [
-            QNTRPO_BIN,
-            "sweep",
-            str(spec),
-            "--out",
-            str(tmp_path / "calm"),
-            "--workers",
-            "2",
-            "--report",
-            str(tmp_path / "calm-report"),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert calm.returncode == 0, calm.stderr + calm.stdout
-    out, rng, kills = tmp_path / "killed", random.Random(1), 0
+    steps = 256 * 20
+    spec = write_spec(tmp_path, steps=steps)
+    _sweep(spec, tmp_path / "calm", "--report", str(tmp_path / "calm-report"))
+    out, rng, kills, mid_training = tmp_path / "killed", random.Random(1), 0, 0
     env = dict(os.environ, QNTRPO_FAULT_WRITE_DELAY="0.03")
-    command = [
-        QNTRPO_BIN,
-        "sweep",
-        str(spec),
-        "--out",
-        str(out),
-        "--workers",
-        "2",
-        "--report",
-        str(tmp_path / "killed-report"),
-    ]
-    for attempt in range(60):
+    command = [QNTRPO_BIN, "sweep", str(spec), "--out", str(out), "--workers", "2"]
+    command += ["--report", str(tmp_path / "killed-report")]
+
+    def rows():
+        return sum(len(p.read_text().splitlines()) - 1 for p in out.rglob("progress.csv"))
+
+    for attempt in range(100):
         proc = subprocess.Popen(
             command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, start_new_session=True
         )
-        try:
-            proc.wait(timeout=rng.uniform(1.5, 6.0) if kills < 20 else 600)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-            kills += 1
-            for progress in out.rglob("progress.csv"):
-                frame = pd.read_csv(progress)
-                assert list(frame["iteration"]) == list(range(1, len(frame) + 1)), progress
-                assert frame["env_steps"].is_monotonic_increasing and frame["env_steps"].is_unique
-            continue
-        assert proc.returncode == 0, f"attempt {attempt} failed"
-        break
-    assert kills >= 20, f"only {kills} kills landed"
-    check_complete(out, steps=256 * 10)
+        if kills >= 20:
+            assert proc.wait(timeout=600) == 0, f"attempt {attempt} failed"
+            break
+        before, at_random = rows(), rng.random() < 0.25
+        deadline = time.monotonic() + (rng.uniform(0.2, 3.0) if at_random else 120.0)
+        while proc.poll() is None and time.monotonic() < deadline:
+            if not at_random and rows() > before:
+                deadline = min(deadline, time.monotonic() + rng.uniform(0.0, 0.15))
+            time.sleep(0.05)
+        if proc.poll() is not None:
+            assert proc.returncode == 0, f"attempt {attempt} failed"
+            break  # finished before its kill: the assertion below says how many kills landed
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        kills, mid_training = kills + 1, mid_training + (rows() > before)
+        for progress in out.rglob("progress.csv"):
+            frame = pd.read_csv(progress)
+            assert list(frame["iteration"]) == list(range(1, len(frame) + 1)), progress
+            assert frame["env_steps"].is_monotonic_increasing and frame["env_steps"].is_unique
+    assert kills >= 20 and mid_training >= 10, f"{kills} kills landed, {mid_training} of them mid-training"
+    check_complete(out, steps=steps)
     assert not list(out.rglob("*.tmp"))
     assert _comparable_metrics(tmp_path / "killed-report" / "metrics.json") == _comparable_metrics(
         tmp_path / "calm-report" / "metrics.json"
