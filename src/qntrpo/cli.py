@@ -10,7 +10,7 @@ import argparse
 import json
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import fields
 from typing import TYPE_CHECKING, Any, NoReturn
 
@@ -72,6 +72,13 @@ def build_parser() -> Parser:
     train.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its newest checkpoint")
     train.add_argument("--no-progress", action="store_true", help="no progress bar; one log line per iteration")
+    train.add_argument(
+        "--tensorboard",
+        default=None,
+        metavar="DIR",
+        help="also log every progress column to TensorBoard, under DIR/<env>/<label>/seed-<s> "
+        "(needs the tensorboard extra)",
+    )
     train.add_argument(
         "--torch-threads",
         default="1",
@@ -177,6 +184,7 @@ def _train(args: argparse.Namespace) -> int:
     from .rl.envs import check_env_id
     from .rl.presets import resolve
     from .run import execute_run, prepare_run
+    from .tensorboard import TensorBoardLogger, check_tensorboard, run_log_dir
 
     total_steps = parse_int("total_steps", args.total_steps, 1)
     seed = parse_int("seed", args.seed, 0)
@@ -190,6 +198,8 @@ def _train(args: argparse.Namespace) -> int:
     hyperparameters = resolve(args.preset, args.algo, args.env, given)
     config_class.from_dict(hyperparameters)  # every hyperparameter checked before the env and the output dir
     check_env_id(args.env)
+    if args.tensorboard is not None:
+        check_tensorboard(args.tensorboard)
     agent, run, rows = prepare_run(
         args.out,
         args.algo,
@@ -203,8 +213,29 @@ def _train(args: argparse.Namespace) -> int:
         label=args.label,
         preset=args.preset,
     )
-    with _Reporter(total_steps, agent.env_steps, args.algo, args.no_progress) as report:
-        rows = execute_run(agent, run, rows, total_steps, callback=report)
+    callbacks: list[Callable[[dict[str, Any]], None]] = []
+    board = None
+    if args.tensorboard is not None:
+        saved = run.read_config()
+        settings = {k: v for k, v in saved.items() if k not in ("hyperparameters", "versions", "command")}
+        board = TensorBoardLogger(
+            run_log_dir(args.tensorboard, args.env, saved["label"], seed),
+            {**settings, **saved["hyperparameters"]},
+            resumed_at=agent.env_steps if rows else None,
+        )
+        callbacks.append(board)
+    try:
+        with _Reporter(total_steps, agent.env_steps, args.algo, args.no_progress) as report:
+            callbacks.append(report)
+
+            def on_row(row: dict[str, Any]) -> None:
+                for callback in callbacks:
+                    callback(row)
+
+            rows = execute_run(agent, run, rows, total_steps, callback=on_row)
+    finally:
+        if board is not None:
+            board.close()
     last = rows[-1] if rows else {}
     print(
         f"trained {args.algo} on {args.env} for {agent.env_steps} steps ({agent.iteration} iterations); "
@@ -301,6 +332,10 @@ def _sweep(args: argparse.Namespace) -> int:
     from .io import atomic_write_text, check_writable_directory, exclusive, remove_stale_temporaries
 
     spec = load_spec(args.spec)
+    if spec.cells[0].tensorboard is not None:
+        from .tensorboard import check_tensorboard
+
+        check_tensorboard(spec.cells[0].tensorboard)
     workers = parse_int("workers", args.workers, 1) if args.workers is not None else (os.cpu_count() or 1)
     retries = parse_int("retries", args.retries, 0)
     root = Path(args.out).resolve()

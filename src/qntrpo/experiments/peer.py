@@ -139,6 +139,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--eval-episodes", type=int, default=5)
     parser.add_argument("--checkpoint-every", type=int, default=10)
     parser.add_argument("--resume", action="store_true")
+    parser.add_argument(
+        "--tensorboard", default=None, metavar="DIR", help="SB3's TensorBoard log, in DIR/<env>/<label>/seed-<s>"
+    )
     for key in ZOO_MUJOCO:
         parser.add_argument("--" + key.replace("_", "-"), type=type(ZOO_MUJOCO[key]), default=None)
     args = parser.parse_args(argv)
@@ -233,6 +236,13 @@ def main(argv: list[str] | None = None) -> int:
                 _save_state(self.model, train_env, checkpoints, "latest")
 
     checkpoints.mkdir(parents=True, exist_ok=True)
+    if args.tensorboard is not None:  # SB3's own logger and tags, in the layout of qntrpo train --tensorboard
+        from stable_baselines3.common.logger import configure
+
+        from ..tensorboard import run_log_dir
+
+        label = run.read_config()["label"]
+        model.set_logger(configure(str(run_log_dir(args.tensorboard, args.env, label, args.seed)), ["tensorboard"]))
     remaining = args.total_steps - model.num_timesteps
     if remaining > 0:
         model.learn(remaining, callback=ProgressWriter(), reset_num_timesteps=not args.resume)

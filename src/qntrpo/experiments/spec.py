@@ -33,6 +33,9 @@ out. Each cell runs as ``qntrpo train`` into ``DIR/<env>/<label>/seed-<s>/``.
     algos:
       qntrpo: {grid: {max_radius: [0.05, 0.1, 0.2], batch_size: [2048, 5000, 15000]}}
 
+``tensorboard: DIR`` (top level) logs every run to TensorBoard under ``DIR/<env>/<label>/seed-<s>``
+(``qntrpo train --tensorboard``; a relative DIR is taken from where the sweep is started).
+
 Report settings: ``budgets`` (env steps at which to read the return, default 250k/500k/1M),
 ``thresholds`` (env → return, for steps-to-threshold) and ``eval_episodes`` (default 10).
 """
@@ -52,6 +55,7 @@ from ..rl.presets import resolve
 PEER_ALGOS = ("sb3-trpo", "sb3-qntrpo")
 REPORT_KEYS = {"budgets", "thresholds", "eval_episodes"}
 CELL_KEYS = {"total_steps", "preset"}
+SWEEP_KEYS = {"tensorboard"}
 
 
 @dataclass(frozen=True)
@@ -63,6 +67,7 @@ class Cell:
     total_steps: int
     hyperparameters: dict[str, Any] = field(hash=False)  # resolved: the preset's values with the spec's on top
     preset: str | None = None
+    tensorboard: str | None = field(default=None, compare=False)  # the spec's TensorBoard root, absolute
 
     def path(self, root: Path) -> Path:
         return root / self.env / self.label / f"seed-{self.seed}"
@@ -161,7 +166,7 @@ def load_spec(path: str | Path) -> Spec:
     if not isinstance(raw, dict):
         raise ConfigError(f"spec {path} must be a YAML mapping with keys envs, algos, seeds")
     hyper = _all_hyperparameters()
-    _check_keys(raw, f"spec {path}", {"envs", "algos", "seeds"} | REPORT_KEYS | CELL_KEYS | hyper)
+    _check_keys(raw, f"spec {path}", {"envs", "algos", "seeds"} | REPORT_KEYS | CELL_KEYS | SWEEP_KEYS | hyper)
     envs = _as_mapping(raw.get("envs"), "envs")
     algos = _as_mapping(raw.get("algos"), "algos")
     seeds = raw.get("seeds")
@@ -174,6 +179,10 @@ def load_spec(path: str | Path) -> Spec:
     ):
         raise ConfigError("spec key seeds must be a count or a non-empty list of non-negative integers")
     top = {k: v for k, v in raw.items() if k in hyper or k in CELL_KEYS}
+    tensorboard = raw.get("tensorboard")
+    if tensorboard is not None and not isinstance(tensorboard, str):
+        raise ConfigError(f"spec key tensorboard must be a directory path, got {tensorboard!r}")
+    board = None if tensorboard is None else str(Path(tensorboard).resolve())
     points = _expand_grids(algos, hyper)
     cells = []
     for env, env_over in envs.items():
@@ -219,7 +228,7 @@ def load_spec(path: str | Path) -> Spec:
             else:  # a peer keeps its own (rl-zoo) settings; only its label's own keys override them
                 params = {k: v for k, v in algo_over.items() if k in peer_keys}
             for seed in seeds:
-                cells.append(Cell(env, label, algo, seed, total, params, preset))
+                cells.append(Cell(env, label, algo, seed, total, params, preset, board))
     budgets = raw.get("budgets", [250_000, 500_000, 1_000_000])
     thresholds = raw.get("thresholds", {})
     episodes = raw.get("eval_episodes", 10)

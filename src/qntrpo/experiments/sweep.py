@@ -45,6 +45,8 @@ def train_command(cell: Cell, root: Path, n_workers: int | None = None) -> list[
     resume = (out / "config.json").exists()
     common = ["--env", cell.env, "--seed", str(cell.seed), "--total-steps", str(cell.total_steps)]
     common += ["--out", str(out), "--label", cell.label]
+    if cell.tensorboard is not None:
+        common += ["--tensorboard", cell.tensorboard]
     if cell.algo in CONFIGS:
         cmd = [sys.executable, "-m", "qntrpo.cli", "train", "--algo", cell.algo, *common, "--no-progress"]
         if cell.preset is not None:  # recorded in config.json; the resolved values follow as flags
