@@ -1,13 +1,14 @@
 # Entry points: `make run` (the main job: a real training run and its learning curve), `make test` (the
-# test suite) and `make check` (lint, format and type checks). Each creates .venv on first use and
-# installs only what it needs; with .venv up to date they start at once.
+# test suite; `make test-release` its long torture tests) and `make check` (lint, format and type
+# checks). Each creates .venv on first use and installs only what it needs; with .venv up to date they
+# start at once.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 RUN_DIR ?= runs/hopper-qntrpo
 RUN_STEPS ?= 300000
 
-.PHONY: run test check bench clean
+.PHONY: run test test-release check bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -19,7 +20,7 @@ $(VENV)/.installed-run: pyproject.toml | $(BIN)/python
 	touch $@
 
 $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
-	$(BIN)/pip install --quiet -e '.[test,sb3,ray,tensorboard]'
+	$(BIN)/pip install --quiet -e '.[test,sb3,ray,tensorboard,video]'
 	touch $@
 
 $(VENV)/.installed-check: pyproject.toml | $(BIN)/python
@@ -33,8 +34,13 @@ run: $(VENV)/.installed-run
 	$(BIN)/qntrpo plot $(RUN_DIR) --out $(RUN_DIR)/learning-curve.png
 	@echo "learning curve: $(RUN_DIR)/learning-curve.png"
 
+# `make test` is the suite CI runs; `make test-release` the long torture tests kept out of it (dozens of
+# SIGKILLs of a sweep and of a run, a real full tmpfs), run before a release.
 test: $(VENV)/.installed-test
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -m "not release"
+
+test-release: $(VENV)/.installed-test
+	$(BIN)/python -m pytest -q -m release
 
 check: $(VENV)/.installed-check
 	$(BIN)/ruff check .

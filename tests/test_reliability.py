@@ -98,7 +98,7 @@ def test_resume_from_a_checkpoint_is_identical_to_the_uninterrupted_run(tmp_path
     assert_same_run(tmp_path / "whole", tmp_path / "split")
 
 
-@pytest.mark.slow
+@pytest.mark.release
 def test_random_sigkills_lose_nothing_and_the_result_is_the_uninterrupted_one(tmp_path):
     """SIGKILL a run at random moments — some while a checkpoint is being written (writes are slowed down
     by the fault-injection hook) — resume it each time, and compare with a run that was never killed."""
@@ -280,7 +280,7 @@ def test_an_output_directory_that_cannot_be_written_is_refused_before_anything_i
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file"]
 
 
-@pytest.mark.slow
+@pytest.mark.release
 def test_a_real_full_disk_stops_the_run_and_resume_finishes_it_once_there_is_room(tmp_path):
     """On a tmpfs of 400 kB the run fills the disk at some checkpoint; after growing it, --resume finishes
     the run, identical to one that never failed."""

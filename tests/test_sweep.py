@@ -251,7 +251,7 @@ def _comparable_metrics(path):
     return metrics
 
 
-@pytest.mark.slow
+@pytest.mark.release
 def test_a_sweep_killed_at_random_moments_ends_as_one_never_killed(tmp_path):
     """≥ 20 SIGKILLs of a local sweep's whole process group (the sweep and its runs; writes are slowed so
     that some land mid-checkpoint), each followed by the same command: every run finishes, no progress.csv
