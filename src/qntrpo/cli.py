@@ -12,6 +12,7 @@ import math
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import fields
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
 from .errors import CheckpointError, ConfigError, SamplerError, WriteError, flag
@@ -111,6 +112,20 @@ def build_parser() -> Parser:
         "--seed", default=None, help="seed of the evaluation episodes (default: the run's seed + 1000003)"
     )
     evaluate.add_argument("--json", action="store_true", help="print one JSON object")
+
+    record = sub.add_parser(
+        "record",
+        help="a video of the deterministic policy of a trained run",
+        description="Film the episodes `qntrpo evaluate` scores (same policy, same seeds) into an .mp4 file. "
+        "Needs the video extra; MuJoCo renders headless with MUJOCO_GL=egl (chosen when no display is set).",
+    )
+    record.add_argument("run_dir", help="a run directory (uses model.pt, else the newest checkpoint) or a .pt file")
+    record.add_argument("--out", required=True, help="the video to write, FILE.mp4")
+    record.add_argument("--episodes", default="1", help="number of episodes, one after the other (default 1)")
+    record.add_argument(
+        "--seed", default=None, help="seed of the first episode (default: the run's seed + 1000003, as evaluate)"
+    )
+    record.add_argument("--fps", default=None, help="frames per second (default: the environment's render_fps)")
 
     sweep = sub.add_parser(
         "sweep",
@@ -287,20 +302,16 @@ class _Reporter:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from pathlib import Path
 
     import numpy as np
     import torch
 
     from .rl.agent import PolicyOptimizer
-    from .run import RunDirectory
 
     torch.set_num_threads(1)
     episodes = parse_int("episodes", args.episodes, 1)
     seed = None if args.seed is None else parse_int("seed", args.seed, 0)
-    path = Path(args.run_dir)
-    if path.is_dir():
-        path = RunDirectory(path).latest_model_path()
+    path = _model_path(args.run_dir)
     agent = PolicyOptimizer.load(path)
     returns = agent.evaluate(episodes, seed=seed)
     result = {
@@ -323,9 +334,36 @@ def _evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _model_path(given: str) -> Path:
+    """The model file of a run directory (model.pt, else its newest checkpoint), or ``given`` itself."""
+    from .run import RunDirectory
+
+    path = Path(given)
+    return RunDirectory(path).latest_model_path() if path.is_dir() else path
+
+
+def _record(args: argparse.Namespace) -> int:
+
+    import torch
+
+    from .record import check_recordable, record
+    from .rl.agent import PolicyOptimizer
+
+    torch.set_num_threads(1)
+    episodes = parse_int("episodes", args.episodes, 1)
+    seed = None if args.seed is None else parse_int("seed", args.seed, 0)
+    fps = None if args.fps is None else parse_int("fps", args.fps, 1)
+    agent = PolicyOptimizer.load(_model_path(args.run_dir))
+    check_recordable(agent.env_id, Path(args.out))  # before any episode runs
+    video = record(agent, args.out, episodes, seed, fps)
+    returns = ", ".join(f"{r:.1f}" for r in video.returns)
+    size = f"{video.width}×{video.height}"
+    print(f"wrote {video.path}: {video.frames} frames of {size} at {video.fps:g} fps; returns {returns}")
+    return 0
+
+
 def _sweep(args: argparse.Namespace) -> int:
     import os
-    from pathlib import Path
 
     from .experiments.spec import load_spec
     from .experiments.sweep import check_existing, run_local, run_ray, summarize
@@ -369,7 +407,6 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from pathlib import Path
 
     from .experiments.report import build_report
     from .experiments.spec import load_spec
@@ -426,6 +463,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         commands = {
             "train": _train,
             "evaluate": _evaluate,
+            "record": _record,
             "plot": _plot,
             "sweep": _sweep,
             "report": _report,

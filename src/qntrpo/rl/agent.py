@@ -192,9 +192,19 @@ class PolicyOptimizer:
             action = np.clip(action, self.env_info.action_low, self.env_info.action_high)
         return action[0] if single else action
 
-    def evaluate(self, episodes: int = 10, seed: int | None = None, deterministic: bool = True) -> list[float]:
-        """Returns of ``episodes`` full episodes on a fresh environment (normaliser frozen)."""
-        env = make_env(self.env_id)
+    def evaluate(
+        self,
+        episodes: int = 10,
+        seed: int | None = None,
+        deterministic: bool = True,
+        on_frame: Callable[[np.ndarray], None] | None = None,
+    ) -> list[float]:
+        """Returns of ``episodes`` full episodes on a fresh environment (normaliser frozen).
+
+        With ``on_frame`` the environment renders (``render_mode="rgb_array"``) and each frame, the reset's
+        and every step's, is handed to it: ``qntrpo record`` films the episodes ``qntrpo evaluate`` scores.
+        """
+        env = make_env(self.env_id) if on_frame is None else make_env(self.env_id, render_mode="rgb_array")
         behaviour = BehaviourPolicy.from_module(self.policy)  # the weights once, not at every step
         base = (self.seed + 1_000_003) if seed is None else seed
         returns = []
@@ -202,7 +212,11 @@ class PolicyOptimizer:
             for episode in range(episodes):
                 obs, _ = env.reset(seed=base + episode)
                 total, done = 0.0, False
-                while not done:
+                while True:
+                    if on_frame is not None:
+                        on_frame(np.asarray(env.render()))  # rgb_array: one [H, W, 3] frame
+                    if done:
+                        break
                     obs, reward, terminated, truncated, _ = env.step(self._predict(behaviour, obs, deterministic))
                     total += float(reward)
                     done = terminated or truncated

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import difflib
+import os
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -45,13 +46,15 @@ def check_env_id(env_id: str) -> None:
     raise ConfigError(f"unknown environment id {env_id!r}{hint}")
 
 
-def make_env(env_id: str) -> gym.Env:
+def make_env(env_id: str, render_mode: str | None = None) -> gym.Env:
     """The registered env with its registered wrappers (TimeLimit among them), without the env checker.
 
     The checker (``PassiveEnvChecker``) inspects every step's output; :func:`inspect_env` checks the spaces
     once instead.
     """
-    return gym.make(env_id, disable_env_checker=True)
+    if render_mode is None:
+        return gym.make(env_id, disable_env_checker=True)
+    return gym.make(env_id, disable_env_checker=True, render_mode=render_mode)
 
 
 def inspect_env(env_id: str) -> EnvInfo:
@@ -60,7 +63,9 @@ def inspect_env(env_id: str) -> EnvInfo:
     try:
         env = make_env(env_id)
     except Exception as exc:
-        raise ConfigError(f"environment {env_id!r} could not be created: {type(exc).__name__}: {exc}") from None
+        backend = os.environ.get("MUJOCO_GL")
+        hint = f" (MUJOCO_GL={backend} is set: unset it, or choose a GL backend this machine has)" if backend else ""
+        raise ConfigError(f"environment {env_id!r} could not be created: {type(exc).__name__}: {exc}{hint}") from None
     try:
         return describe_spaces(
             env_id, env.observation_space, env.action_space, env.spec.max_episode_steps if env.spec else None
