@@ -223,6 +223,16 @@ def test_a_model_file_from_elsewhere_never_unpickles_its_env_state(tmp_path, cap
     loaded.close()
     assert main(["evaluate", str(model), "--episodes", "1"]) == 0
     assert not marker.exists()
+    # Exported for sharing: the folder's model.pt carries no env state at all, pickled or not.
+    run = tmp_path / "run"
+    assert main(["train", "--env", "CartPole-v1", "--algo", "qntrpo", "--total-steps", "64", "--batch-size", "64",
+                 "--n-envs", "2", "--out", str(run), "--no-progress"]) == 0  # fmt: skip
+    (run / "model.pt").write_bytes(model.read_bytes())
+    assert main(["export", str(run), "--out", str(tmp_path / "shared"), "--episodes", "1", "--no-video"]) == 0
+    assert not marker.exists()
+    from qntrpo.io import load_checkpoint
+
+    assert load_checkpoint(tmp_path / "shared" / "model.pt")["sampler"] is None
     capsys.readouterr()
     # One's own run directory is trusted: --resume continues the saved episodes exactly (the unpickling
     # is what makes that possible), which is why a run directory must not come from elsewhere.

@@ -127,6 +127,18 @@ def build_parser() -> Parser:
     )
     record.add_argument("--fps", default=None, help="frames per second (default: the environment's render_fps)")
 
+    export = sub.add_parser(
+        "export",
+        help="a self-contained model folder for sharing (model, card, curve, evaluation, video)",
+        description="Write a model folder: model.pt without the run's env states, config.json, progress.csv, "
+        "learning-curve.png, eval.json, video.mp4 (if this machine renders) and a Hugging Face model card "
+        "README.md. QNTRPO.load, qntrpo evaluate and qntrpo record accept the folder.",
+    )
+    export.add_argument("run_dir", help="a run directory (uses model.pt, else the newest checkpoint)")
+    export.add_argument("--out", required=True, help="the folder to create (new or empty)")
+    export.add_argument("--episodes", default="10", help="evaluation episodes for the card (default 10)")
+    export.add_argument("--no-video", action="store_true", help="leave the video out")
+
     sweep = sub.add_parser(
         "sweep",
         help="run a grid of training runs from a YAML spec",
@@ -362,6 +374,23 @@ def _record(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export(args: argparse.Namespace) -> int:
+    import torch
+
+    from .export import check_export, export
+
+    torch.set_num_threads(1)
+    episodes = parse_int("episodes", args.episodes, 1)
+    check_export(args.run_dir, args.out)
+    done = export(args.run_dir, args.out, episodes, video=not args.no_video)
+    video = "with" if done.video else "without"
+    print(
+        f"wrote {done.path}: return {done.mean_return:.1f} ± {done.std_return:.1f} over {done.episodes} "
+        f"episodes, {video} a video"
+    )
+    return 0
+
+
 def _sweep(args: argparse.Namespace) -> int:
     import os
 
@@ -464,6 +493,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "train": _train,
             "evaluate": _evaluate,
             "record": _record,
+            "export": _export,
             "plot": _plot,
             "sweep": _sweep,
             "report": _report,

@@ -43,6 +43,18 @@ def _injected_fault(path: Path) -> None:
         raise OSError(int(code), os.strerror(int(code)), str(path))
 
 
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+# The modes open() and mkdir() give under this process's umask (mkstemp and mkdtemp give 0600 and 0700),
+# read once at import, before any thread could race on the umask.
+FILE_MODE = 0o666 & ~_umask()
+DIRECTORY_MODE = 0o777 & ~_umask()
+
+
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     path = Path(path)
     try:
@@ -52,6 +64,7 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
         raise WriteError(str(path), exc) from None
     try:
         with os.fdopen(fd, "wb") as fh:
+            os.fchmod(fh.fileno(), FILE_MODE)  # a run's files are as readable as any other file the user makes
             if _WRITE_FAULT:
                 _injected_fault(path)
             fh.write(data)

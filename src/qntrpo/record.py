@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ConfigError, WriteError
-from .io import check_writable_directory
+from .io import FILE_MODE, check_writable_directory
 from .rl.agent import PolicyOptimizer
 from .rl.envs import make_env
 
@@ -102,6 +102,7 @@ def record(
                 shape, frames = frame.shape[:2], frames + 1
 
             returns = agent.evaluate(episodes, seed=seed, on_frame=on_frame)
+        tmp.chmod(FILE_MODE)  # mkstemp's 0600 would keep the video from anyone else
         os.replace(tmp, out)
     except OSError as exc:
         raise WriteError(str(out), exc) from None

@@ -367,8 +367,16 @@ class PolicyOptimizer:
         Nothing in the file is unpickled: it is read with ``torch.load(weights_only=True)``. A checkpoint of
         an env without MuJoCo state carries the env pickled, to continue its episodes exactly; that state is
         used only with ``trusted=True`` (``qntrpo train --resume`` of one's own run directory). Otherwise
-        training on starts fresh episodes. MuJoCo states are plain numbers and are always used.
+        training on starts fresh episodes. MuJoCo states are plain numbers and are always used. ``path`` may
+        be a folder holding ``model.pt`` (a finished run directory, or a model folder of ``qntrpo export``).
         """
+        path = Path(path)
+        if path.is_dir():
+            if not (path / "model.pt").exists():
+                raise CheckpointError(
+                    f"{path} holds no model.pt: give a finished run, an exported folder or a .pt file"
+                )
+            path = path / "model.pt"
         state = load_checkpoint(path)
         algo = str(state.get("algo"))
         target = ALGORITHMS.get(algo) if cls is PolicyOptimizer else cls

@@ -1,12 +1,17 @@
-"""qntrpo record: a video of the episodes evaluate scores, its frames counted back from the file, and the
-refusals (no GL backend, a wrong suffix) before anything is written."""
+"""Sharing a model: qntrpo record (a video of the episodes evaluate scores, its frames counted back from the
+file; no GL backend or a wrong suffix refused before anything is written) and qntrpo export (a model folder
+that loads, evaluates and records like the run it came from)."""
 
 import json
 import os
 import subprocess
 
+import numpy as np
 import pytest
+import yaml
 
+from qntrpo import TRPO
+from qntrpo.io import load_checkpoint
 from test_cli import QNTRPO_BIN, qntrpo
 
 imageio = pytest.importorskip("imageio.v2")
@@ -62,3 +67,39 @@ def test_what_cannot_be_recorded_is_refused_in_one_line_with_nothing_written(tra
     assert res.returncode == 2, res.stderr
     assert res.stderr.strip().count("\n") == 0 and needle in res.stderr, res.stderr
     assert not list(tmp_path.iterdir())
+
+
+def test_an_exported_folder_is_the_model_with_its_card_curve_evaluation_and_video(trained, tmp_path):
+    shared = tmp_path / "shared"
+    res = qntrpo("export", trained, "--out", shared, "--episodes", 4)
+    assert res.returncode == 0, res.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["shared"]  # built beside, renamed when complete
+    files = {p.name for p in shared.iterdir()}
+    assert files == {
+        "model.pt",
+        "config.json",
+        "progress.csv",
+        "learning-curve.png",
+        "eval.json",
+        "video.mp4",
+        "README.md",
+    }
+    assert load_checkpoint(shared / "model.pt")["sampler"] is None
+
+    scored = json.loads((shared / "eval.json").read_text())
+    again = json.loads(qntrpo("evaluate", shared, "--episodes", 4, "--json").stdout)
+    original = json.loads(qntrpo("evaluate", trained, "--episodes", 4, "--json").stdout)
+    assert scored["returns"] == again["returns"] == original["returns"]
+
+    card = (shared / "README.md").read_text()
+    metadata = yaml.safe_load(card.split("---")[1])
+    assert metadata["library_name"] == "qntrpo" and "InvertedPendulum-v5" in metadata["tags"]
+    metric = metadata["model-index"][0]["results"][0]["metrics"][0]
+    assert metric["value"] == f"{scored['mean_return']:.2f} +/- {scored['std_return']:.2f}"
+
+    obs = np.random.default_rng(0).normal(size=(5, 4))
+    np.testing.assert_array_equal(TRPO.load(shared).predict(obs), TRPO.load(trained / "model.pt").predict(obs))
+    assert qntrpo("record", shared, "--out", tmp_path / "again.mp4").returncode == 0
+
+    refused = qntrpo("export", trained, "--out", shared)
+    assert refused.returncode == 2 and "not an empty directory" in refused.stderr
