@@ -20,7 +20,7 @@ $(VENV)/.installed-run: pyproject.toml | $(BIN)/python
 	touch $@
 
 $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
-	$(BIN)/pip install --quiet -e '.[test,sb3,ray,tensorboard,video]'
+	$(BIN)/pip install --quiet -e '.[test,sb3,ray,tensorboard,video,zoo]'
 	touch $@
 
 $(VENV)/.installed-check: pyproject.toml | $(BIN)/python

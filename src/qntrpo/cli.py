@@ -127,6 +127,12 @@ def build_parser() -> Parser:
     )
     record.add_argument("--fps", default=None, help="frames per second (default: the environment's render_fps)")
 
+    sub.add_parser(
+        "zoo",
+        help="rl-baselines3-zoo's train or enjoy with QNTRPO added (qntrpo zoo train --algo qntrpo --env ENV ...)",
+        add_help=False,
+    )
+
     export = sub.add_parser(
         "export",
         help="a self-contained model folder for sharing (model, card, curve, evaluation, video)",
@@ -487,7 +493,12 @@ def _plot(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
     try:
+        if argv[:1] == ["zoo"]:  # the zoo's own command line, parsed by the zoo
+            from .zoo import main as zoo
+
+            return zoo(argv[1:])
         args = parser.parse_args(argv)
         commands = {
             "train": _train,
