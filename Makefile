@@ -1,14 +1,14 @@
 # Entry points: `make run` (the main job: a real training run and its learning curve), `make test` (the
-# test suite; `make test-release` its long torture tests) and `make check` (lint, format and type
-# checks). Each creates .venv on first use and installs only what it needs; with .venv up to date they
-# start at once.
+# test suite; `make test-release` its long torture tests), `make check` (lint, format and type
+# checks) and `make docs` (the documentation site). Each creates .venv on first use and installs only
+# what it needs; with .venv up to date they start at once.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 RUN_DIR ?= runs/hopper-qntrpo
 RUN_STEPS ?= 300000
 
-.PHONY: run test test-release check bench clean
+.PHONY: run test test-release check docs bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -25,6 +25,10 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 
 $(VENV)/.installed-check: pyproject.toml | $(BIN)/python
 	$(BIN)/pip install --quiet -e '.[dev]'
+	touch $@
+
+$(VENV)/.installed-docs: pyproject.toml | $(BIN)/python
+	$(BIN)/pip install --quiet -e '.[docs]'
 	touch $@
 
 run: $(VENV)/.installed-run
@@ -47,8 +51,13 @@ check: $(VENV)/.installed-check
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
+# The documentation site (mkdocs.yml) into site/, every warning an error: a broken link or a docstring
+# mkdocstrings cannot read fails the build.
+docs: $(VENV)/.installed-docs
+	$(BIN)/mkdocs build --strict --quiet
+
 bench: $(VENV)/.installed-test
 	$(BIN)/python -m bench --name local
 
 clean:
-	rm -rf $(VENV) runs
+	rm -rf $(VENV) runs site
