@@ -27,6 +27,17 @@ def test_learns_inverted_pendulum_with_vecnormalize_and_logs_its_solver():
     assert mean >= 950, mean
 
 
+@pytest.mark.slow
+def test_learns_cartpole_with_discrete_actions():
+    model = QNTRPO(
+        "MlpPolicy", "CartPole-v1", n_steps=512, gae_lambda=0.98, seed=0, device="cpu", final_kl_limit=0.01,
+        inner_iterations=3,
+    )  # fmt: skip
+    model.learn(20_000)
+    mean, _ = evaluate_policy(model, gym.make("CartPole-v1"), n_eval_episodes=10, deterministic=True)
+    assert mean >= 475, mean
+
+
 def test_save_load_gives_the_same_actions_and_a_seed_repeats(tmp_path):
     def trained():
         model = QNTRPO("MlpPolicy", "Pendulum-v1", n_steps=256, seed=3, device="cpu", inner_iterations=3)
