@@ -33,29 +33,45 @@ from ..io import atomic_write_json, atomic_write_text
 from ..rl.agent import QNTRPO
 from ..rl.config import CommonConfig, QNTRPOConfig, TRPOConfig
 from ..rl.objective import SurrogateProblem
+from ..rl.presets import resolve
 from ..rl.steps import PolicyStep
 
 SETTINGS = {"batch_size": 5000, "fisher_fraction": 0.2, "fisher_precision": "float32", "final_kl_limit": 0.05}
-VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {  # name → (solver, settings that differ from the agent's)
-    "TRPO (δ = 0.01)": ("trpo", {}),
-    "TRPO (δ = 0.05, the KL of QNTRPO's checked steps)": ("trpo", {"max_kl": 0.05}),
-    "QNTRPO, paper (no final check)": ("qntrpo", {"final_kl_limit": None}),
-    "QNTRPO, final KL check 0.05": ("qntrpo", {}),
-    "QNTRPO, final KL check 0.01": ("qntrpo", {"final_kl_limit": 0.01}),
-    "QNTRPO, final KL check 0.05, B₀ = Fisher": ("qntrpo", {"initial_hessian": "fisher"}),
-    "QNTRPO, final KL check 0.05, clipped surrogate ε = 0.2": ("qntrpo", {"surrogate_clip": 0.2}),
-    "QNTRPO, final KL check 0.05, entropy bonus c = 0.01": ("qntrpo", {"entropy_coef": 0.01}),
-    "QNTRPO, final KL check 0.05, cosine curvature test, scaled B₀": (
-        "qntrpo",
-        {"curvature_test": "cosine", "scale_initial_hessian": True},
-    ),
-    "QNTRPO, final KL check 0.05, Powell-damped BFGS": ("qntrpo", {"curvature_test": "powell"}),
-    "QNTRPO, final KL check 0.05, Powell-damped BFGS, scaled B₀": (
-        "qntrpo",
-        {"curvature_test": "powell", "scale_initial_hessian": True},
-    ),
-    "QNTRPO, final KL check 0.05, 20% held out": ("qntrpo", {"holdout_fraction": 0.2}),
-}
+Variant = tuple[str, dict[str, Any]]  # (solver, settings that differ from the agent's)
+
+
+def variants(check: float, radius: float) -> dict[str, Variant]:
+    """The steps compared, for an agent whose final KL check is at ``check`` and whose inner radius is
+    ``radius`` (TRPO's δ at the same KL; QNTRPO's δ̄ larger, to show whether the check binds)."""
+    c = f"{check:g}"
+    table: dict[str, Variant] = {"TRPO (δ = 0.01)": ("trpo", {"max_kl": 0.01})} if check != 0.01 else {}
+    table |= {
+        f"TRPO (δ = {c}, the KL of QNTRPO's checked steps)": ("trpo", {"max_kl": check}),
+        "QNTRPO, paper (no final check)": ("qntrpo", {"final_kl_limit": None}),
+        f"QNTRPO, final KL check {c}": ("qntrpo", {}),
+        f"QNTRPO, final KL check {c}, δ̄ = {2 * radius:g}": ("qntrpo", {"max_radius": 2 * radius}),
+        f"QNTRPO, final KL check {c}, δ̄ = {4 * radius:g}": ("qntrpo", {"max_radius": 4 * radius}),
+    }
+    if check != 0.01:
+        table["QNTRPO, final KL check 0.01"] = ("qntrpo", {"final_kl_limit": 0.01})
+    table |= {
+        f"QNTRPO, final KL check {c}, B₀ = Fisher": ("qntrpo", {"initial_hessian": "fisher"}),
+        f"QNTRPO, final KL check {c}, clipped surrogate ε = 0.2": ("qntrpo", {"surrogate_clip": 0.2}),
+        f"QNTRPO, final KL check {c}, entropy bonus c = 0.01": ("qntrpo", {"entropy_coef": 0.01}),
+        f"QNTRPO, final KL check {c}, cosine curvature test, scaled B₀": (
+            "qntrpo",
+            {"curvature_test": "cosine", "scale_initial_hessian": True},
+        ),
+        f"QNTRPO, final KL check {c}, Powell-damped BFGS": ("qntrpo", {"curvature_test": "powell"}),
+        f"QNTRPO, final KL check {c}, Powell-damped BFGS, scaled B₀": (
+            "qntrpo",
+            {"curvature_test": "powell", "scale_initial_hessian": True},
+        ),
+        f"QNTRPO, final KL check {c}, 20% held out": ("qntrpo", {"holdout_fraction": 0.2}),
+    }
+    return table
+
+
 TOP = 10
 INNER_COLUMNS = ("steps_qn", "steps_dogleg", "steps_gd", "curvature_positive", "bfgs_updates")
 
@@ -80,14 +96,21 @@ def step_statistics(problem: SurrogateProblem, theta: torch.Tensor) -> dict[str,
     }
 
 
-def variant_step(config: QNTRPOConfig, problem: SurrogateProblem, solver: str, changes: dict[str, Any]) -> PolicyStep:
-    """The step of one variant: ``config`` with ``changes``, by TRPO (with the config's shared settings and
-    TRPO's own defaults) or by QNTRPO, on a twin of ``problem``."""
+def variant_step(
+    config: QNTRPOConfig,
+    problem: SurrogateProblem,
+    solver: str,
+    changes: dict[str, Any],
+    trpo_settings: dict[str, Any] | None = None,
+) -> PolicyStep:
+    """The step of one variant: ``config`` with ``changes``, by TRPO (with the config's shared settings,
+    then ``trpo_settings`` for TRPO's own, e.g. a preset's line search) or by QNTRPO, on a twin of
+    ``problem``."""
     from ..rl.steps import qntrpo_step, trpo_step
 
     if solver == "trpo":
         shared = {name: getattr(config, name) for name in CommonConfig.field_names()}
-        trpo = TRPOConfig(**{**shared, **changes})
+        trpo = TRPOConfig(**{**shared, **(trpo_settings or {}), **changes})
         return trpo_step(problem.twin(trpo.surrogate_clip, trpo.entropy_coef), trpo.trpo_options())
     variant = dataclasses.replace(config, **changes)
     twin = problem.twin(variant.surrogate_clip, variant.entropy_coef)
@@ -101,14 +124,16 @@ class ComparingQNTRPO(QNTRPO):
 
     compare = False
 
-    def __init__(self, *args: Any, **kwargs: Any):
+    def __init__(self, *args: Any, trpo_settings: dict[str, Any] | None = None, **kwargs: Any):
         super().__init__(*args, **kwargs)
-        self.rows: dict[str, list[dict[str, float]]] = {name: [] for name in VARIANTS}
+        self.trpo_settings = trpo_settings or {}
+        self.variants = variants(self.config.final_kl_limit or 0.05, self.config.max_radius)
+        self.rows: dict[str, list[dict[str, float]]] = {name: [] for name in self.variants}
 
     def policy_step(self, problem: SurrogateProblem) -> PolicyStep:
         if self.compare:
-            for name, (solver, changes) in VARIANTS.items():
-                step = variant_step(self.config, problem, solver, changes)
+            for name, (solver, changes) in self.variants.items():
+                step = variant_step(self.config, problem, solver, changes, self.trpo_settings)
                 details = step.details
                 kinds = {kind: float(getattr(details, kind, np.nan)) for kind in INNER_COLUMNS}
                 self.rows[name].append({**step_statistics(problem, step.theta), **kinds})
@@ -124,9 +149,11 @@ def markdown(result: dict[str, Any], command: str) -> str:
         "",
         f"Produced by `{command}`.",
         "",
-        f"A QNTRPO agent ({', '.join(f'{k} {v}' for k, v in SETTINGS.items())}) trained for "
-        f"{result['iterations']} iterations; then each variant stepped from the same θ_old on the same batch, "
-        f"for {result['batches']} batches of {SETTINGS['batch_size']} steps. Means over the batches.",
+        f"A QNTRPO agent ({result['described']}) trained for {result['iterations']} iterations; then each "
+        f"variant stepped from the same θ_old on the same batch, for {result['batches']} batches of "
+        f"{result['settings']['batch_size']} steps. Means over the batches. The KL columns are the KL of the "
+        "whole action (summed over its dimensions), whatever the steps bound: with kl_per_action_dim, δ and "
+        "the final check bound the mean per action dimension.",
         "",
         "| step | surrogate gain | top-10 share of the gain | KL mean | KL p99 | KL max | largest ratio | "
         "entropy change | inner steps QN / dogleg / gradient | inner steps with sᵀy > 0 | BFGS updates |",
@@ -152,9 +179,26 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--iterations", type=int, default=50, help="QNTRPO iterations before the comparison")
     parser.add_argument("--batches", type=int, default=5, help="batches on which the steps are compared")
     parser.add_argument("--out", required=True, help="directory for ratios.md and ratios.json")
+    parser.add_argument(
+        "--preset", default=None, help="train the agent with a preset (and TRPO's rows with its TRPO settings)"
+    )
+    parser.add_argument(
+        "--final-kl-limit", type=float, default=None, help="the agent's final KL check (default 0.05, as SETTINGS)"
+    )
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
-    agent = ComparingQNTRPO(args.env, seed=args.seed, **SETTINGS)
+    check = {} if args.final_kl_limit is None else {"final_kl_limit": args.final_kl_limit}
+    if args.preset is None:
+        settings, described = {**SETTINGS, **check}, ", ".join(f"{k} {v}" for k, v in {**SETTINGS, **check}.items())
+        trpo_settings: dict[str, Any] = {}
+    else:
+        settings = resolve(args.preset, "qntrpo", args.env, {"final_kl_limit": 0.05, **check})
+        described = f"preset {args.preset}, final_kl_limit {settings['final_kl_limit']}"
+        own = set(TRPOConfig.field_names()) - set(CommonConfig.field_names())
+        trpo_settings = {
+            k: v for k, v in resolve(args.preset, "trpo", args.env, {}).items() if k in own and k != "max_kl"
+        }
+    agent = ComparingQNTRPO(args.env, seed=args.seed, trpo_settings=trpo_settings, **settings)
     for _ in range(args.iterations):
         agent.train_iteration()
     agent.compare = True
@@ -165,7 +209,9 @@ def main(argv: list[str] | None = None) -> int:
         "seed": args.seed,
         "iterations": args.iterations,
         "batches": args.batches,
-        "settings": SETTINGS,
+        "settings": settings,
+        "described": described,
+        "trpo_settings": trpo_settings,
         "variants": agent.summary(),
     }
     agent.close()
