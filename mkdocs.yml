@@ -22,6 +22,7 @@ nav:
       - Speed settings: results/speedups/report.md
       - Small tasks: results/small/report.md
       - Step ratios: results/ratios/ratios.md
+      - Step ratios on the zoo engine: results/ratios-zoo/ratios.md
 validation:
   nav:
     omitted_files: warn
