@@ -1,16 +1,29 @@
-# The paper's experiment (its Figure 2 and Table 2): the four MuJoCo tasks (v5 here), 5 seeds,
-# 500 iterations of batch 15000, γ 0.99, λ 0.97, δ̄ 0.1, K 10; the other QNTRM parameters are the paper's
-# defaults. 4 envs × 2 algorithms × 5 seeds × 7.5M steps: a cluster job (--ray), not one for 2 cores.
-# Reproduce: qntrpo sweep experiments/paper.yaml --out runs/paper --ray auto --report docs/results/paper
-envs: [Humanoid-v5, HalfCheetah-v5, Hopper-v5, Walker2d-v5]
+# The paper's experiment (its Figure 2 and Table 2) at its own length, on the local pool in stages: the
+# paper's settings (batch 15000, γ 0.99, λ 0.97, δ̄ 0.1, K 10, no final KL check; the other QNTRM
+# parameters its defaults) with the library's measured-harmless speed settings (Fisher on a fifth of the
+# batch, docs/results/speedups), QNTRPO and TRPO, 3 seeds. Humanoid-v5 to 5.25M steps (350 iterations),
+# where the paper's QNTRPO reaches about 3000; the other tasks to 3M (200 iterations), where its curves
+# separate. 24 runs, 5.25M × 6 + 3M × 18 = 85.5M steps: about 5 hours of a 2-core machine running two at
+# a time (from the seconds per 1M steps in docs/results/1m), so in stages, each packed and committed before
+# the next (qntrpo pack runs/paper --out docs/results/paper/runs.tar.gz):
+#   qntrpo sweep experiments/paper.yaml --out runs/paper --workers 2 --until 1000000
+#   qntrpo sweep experiments/paper.yaml --out runs/paper --workers 2 --until 3000000
+#   qntrpo sweep experiments/paper.yaml --out runs/paper --workers 2 --report docs/results/paper
+# (a new machine starts each stage with qntrpo unpack docs/results/paper/runs.tar.gz --out runs/paper).
+envs:
+  Humanoid-v5: {total_steps: 5250000}
+  HalfCheetah-v5: {}
+  Hopper-v5: {}
+  Walker2d-v5: {}
 algos: [qntrpo, trpo]
-seeds: 5
-total_steps: 7500000
+seeds: 3
+total_steps: 3000000
 batch_size: 15000
 gamma: 0.99
 gae_lambda: 0.97
 max_radius: 0.1
 inner_iterations: 10
+final_kl_limit: null
 thresholds: {Humanoid-v5: 3000, HalfCheetah-v5: 1500, Hopper-v5: 2500, Walker2d-v5: 2500}
-budgets: [1000000, 3000000, 7500000]
+budgets: [1000000, 3000000, 5250000]
 eval_episodes: 10

@@ -321,7 +321,8 @@ def test_a_sweep_extended_in_stages_equals_one_run_straight_through_and_survives
     from test_reliability import assert_same_run
 
     staged, straight = tmp_path / "staged", tmp_path / "straight"
-    _sweep(write_spec(tmp_path, steps=512), staged)
+    spec = write_spec(tmp_path, steps=1024)
+    _sweep(spec, staged, "--until", "512")  # the first stage of the 1024-step spec
     check_complete(staged, steps=512)
     archive = tmp_path / "stage-1.tar.gz"  # the first stage, carried to another machine
     res = subprocess.run([QNTRPO_BIN, "pack", str(staged), "--out", str(archive)], capture_output=True, text=True)
@@ -330,7 +331,6 @@ def test_a_sweep_extended_in_stages_equals_one_run_straight_through_and_survives
     res = subprocess.run([QNTRPO_BIN, "unpack", str(archive), "--out", str(carried)], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     assert not list(carried.rglob("logs")) and len(list(carried.rglob("*.pt"))) == 8  # final checkpoint + model
-    spec = write_spec(tmp_path, steps=1024)
     res = _sweep(spec, carried)
     assert sorted(line.split()[0] for line in res.stdout.splitlines() if "(attempts" in line) == ["done"] * 4
     _sweep(spec, straight)

@@ -163,6 +163,13 @@ def build_parser() -> Parser:
     sweep.add_argument(
         "--report", default=None, metavar="REPORT_DIR", help="write the report there when the sweep ends"
     )
+    sweep.add_argument(
+        "--until",
+        default=None,
+        metavar="STEPS",
+        help="one stage of a long sweep: train every run to at most STEPS env steps (a later sweep with a "
+        "larger --until, or none, extends them from their final checkpoints)",
+    )
 
     report = sub.add_parser(
         "report",
@@ -398,6 +405,7 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
+    import dataclasses
     import os
 
     from .experiments.spec import load_spec
@@ -405,6 +413,9 @@ def _sweep(args: argparse.Namespace) -> int:
     from .io import atomic_write_text, check_writable_directory, exclusive, remove_stale_temporaries
 
     spec = load_spec(args.spec)
+    if args.until is not None:  # a stage: every cell to at most --until steps, extended by the next stage
+        until = parse_int("until", args.until, 1)
+        spec.cells = [dataclasses.replace(c, total_steps=min(c.total_steps, until)) for c in spec.cells]
     if spec.cells[0].tensorboard is not None:
         from .tensorboard import check_tensorboard
 
