@@ -22,6 +22,9 @@ if TYPE_CHECKING:
     from rich.progress import Progress
 
 
+MODEL_HELP = "a run directory (model.pt, else its newest checkpoint), a folder of qntrpo export, or a .pt file"
+
+
 class UsageError(Exception):
     pass
 
@@ -106,7 +109,7 @@ def build_parser() -> Parser:
         help="deterministic evaluation of a trained run",
         description="Run the deterministic policy (mean action / most likely action) of a run directory.",
     )
-    evaluate.add_argument("run_dir", help="a run directory (uses model.pt, else the newest checkpoint) or a .pt file")
+    evaluate.add_argument("run_dir", help=MODEL_HELP)
     evaluate.add_argument("--episodes", default="10", help="number of episodes (default 10)")
     evaluate.add_argument(
         "--seed", default=None, help="seed of the evaluation episodes (default: the run's seed + 1000003)"
@@ -119,7 +122,7 @@ def build_parser() -> Parser:
         description="Film the episodes `qntrpo evaluate` scores (same policy, same seeds) into an .mp4 file. "
         "Needs the video extra; MuJoCo renders headless with MUJOCO_GL=egl (chosen when no display is set).",
     )
-    record.add_argument("run_dir", help="a run directory (uses model.pt, else the newest checkpoint) or a .pt file")
+    record.add_argument("run_dir", help=MODEL_HELP)
     record.add_argument("--out", required=True, help="the video to write, FILE.mp4")
     record.add_argument("--episodes", default="1", help="number of episodes, one after the other (default 1)")
     record.add_argument(
