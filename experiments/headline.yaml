@@ -5,6 +5,10 @@
 # The trpo-zoo and sb3-trpo cells are those of experiments/parity.yaml (the same settings): sweeping into
 # the parity directory reuses them (qntrpo unpack docs/results/parity/runs.tar.gz --out runs/parity).
 # Reproduce: qntrpo sweep experiments/headline.yaml --out runs/parity --workers 2 --report docs/results/headline
+# Staged: stage 1 ran QNTRPO on Hopper and Walker2d (5 seeds each) and HalfCheetah to ~240k (seeds 0-1);
+# docs/results/headline/qntrpo-runs.tar.gz holds these QNTRPO runs. To go on: unpack the parity archive into
+# runs/parity, unpack this one into runs/headline-stage and move its <env>/qntrpo-zoo directories into
+# runs/parity/<env>/, then run the command above.
 envs:
   Hopper-v5: {}
   Walker2d-v5: {}
