@@ -330,7 +330,6 @@ class _Reporter:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-
     import numpy as np
     import torch
 
@@ -371,10 +370,9 @@ def _model_path(given: str) -> Path:
 
 
 def _record(args: argparse.Namespace) -> int:
-
     import torch
 
-    from .record import check_recordable, record
+    from .record import record
     from .rl.agent import PolicyOptimizer
 
     torch.set_num_threads(1)
@@ -382,8 +380,7 @@ def _record(args: argparse.Namespace) -> int:
     seed = None if args.seed is None else parse_int("seed", args.seed, 0)
     fps = None if args.fps is None else parse_int("fps", args.fps, 1)
     agent = PolicyOptimizer.load(_model_path(args.run_dir))
-    check_recordable(agent.env_id, Path(args.out))  # before any episode runs
-    video = record(agent, args.out, episodes, seed, fps)
+    video = record(agent, args.out, episodes, seed, fps)  # checks the output and GL before any episode
     returns = ", ".join(f"{r:.1f}" for r in video.returns)
     size = f"{video.width}×{video.height}"
     print(f"wrote {video.path}: {video.frames} frames of {size} at {video.fps:g} fps; returns {returns}")
@@ -393,11 +390,10 @@ def _record(args: argparse.Namespace) -> int:
 def _export(args: argparse.Namespace) -> int:
     import torch
 
-    from .export import check_export, export
+    from .export import export
 
     torch.set_num_threads(1)
     episodes = parse_int("episodes", args.episodes, 1)
-    check_export(args.run_dir, args.out)
     done = export(args.run_dir, args.out, episodes, video=not args.no_video)
     video = "with" if done.video else "without"
     print(
@@ -456,7 +452,6 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-
     from .experiments.report import build_report
     from .experiments.spec import load_spec
 

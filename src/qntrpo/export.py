@@ -7,8 +7,8 @@ code on their machine:
   the checkpoint format ``QNTRPO.load`` reads with ``torch.load(weights_only=True)``; the environments'
   states of the run are left out (training on from it starts fresh episodes);
 * ``config.json`` and ``progress.csv`` of the run, and ``learning-curve.png`` drawn from it;
-* ``eval.json`` — a deterministic evaluation of the exported model (``qntrpo evaluate --json``'s fields
-  and the model's SHA-256);
+* ``eval.json`` — a deterministic evaluation of the exported model, in the format of a report's cached
+  evaluation (episodes, returns, their mean and standard deviation, the model's SHA-256);
 * ``video.mp4`` — one evaluated episode, if this machine can render (``qntrpo record``); else left out;
 * ``README.md`` — a model card in the Hugging Face Hub's format (YAML metadata with the evaluation as a
   ``model-index`` result, then what the model is and how to load it).
@@ -20,7 +20,6 @@ temporary folder beside DIR and renamed when complete. Uploading is left to ``hu
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import shutil
@@ -29,10 +28,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from .errors import ConfigError
-from .io import DIRECTORY_MODE, atomic_write_json, atomic_write_text, check_writable_directory, save_checkpoint
+from .experiments.report import evaluate_run
+from .io import DIRECTORY_MODE, atomic_write_text, check_writable_directory, save_checkpoint
 from .rl.agent import PolicyOptimizer
 from .run import RunDirectory
 
@@ -73,28 +71,16 @@ def export(run_dir: str | Path, out: str | Path, episodes: int = 10, video: bool
         shutil.copyfile(run.config_path, staging / "config.json")
         shutil.copyfile(run.progress_path, staging / "progress.csv")
         plot_runs([run.path], staging / "learning-curve.png", title=f"{agent.algo} on {agent.env_id}")
-        returns = agent.evaluate(episodes)
-        mean, std = float(np.mean(returns)), float(np.std(returns))
-        result = {
-            "mean_return": mean,
-            "std_return": std,
-            "episodes": episodes,
-            "returns": returns,
-            "env_id": agent.env_id,
-            "algo": agent.algo,
-            "env_steps": agent.env_steps,
-            "model_sha256": hashlib.sha256((staging / "model.pt").read_bytes()).hexdigest(),
-        }
-        atomic_write_json(staging / "eval.json", result)
+        result = evaluate_run(RunDirectory(staging), episodes)  # the exported file, as a report evaluates it
         filmed = video and _film(agent, staging / "video.mp4")
-        atomic_write_text(staging / "README.md", model_card(run.read_config(), result, filmed))
+        atomic_write_text(staging / "README.md", model_card(run.read_config(), result, agent.env_steps, filmed))
         staging.chmod(DIRECTORY_MODE)  # shared as a folder made by hand would be, not mkdtemp's 0700
         if out.exists():
             out.rmdir()  # empty, checked above
         os.replace(staging, out)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
-    return Export(out, mean, std, episodes, filmed)
+    return Export(out, result["mean_return"], result["std_return"], episodes, filmed)
 
 
 def _film(agent: PolicyOptimizer, path: Path) -> bool:
@@ -108,7 +94,7 @@ def _film(agent: PolicyOptimizer, path: Path) -> bool:
     return True
 
 
-def model_card(config: dict[str, Any], result: dict[str, Any], video: bool) -> str:
+def model_card(config: dict[str, Any], result: dict[str, Any], env_steps: int, video: bool) -> str:
     """The folder's README.md: Hugging Face Hub metadata, then the model, its result and how to use it."""
     algo, env_id = config["algo"], config["env_id"]
     name = {"qntrpo": "QNTRPO", "trpo": "TRPO"}.get(algo, algo)
@@ -145,7 +131,7 @@ def model_card(config: dict[str, Any], result: dict[str, Any], video: bool) -> s
     body = f"""
 # {name} on {env_id}
 
-A policy trained with qntrpo's {name} for {result["env_steps"]} environment steps (seed {config["seed"]}{preset}).
+A policy trained with qntrpo's {name} for {env_steps} environment steps (seed {config["seed"]}{preset}).
 Deterministic evaluation (the Gaussian mean, the observation normaliser frozen): **{score}** over
 {result["episodes"]} episodes (`eval.json`).
 
