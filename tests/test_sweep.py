@@ -1,5 +1,6 @@
 """Sweeps: spec validation, resumable local runs, and the Ray backend on a real local cluster with a worker killed."""
 
+import json
 import os
 import shutil
 import signal
@@ -216,7 +217,8 @@ def test_the_sb3_peer_runs_in_the_same_sweep_and_report(tmp_path):
     pytest.importorskip("sb3_contrib")
     spec = tmp_path / "peer.yaml"
     spec.write_text(
-        "envs: [CartPole-v1]\nalgos: [trpo, sb3-trpo, sb3-qntrpo]\nseeds: [0]\ntotal_steps: 4096\n"
+        "envs: {CartPole-v1: {sb3-qntrpo: {final_kl_limit: 0.02}}}\n"
+        "algos: {trpo: {}, sb3-trpo: {}, sb3-qntrpo: {inner_iterations: 3}}\nseeds: [0]\ntotal_steps: 4096\n"
         "batch_size: 1024\nn_envs: 2\neval_episodes: 1\nbudgets: [2048]\n"
     )
     out = tmp_path / "sweep"
@@ -231,7 +233,11 @@ def test_the_sb3_peer_runs_in_the_same_sweep_and_report(tmp_path):
     progress = pd.read_csv(peer / "progress.csv")
     assert list(progress["env_steps"]) == [2048, 4096]  # rl-zoo: 2 envs × 1024 steps per iteration
     assert (peer / "model.zip").exists()
-    assert (out / "CartPole-v1" / "sb3-qntrpo" / "seed-0" / "model.zip").exists()  # QNTRM's step inside SB3
+    qntrpo_peer = out / "CartPole-v1" / "sb3-qntrpo" / "seed-0"
+    assert (qntrpo_peer / "model.zip").exists()  # QNTRM's step inside SB3
+    recorded = json.loads((qntrpo_peer / "config.json").read_text())["hyperparameters"]
+    assert recorded["inner_iterations"] == 3 and recorded["final_kl_limit"] == 0.02  # the label's, the env's
+    assert recorded["max_radius"] == 0.1 and recorded["target_kl"] == 0.01  # the class's, the zoo's
     report = (tmp_path / "report" / "report.md").read_text()
     assert "| sb3-trpo | 1/1 |" in report and "| trpo | 1/1 |" in report and "| sb3-qntrpo | 1/1 |" in report
     # The policy-step table lists our TRPO (no inner steps) but not the peer, whose progress has no step details.
@@ -239,10 +245,25 @@ def test_the_sb3_peer_runs_in_the_same_sweep_and_report(tmp_path):
     assert "| trpo | " + "0.0" in report.split("QN steps")[1] and "| — | — | — | — |" in report
 
 
+@pytest.mark.parametrize(
+    ("algo", "flags", "named"),
+    [
+        ("sb3-trpo", ["--max-radius", "0.4"], "--max-radius: settings of --algo sb3-qntrpo"),
+        ("sb3-qntrpo", ["--max-radius", "-1"], "--max-radius must be > 0"),
+        ("sb3-qntrpo", ["--curvature-test", "sometimes"], "--curvature-test"),
+    ],
+)
+def test_a_peer_refuses_a_step_setting_it_cannot_use_before_any_work(tmp_path, algo, flags, named):
+    pytest.importorskip("sb3_contrib")
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "qntrpo.experiments.peer", "--algo", algo, "--env", "Hopper-v5"]
+    res = subprocess.run([*cmd, "--total-steps", "2048", "--out", str(out), *flags], capture_output=True, text=True)
+    assert res.returncode == 2 and named in res.stderr, res.stderr
+    assert not out.exists()
+
+
 def _comparable_metrics(path):
     """metrics.json without the wall times, which no two sweeps share."""
-    import json
-
     metrics = json.loads(path.read_text())
     for env in metrics.values():
         for label in env.values():

@@ -38,15 +38,9 @@ from torch.func import functional_call
 from torch.nn import functional as F
 
 from .errors import ConfigError
-from .rl.config import QNTRM_NAMES, QNTRPOConfig
+from .rl.config import QNTRPO_STEP_SETTINGS, QNTRPOConfig
 from .rl.objective import Surrogate
 from .rl.steps import QNTRMDetails, qntrpo_step
-
-QNTRM_ARGUMENTS = (
-    *[name for name in QNTRM_NAMES if name not in ("cg_damping", "cg_iterations")],
-    "final_kl_limit",
-    "holdout_fraction",
-)
 
 
 class _Distribution(nn.Module):
@@ -152,7 +146,7 @@ class QNTRPO(TRPO):
         holdout_fraction: float = 0.0,
         **trpo_kwargs: Any,
     ):
-        qntrm = {name: value for name, value in locals().items() if name in QNTRM_ARGUMENTS}
+        qntrm = {name: value for name, value in locals().items() if name in QNTRPO_STEP_SETTINGS}
         self.qntrm_settings = qntrm
         self._config(trpo_kwargs.get("cg_damping", 0.1), trpo_kwargs.get("cg_max_steps", 15))  # refuse bad input first
         super().__init__(policy, env, **trpo_kwargs)

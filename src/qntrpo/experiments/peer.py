@@ -23,7 +23,9 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import ConfigError, flag
 from ..io import atomic_write_json, atomic_write_text
+from ..rl.config import QNTRPO_STEP_SETTINGS, QNTRPOConfig
 
 ZOO_MUJOCO = {
     "n_envs": 2,
@@ -56,6 +58,11 @@ def peer_class(algo: str) -> Any:
     return TRPO
 
 
+def peer_settings(algo: str) -> set[str]:
+    """The settings a peer takes: the rl-zoo hyperparameters, and for sb3-qntrpo its policy step's."""
+    return set(ZOO_MUJOCO) | (set(QNTRPO_STEP_SETTINGS) if algo == "sb3-qntrpo" else set())
+
+
 def zoo_hyperparameters(env_id: str) -> dict[str, Any]:
     params = dict(ZOO_MUJOCO)
     params.update(ZOO_OVERRIDES.get(env_id.split("-")[0], {}))
@@ -67,8 +74,6 @@ def _require_sb3():
         import sb3_contrib  # noqa: F401
         import stable_baselines3  # noqa: F401
     except ImportError:
-        from ..errors import ConfigError
-
         raise ConfigError("the sb3-trpo peer needs sb3-contrib: pip install 'qntrpo[sb3]'") from None
 
 
@@ -144,8 +149,21 @@ def main(argv: list[str] | None = None) -> int:
     )
     for key in ZOO_MUJOCO:
         parser.add_argument("--" + key.replace("_", "-"), type=type(ZOO_MUJOCO[key]), default=None)
+    step_settings = sorted(peer_settings("sb3-qntrpo") - set(ZOO_MUJOCO))
+    for key in step_settings:
+        parser.add_argument("--" + key.replace("_", "-"), default=None, help="sb3-qntrpo's policy step")
     args = parser.parse_args(argv)
-    _require_sb3()
+    step = {key: getattr(args, key) for key in step_settings if getattr(args, key) is not None}
+    try:
+        _require_sb3()
+        if step and args.algo != "sb3-qntrpo":
+            raise ConfigError(f"{', '.join(map(flag, step))}: settings of --algo sb3-qntrpo, not of {args.algo}")
+        if step:  # checked and converted as the class checks them, before any work
+            config = QNTRPOConfig.from_dict(step)
+            step = {key: getattr(config, key) for key in step}
+    except ConfigError as exc:
+        print(f"error: {exc.for_cli()}", file=sys.stderr)
+        return 2
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecNormalize
@@ -156,6 +174,7 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     params = zoo_hyperparameters(args.env)
     params.update({k: v for k, v in vars(args).items() if k in ZOO_MUJOCO and v is not None})
+    params.update(step)
     run = RunDirectory(args.out)
     checkpoints = run.checkpoint_dir
     rows: list[dict[str, Any]] = []
@@ -174,6 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         run.path.mkdir(parents=True, exist_ok=True)
         model = peer_class(args.algo)("MlpPolicy", train_env, seed=args.seed, device="cpu", **params)
+        params.update(getattr(model, "qntrm_settings", {}))  # sb3-qntrpo records every step setting
         atomic_write_json(
             run.config_path,
             {

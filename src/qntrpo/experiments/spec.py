@@ -33,6 +33,9 @@ out. Each cell runs as ``qntrpo train`` into ``DIR/<env>/<label>/seed-<s>/``.
     algos:
       qntrpo: {grid: {max_radius: [0.05, 0.1, 0.2], batch_size: [2048, 5000, 15000]}}
 
+The peers ``sb3-trpo`` and ``sb3-qntrpo`` (:mod:`qntrpo.experiments.peer`) run with rl-zoo's settings and
+take only their label's own keys (and an env's mapping under that label): the zoo's hyperparameters
+and, for ``sb3-qntrpo``, its policy step's settings (``max_radius``, ``final_kl_limit``, ...).
 ``tensorboard: DIR`` (top level) logs every run to TensorBoard under ``DIR/<env>/<label>/seed-<s>``
 (``qntrpo train --tensorboard``; a relative DIR is taken from where the sweep is started).
 
@@ -205,9 +208,9 @@ def load_spec(path: str | Path) -> Spec:
                     f"algos.{base}: unknown algorithm {algo!r}; choose from "
                     f"{', '.join([*CONFIGS, *PEER_ALGOS])} (or set its algo key)"
                 )
-            from .peer import ZOO_MUJOCO
+            from .peer import peer_settings
 
-            peer_keys = set(ZOO_MUJOCO) if algo in PEER_ALGOS else set()
+            peer_keys = peer_settings(algo) if algo in PEER_ALGOS else set()
             _check_keys(algo_over, f"algos.{base}", hyper | CELL_KEYS | {"algo"} | peer_keys)
             merged = {
                 **top,
@@ -226,7 +229,8 @@ def load_spec(path: str | Path) -> Spec:
                 params = resolve(preset, algo, env, given)
                 CONFIGS[algo].from_dict(params)
             else:  # a peer keeps its own (rl-zoo) settings; only its label's own keys override them
-                params = {k: v for k, v in algo_over.items() if k in peer_keys}
+                own = {**algo_over, **pair_overrides.get(base, {})}
+                params = {k: v for k, v in own.items() if k in peer_keys}
             for seed in seeds:
                 cells.append(Cell(env, label, algo, seed, total, params, preset, board))
     budgets = raw.get("budgets", [250_000, 500_000, 1_000_000])

@@ -47,6 +47,15 @@ QNTRM_NAMES: dict[str, str] = {  # QNTRPOConfig field → QNTRMOptions field
 INITIAL_HESSIANS: dict[str, str | float] = {"identity": 1.0, "fisher": "metric"}  # config value → QNTRMOptions value
 
 
+# The settings of QNTRPO's policy step besides the metric's damping and CG iterations (TRPO's own
+# ``cg_damping`` and ``cg_iterations``): what ``qntrpo.sb3.QNTRPO`` takes as keyword arguments.
+QNTRPO_STEP_SETTINGS = (
+    *[name for name in QNTRM_NAMES if name not in ("cg_damping", "cg_iterations")],
+    "final_kl_limit",
+    "holdout_fraction",
+)
+
+
 def _meta(help: str, **kw: Any) -> dict[str, Any]:
     return {"help": help, **kw}
 
