@@ -185,6 +185,35 @@ def test_qntrm_converges_on_a_convex_quadratic_in_few_iterations():
     torch.testing.assert_close(exact.x, x_star, rtol=0, atol=1e-8)
 
 
+def test_a_guard_keeps_every_iterate_inside_a_ball_around_the_start_by_rejection():
+    """A guard that refuses ‖x − x₀‖ > ρ: every accepted iterate stays in the ball, each refused trial is a
+    rejection that names the guard and shrinks the radius, and the loop still descends inside the ball;
+    unguarded, the same loop leaves the ball."""
+    n = 6
+    a, b = spd(n, cond=10.0, seed=3), torch.linspace(-1, 1, n)
+    opts = QNTRMOptions(max_iter=20, max_radius=1.0, initial_radius=0.2, initial_hessian=1.0, damping=0.0)
+    x0, ball = torch.zeros(n), 0.5
+    free = minimize_qntrm(quadratic(a, b), x0, lambda x: lambda v: v, opts)
+    assert float(free.x.norm()) > ball
+
+    iterates = []
+    guarded = minimize_qntrm(
+        quadratic(a, b),
+        x0,
+        lambda x: lambda v: v,
+        opts,
+        callback=lambda x, r: iterates.append(x.clone()) or False,
+        guard=lambda x: "outside the ball" if float(x.norm()) > ball else "",
+    )
+    assert all(float(x.norm()) <= ball for x in iterates)
+    refused = [r for r in guarded.history if r.reason == "outside the ball"]
+    assert refused and all(not r.accepted and r.nu == -math.inf for r in refused)
+    for before, after in itertools.pairwise(guarded.history):
+        if before.reason == "outside the ball":
+            assert after.radius == pytest.approx(opts.shrink_factor * before.radius)
+    assert guarded.fun < quadratic(a, b)(x0)[0] and guarded.n_accepted >= 1
+
+
 def rosenbrock(x):
     x = x.detach().requires_grad_(True)
     f = (1 - x[0]) ** 2 + 100 * (x[1] - x[0] ** 2) ** 2

@@ -1,5 +1,7 @@
 """The RL engine: distributions, Fisher products, GAE, the sampler's episode edges, and the two policy steps."""
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -330,6 +332,24 @@ def test_qntrpo_step_improves_the_surrogate_and_respects_the_final_kl_limit():
     assert problem.kl(limited.theta) <= limit
     assert problem.loss(limited.theta) < problem.loss(problem.theta_old)
     assert "final KL check" in limited.reason
+
+
+def test_the_ratio_and_inner_kl_guards_bound_the_whole_step_while_qntrm_runs():
+    problem = gaussian_problem(n=500)
+    opts = QNTRMOptions(initial_radius=0.05, max_radius=0.4)
+    free = qntrpo_step(problem, opts)
+    largest = float(problem.log_ratio(free.theta).abs().max().exp())
+    assert largest > 1.5 and free.kl > 0.01 and free.details.inner_guarded == 0
+
+    by_ratio = qntrpo_step(problem, opts, ratio_limit=1.5)
+    assert by_ratio.accepted and by_ratio.details.inner_guarded >= 1 and "inner ratio guard" in by_ratio.reason
+    assert float(problem.log_ratio(by_ratio.theta).abs().max()) <= math.log(1.5)
+    by_kl = qntrpo_step(problem, opts, inner_kl_limit=0.01)
+    assert by_kl.accepted and by_kl.details.inner_guarded >= 1 and "inner KL guard" in by_kl.reason
+    assert by_kl.kl <= 0.01
+    for step in (by_ratio, by_kl):
+        assert problem.loss(step.theta) < problem.loss(problem.theta_old)
+        assert step.details.inner_guarded <= step.details.inner_rejected
 
 
 def test_predict_save_load_round_trip(tmp_path):

@@ -14,7 +14,8 @@ Install with ``pip install 'qntrpo[sb3]'``::
 Every QNTRM setting is a keyword argument with the name and default of :class:`qntrpo.QNTRPOConfig`
 (``inner_iterations``, ``max_radius``, ``initial_radius``, ``accept_ratio``, ``expand_ratio``,
 ``shrink_factor``, ``expand_factor``, ``min_curvature``, ``curvature_test``, ``scale_initial_hessian``,
-``trust_region``, ``initial_hessian``, ``bfgs_cg_iterations``, ``final_kl_limit``, ``holdout_fraction``);
+``trust_region``, ``initial_hessian``, ``bfgs_cg_iterations``, ``final_kl_limit``, ``holdout_fraction``,
+``inner_kl_limit``, ``ratio_limit``);
 the damping of the metric is TRPO's ``cg_damping`` and its CG iterations TRPO's ``cg_max_steps``. The KL is
 measured as sb3-contrib measures it (per action dimension for Box actions). The solver's diagnostics are
 logged under ``train/`` (``inner_accepted``, ``bfgs_updates``, ``steps_qn``, ``steps_dogleg``,
@@ -94,6 +95,11 @@ class _RolloutProblem(Surrogate):
         with torch.no_grad():
             return float(kl_divergence(self.old, self._distribution(theta, self.obs)).mean())
 
+    def log_ratio(self, theta: torch.Tensor) -> torch.Tensor:
+        """log π_θ(a_i|s_i) − log π_old(a_i|s_i) for every sample."""
+        with torch.no_grad():
+            return self._distribution(theta, self.obs).log_prob(self.actions) - self.old_log_prob
+
     def fisher_at(self, theta: torch.Tensor) -> Any:
         """v ↦ ∇²KL(π_θ ‖ π_θ')|θ'=θ · v by double back-propagation, from a graph built here at θ."""
         at = theta.detach().clone().requires_grad_(True)
@@ -144,6 +150,8 @@ class QNTRPO(TRPO):
         bfgs_cg_iterations: int = 50,
         final_kl_limit: float | None = None,
         holdout_fraction: float = 0.0,
+        inner_kl_limit: float | None = None,
+        ratio_limit: float | None = None,
         **trpo_kwargs: Any,
     ):
         qntrm = {name: value for name, value in locals().items() if name in QNTRPO_STEP_SETTINGS}
@@ -179,13 +187,8 @@ class QNTRPO(TRPO):
         problem = _RolloutProblem(
             self.policy, names, obs, actions, rollout.old_log_prob[:: self.sub_sampling_factor], advantages
         )
-        step = qntrpo_step(
-            problem,
-            config.qntrm_options(),
-            config.final_kl_limit,
-            config.holdout_fraction,
-            torch.Generator().manual_seed(int(self.num_timesteps)),
-        )
+        generator = torch.Generator().manual_seed(int(self.num_timesteps))
+        step = qntrpo_step(problem, config.qntrm_options(), generator=generator, **config.step_guards())
         with torch.no_grad():
             params = dict(self.policy.named_parameters())
             pieces = step.theta.split([params[n].numel() for n in names])

@@ -68,6 +68,13 @@ def variants(check: float, radius: float) -> dict[str, Variant]:
             {"curvature_test": "powell", "scale_initial_hessian": True},
         ),
         f"QNTRPO, final KL check {c}, 20% held out": ("qntrpo", {"holdout_fraction": 0.2}),
+        f"QNTRPO, final KL check {c}, inner KL guard {c}": ("qntrpo", {"inner_kl_limit": check}),
+        f"QNTRPO, final KL check {c}, ratio guard c = 4": ("qntrpo", {"ratio_limit": 4.0}),
+        f"QNTRPO, final KL check {c}, ratio guard c = 2": ("qntrpo", {"ratio_limit": 2.0}),
+        f"QNTRPO, final KL check {c}, ratio guard c = 2, inner KL guard {c}": (
+            "qntrpo",
+            {"ratio_limit": 2.0, "inner_kl_limit": check},
+        ),
     }
     return table
 
@@ -115,7 +122,7 @@ def variant_step(
     variant = dataclasses.replace(config, **changes)
     twin = problem.twin(variant.surrogate_clip, variant.entropy_coef)
     split = torch.Generator().manual_seed(0)  # the held-out split of a variant, not the agent's stream
-    return qntrpo_step(twin, variant.qntrm_options(), variant.final_kl_limit, variant.holdout_fraction, split)
+    return qntrpo_step(twin, variant.qntrm_options(), generator=split, **variant.step_guards())
 
 
 class ComparingQNTRPO(QNTRPO):

@@ -29,6 +29,11 @@ Choices the paper leaves open (``docs/design.md`` gives the reasons for the defa
 * ``curvature_test`` and ``scale_initial`` — when a pair enters B and at what scale B₀ is
   (:mod:`qntrpo.optim.bfgs`): the paper's sᵀy ≥ κ with B₀ as given by default.
 
+``guard(x_trial)``, if given, is asked about every trial point the ratio test would accept; a non-empty
+answer (the reason) rejects it as a failed ratio test does (ν = −∞, δ shrinks, B still takes the pair).
+It keeps a constraint that the model does not know by rejection, e.g. a bound on the distance of every
+iterate from x₀ rather than of each step from the last iterate.
+
 ``callback(x, record)``, if given, is called after every iteration with the current (last accepted)
 iterate and the iteration's record; returning True stops the loop with status ``"callback"``.
 """
@@ -171,7 +176,7 @@ class IterationRecord:
     ``f`` and ``grad_norm`` are at x_k (before the step); ``radius`` is δ_k (the radius used);
     ``nu`` the ratio ν_k; ``kind`` the dogleg branch; ``curvature`` s_kᵀy_k (NaN where the trial gradient is
     not finite; negative where f curves down along the step); ``bfgs_updated`` whether (s_k, y_k) entered B;
-    ``reason`` is empty or says why a step was rejected without a ratio (non-finite trial values).
+    ``reason`` is empty or says why a step was rejected without a ratio (non-finite trial values, the guard).
     """
 
     k: int
@@ -252,6 +257,7 @@ def minimize_qntrm(
     metric_at: MetricAt,
     options: QNTRMOptions | None = None,
     callback: Callable[[torch.Tensor, IterationRecord], bool] | None = None,
+    guard: Callable[[torch.Tensor], str] | None = None,
 ) -> QNTRMResult:
     """Minimise f from ``x0`` with QNTRM.
 
@@ -261,6 +267,7 @@ def minimize_qntrm(
         metric_at: x ↦ (v ↦ F(x)·v), the undamped metric at x; damping is added here.
         options: :class:`QNTRMOptions`; the paper's values by default.
         callback: ``(x, record) ↦ stop``, called after every iteration with the current iterate.
+        guard: ``x_trial ↦ reason``, a non-empty reason rejecting a trial point the ratio test accepts.
     """
     opts = options or QNTRMOptions()
     products = [0]
@@ -314,6 +321,10 @@ def minimize_qntrm(
             nu, reason = -math.inf, "model predicts no decrease"
         else:
             nu = actual / step.predicted_change
+        if guard is not None and nu >= opts.accept_ratio:
+            reason = guard(x_trial)
+            if reason:
+                nu = -math.inf
 
         accepted = nu >= opts.accept_ratio
         radius_used = radius

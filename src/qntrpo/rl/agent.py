@@ -445,7 +445,7 @@ class QNTRPO(PolicyOptimizer):
 
     def policy_step(self, problem: SurrogateProblem) -> PolicyStep:
         cfg = self.config
-        return qntrpo_step(problem, cfg.qntrm_options(), cfg.final_kl_limit, cfg.holdout_fraction, self.torch_generator)
+        return qntrpo_step(problem, cfg.qntrm_options(), generator=self.torch_generator, **cfg.step_guards())
 
 
 ALGORITHMS: dict[str, type[PolicyOptimizer]] = {"trpo": TRPO, "qntrpo": QNTRPO}

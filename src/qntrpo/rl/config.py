@@ -49,10 +49,10 @@ INITIAL_HESSIANS: dict[str, str | float] = {"identity": 1.0, "fisher": "metric"}
 
 # The settings of QNTRPO's policy step besides the metric's damping and CG iterations (TRPO's own
 # ``cg_damping`` and ``cg_iterations``): what ``qntrpo.sb3.QNTRPO`` takes as keyword arguments.
+QNTRPO_STEP_GUARDS = ("final_kl_limit", "holdout_fraction", "inner_kl_limit", "ratio_limit")
 QNTRPO_STEP_SETTINGS = (
     *[name for name in QNTRM_NAMES if name not in ("cg_damping", "cg_iterations")],
-    "final_kl_limit",
-    "holdout_fraction",
+    *QNTRPO_STEP_GUARDS,
 )
 
 
@@ -337,10 +337,32 @@ class QNTRPOConfig(CommonConfig):
             optional=True,
         ),
     )
+    inner_kl_limit: float | None = field(
+        default=None,
+        metadata=_meta(
+            "if set, reject an inner step whose trial point's actual KL(π_old‖π) exceeds it, so that the whole "
+            "step stays within it while QNTRM runs; none = off (the paper)",
+            positive=True,
+            optional=True,
+        ),
+    )
+    ratio_limit: float | None = field(
+        default=None,
+        metadata=_meta(
+            "if set (c > 1), reject an inner step that moves any sample's ratio π/π_old out of [1/c, c]; "
+            "none = off (the paper)",
+            above=1,
+            optional=True,
+        ),
+    )
 
     @property
     def algo(self) -> str:
         return "qntrpo"
+
+    def step_guards(self) -> dict[str, Any]:
+        """The keyword arguments of :func:`~qntrpo.rl.steps.qntrpo_step` besides QNTRM's options."""
+        return {name: getattr(self, name) for name in QNTRPO_STEP_GUARDS}
 
     def _check_relations(self) -> None:
         super()._check_relations()

@@ -166,6 +166,11 @@ class SurrogateProblem(Surrogate):
             kl = self.dist.kl(self.old_params, self._dist_params(theta, self.obs)).mean()
             return float(kl) * self.kl_scale
 
+    def log_ratio(self, theta: torch.Tensor) -> torch.Tensor:
+        """log π_θ(a_i|s_i) − log π_old(a_i|s_i) for every sample."""
+        with torch.no_grad():
+            return self.dist.log_prob(self._dist_params(theta, self.obs), self.actions) - self.old_log_prob
+
     def entropy(self, theta: torch.Tensor) -> float:
         with torch.no_grad():
             return float(self.dist.entropy(self._dist_params(theta, self.obs)).mean())

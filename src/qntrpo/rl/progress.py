@@ -46,6 +46,7 @@ COLUMNS: tuple[Column, ...] = (
     Column("inner_iterations", "QNTRM iterations", ("qntrpo",)),
     Column("inner_accepted", "accepted inner steps", ("qntrpo",)),
     Column("inner_rejected", "rejected inner steps", ("qntrpo",)),
+    Column("inner_guarded", "of which rejected by inner_kl_limit or ratio_limit", ("qntrpo",)),
     Column("bfgs_updates", "inner iterations whose (s, y) pair entered the BFGS model", ("qntrpo",)),
     Column("curvature_positive", "inner steps along which the surrogate curved up, sᵀy > 0", ("qntrpo",)),
     Column("steps_qn", "inner steps that were the full quasi-Newton step", ("qntrpo",)),

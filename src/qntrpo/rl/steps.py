@@ -8,6 +8,13 @@
   the metric F(θ_k) of the current inner iterate; optionally, a final check of the actual KL, and
   optionally a held-out part of the batch that stops the inner loop (below).
 
+Two guards bound the whole step from θ_old while QNTRM runs, not only each inner step from the last
+iterate: an inner step whose trial point has an actual D̄_KL(θ_old ‖ θ) above ``inner_kl_limit``, or a
+sample whose importance ratio π_θ/π_old leaves [1/c, c] for c = ``ratio_limit``, is rejected and the
+radius shrinks (:func:`qntrpo.optim.minimize_qntrm`'s ``guard``). The ratio guard answers the failure
+``docs/design.md`` diagnosed at small batches directly: the inner steps' positive feedback (the gradient
+of r·Â weights each sample by its ratio r) cannot make a few samples carry the step.
+
 A held-out fraction h answers the failure ``docs/design.md`` found at small batches, inner steps that fit
 the surrogate on a few samples: QNTRM minimises f on the other 1 − h of the batch, each accepted inner
 iterate is scored by f on the held-out part, the loop stops at the first accepted iterate that scores
@@ -42,6 +49,7 @@ class PolicyProblem(Protocol):
     def loss(self, theta: torch.Tensor) -> float: ...
     def loss_and_grad(self, theta: torch.Tensor) -> tuple[float, torch.Tensor]: ...
     def kl(self, theta: torch.Tensor) -> float: ...
+    def log_ratio(self, theta: torch.Tensor) -> torch.Tensor: ...
     def fisher_at(self, theta: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]: ...
     def restricted(self, rows: torch.Tensor) -> PolicyProblem: ...
 
@@ -114,13 +122,15 @@ class TRPODetails:
 
 @dataclass(frozen=True)
 class QNTRMDetails:
-    """QNTRM's inner loop: iterations, accepted and rejected steps, BFGS pairs taken, inner steps along which
-    f curved up (sᵀy > 0, the only ones an undamped BFGS can use), the dogleg branches (quasi-Newton, scaled
-    gradient, dogleg), the radius after the last iteration and the solver's status."""
+    """QNTRM's inner loop: iterations, accepted and rejected steps (of those, rejected by a guard), BFGS pairs
+    taken, inner steps along which f curved up (sᵀy > 0, the only ones an undamped BFGS can use), the dogleg
+    branches (quasi-Newton, scaled gradient, dogleg), the radius after the last iteration and the solver's
+    status."""
 
     inner_iterations: int
     inner_accepted: int
     inner_rejected: int
+    inner_guarded: int
     bfgs_updates: int
     curvature_positive: int
     steps_qn: int
@@ -177,12 +187,17 @@ def qntrpo_step(
     final_kl_limit: float | None = None,
     holdout_fraction: float = 0.0,
     generator: torch.Generator | None = None,
+    *,
+    inner_kl_limit: float | None = None,
+    ratio_limit: float | None = None,
 ) -> PolicyStep:
     theta0 = problem.theta_old
+    guards = (inner_kl_limit, ratio_limit)
     if holdout_fraction > 0:
-        result, theta, f0, f = _qntrm_with_holdout(problem, opts, holdout_fraction, generator)
+        result, theta, f0, f = _qntrm_with_holdout(problem, opts, holdout_fraction, generator, guards)
     else:
-        result = minimize_qntrm(problem.loss_and_grad, theta0, problem.fisher_at, opts)
+        guard = _guard(problem, *guards)
+        result = minimize_qntrm(problem.loss_and_grad, theta0, problem.fisher_at, opts, guard=guard)
         theta, f = result.x, result.fun
         f0 = result.history[0].f if result.history else result.fun
     kinds = result.kind_counts()
@@ -190,6 +205,7 @@ def qntrpo_step(
         inner_iterations=result.nit,
         inner_accepted=result.n_accepted,
         inner_rejected=result.nit - result.n_accepted,
+        inner_guarded=sum(r.reason in (KL_GUARD, RATIO_GUARD) for r in result.history),
         bfgs_updates=result.n_bfgs_updates,
         curvature_positive=sum(r.curvature > 0 for r in result.history),
         steps_qn=kinds[QN],
@@ -212,8 +228,33 @@ def qntrpo_step(
     return PolicyStep(theta, -f0, -f, kl, accepted, "; ".join(reasons), result.n_cg_iterations, details)
 
 
+KL_GUARD, RATIO_GUARD = "inner KL guard", "inner ratio guard"
+
+
+def _guard(
+    problem: PolicyProblem, inner_kl_limit: float | None, ratio_limit: float | None
+) -> Callable[[torch.Tensor], str] | None:
+    """QNTRM's guard for the two bounds on the distance of a trial point θ from θ_old (module docstring)."""
+    if inner_kl_limit is None and ratio_limit is None:
+        return None
+    log_limit = math.inf if ratio_limit is None else math.log(ratio_limit)
+
+    def guard(theta: torch.Tensor) -> str:
+        if ratio_limit is not None and not float(problem.log_ratio(theta).abs().max()) <= log_limit:
+            return RATIO_GUARD
+        if inner_kl_limit is not None and not problem.kl(theta) <= inner_kl_limit:
+            return KL_GUARD
+        return ""
+
+    return guard
+
+
 def _qntrm_with_holdout(
-    problem: PolicyProblem, opts: QNTRMOptions, fraction: float, generator: torch.Generator | None
+    problem: PolicyProblem,
+    opts: QNTRMOptions,
+    fraction: float,
+    generator: torch.Generator | None,
+    guards: tuple[float | None, float | None],
 ) -> tuple[QNTRMResult, torch.Tensor, float, float]:
     """QNTRM on a random 1 − ``fraction`` of the batch, stopped by the held-out rest: the result, the best
     iterate by the held-out f, and f on the whole batch at θ_old and there. The sub-problems' evaluations
@@ -234,7 +275,9 @@ def _qntrm_with_holdout(
             return False
         return True
 
-    result = minimize_qntrm(fit.loss_and_grad, problem.theta_old, fit.fisher_at, opts, stop_when_held_out_worsens)
+    result = minimize_qntrm(
+        fit.loss_and_grad, problem.theta_old, fit.fisher_at, opts, stop_when_held_out_worsens, _guard(fit, *guards)
+    )
     theta = best_x
     f0, f = problem.loss(problem.theta_old), problem.loss(theta)
     problem.n_fun += fit.n_fun + held.n_fun
