@@ -1,19 +1,28 @@
-# The headline (the fair-test issue): the best QNTRPO configuration of the screen (docs/results/fair-screen:
-# the zoo engine, δ̄ 0.4, K 10, the final KL check at TRPO's target), our TRPO with the zoo preset and
-# sb3-contrib's TRPO with the rl-zoo settings, 1M steps, 5 seeds, the same final evaluation (10
-# deterministic episodes) and AUC (mean training return over the run) for all three.
+# The headline (the fair-test issue): the best QNTRPO configuration of the screens, our TRPO with the zoo
+# preset and sb3-contrib's TRPO with the rl-zoo settings, 1M steps, 5 seeds, the same final evaluation
+# (10 deterministic episodes) and AUC (mean training return over the run) for all.
+# qntrpo-zoo-innerkl is the second screen's best (docs/results/guard-screen): the zoo engine, δ̄ 0.4, K 10,
+# the inner KL guard and the final KL check both at TRPO's target (0.01 per action dimension, HalfCheetah
+# 0.04). qntrpo-zoo is the first screen's best (docs/results/fair-screen), the same without the guard; its
+# HalfCheetah cells were left out when the guard superseded it.
 # The trpo-zoo and sb3-trpo cells are those of experiments/parity.yaml (the same settings): sweeping into
-# the parity directory reuses them (qntrpo unpack docs/results/parity/runs.tar.gz --out runs/parity).
+# the parity directory reuses them (qntrpo unpack docs/results/parity/runs.tar.gz --out runs/parity, and
+# docs/results/headline/qntrpo-runs.tar.gz into the same tree for the QNTRPO cells).
 # Reproduce: qntrpo sweep experiments/headline.yaml --out runs/parity --workers 2 --report docs/results/headline
-# Staged: stage 1 ran QNTRPO on Hopper and Walker2d (5 seeds each) and HalfCheetah to ~240k (seeds 0-1);
-# docs/results/headline/qntrpo-runs.tar.gz holds these QNTRPO runs. To go on: unpack the parity archive into
-# runs/parity, unpack this one into runs/headline-stage and move its <env>/qntrpo-zoo directories into
-# runs/parity/<env>/, then run the command above.
 envs:
   Hopper-v5: {}
   Walker2d-v5: {}
-  HalfCheetah-v5: {qntrpo-zoo: {final_kl_limit: 0.04}}
+  HalfCheetah-v5:
+    skip: [qntrpo-zoo]
+    qntrpo-zoo-innerkl: {final_kl_limit: 0.04, inner_kl_limit: 0.04}
 algos:
+  qntrpo-zoo-innerkl:
+    algo: qntrpo
+    preset: zoo
+    max_radius: 0.4
+    inner_iterations: 10
+    final_kl_limit: 0.01
+    inner_kl_limit: 0.01
   qntrpo-zoo: {algo: qntrpo, preset: zoo, final_kl_limit: 0.01, max_radius: 0.4, inner_iterations: 10}
   trpo-zoo: {algo: trpo, preset: zoo}
   sb3-trpo: {}
