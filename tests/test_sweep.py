@@ -2,12 +2,9 @@
 
 import json
 import os
-import shutil
 import signal
-import socket
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -18,7 +15,6 @@ from qntrpo.errors import ConfigError
 from qntrpo.experiments.spec import load_spec
 
 QNTRPO_BIN = str(Path(sys.executable).parent / "qntrpo")
-RAY_BIN = str(Path(sys.executable).parent / "ray")
 
 SPEC = """
 envs: [CartPole-v1]
@@ -133,43 +129,6 @@ def test_local_sweep_is_resumable_and_reports(tmp_path):
     assert {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()} == before
 
 
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@pytest.fixture
-def ray_cluster():
-    pytest.importorskip("ray")
-    base = Path(tempfile.mkdtemp(prefix="/tmp/qr"))  # short: Ray's unix sockets have a path limit
-    env = dict(os.environ, HOME=str(base), RAY_TMPDIR=str(base), RAY_USAGE_STATS_ENABLED="0")
-    port = free_port()
-    start = subprocess.run(
-        [
-            RAY_BIN,
-            "start",
-            "--head",
-            "--node-ip-address=127.0.0.1",
-            f"--port={port}",
-            "--num-cpus=2",
-            "--include-dashboard=false",
-            "--disable-usage-stats",
-            f"--temp-dir={base}",
-        ],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=180,
-    )
-    assert start.returncode == 0, start.stderr
-    try:
-        yield f"127.0.0.1:{port}", env
-    finally:
-        subprocess.run([RAY_BIN, "stop", "--force"], env=env, capture_output=True, timeout=120)
-        shutil.rmtree(base, ignore_errors=True)
-
-
 def ray_task_workers():
     import psutil
 
@@ -243,6 +202,18 @@ def test_the_sb3_peer_runs_in_the_same_sweep_and_report(tmp_path):
     # The policy-step table lists our TRPO (no inner steps) but not the peer, whose progress has no step details.
     assert report.count("| sb3-trpo |") == 1 and report.count("| trpo |") == 2
     assert "| trpo | " + "0.0" in report.split("QN steps")[1] and "| — | — | — | — |" in report
+    # A report of one spec out of a directory that holds more: that spec's runs only, under its name.
+    only = tmp_path / "only-trpo.yaml"
+    only.write_text(
+        "envs: [CartPole-v1]\nalgos: [trpo]\nseeds: [0]\ntotal_steps: 4096\n"
+        "batch_size: 1024\nn_envs: 2\neval_episodes: 1\nbudgets: [2048]\n"
+    )
+    cmd = [QNTRPO_BIN, "report", str(out), "--out", str(tmp_path / "only"), "--spec", str(only)]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stdout + res.stderr
+    report = (tmp_path / "only" / "report.md").read_text()
+    assert report.startswith("# Results: only-trpo") and "Runs found: 1." in report
+    assert "| trpo | 1/1 |" in report and "sb3" not in report.split("Runs found")[1]
 
 
 @pytest.mark.parametrize(

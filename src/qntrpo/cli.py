@@ -183,7 +183,10 @@ def build_parser() -> Parser:
     report.add_argument("sweep_dir", help="a sweep directory")
     report.add_argument("--out", required=True, help="report directory (report.md, metrics.json, <env>.png)")
     report.add_argument(
-        "--spec", default=None, help="spec with budgets/thresholds/eval_episodes (default: DIR/spec.yaml)"
+        "--spec",
+        default=None,
+        help="spec with budgets/thresholds/eval_episodes, whose runs alone are reported "
+        "(default: DIR/spec.yaml, every run)",
     )
 
     pack = sub.add_parser(
@@ -447,7 +450,12 @@ def _sweep(args: argparse.Namespace) -> int:
         from .experiments.report import build_report
 
         command = f"qntrpo sweep {args.spec} --out {args.out} --report {args.report}"
-        print(f"wrote {build_report(root, args.report, spec.budgets, spec.thresholds, spec.eval_episodes, command)}")
+        cells = [(c.env, c.label, c.seed) for c in spec.cells]
+        title = Path(args.spec).stem
+        written = build_report(
+            root, args.report, spec.budgets, spec.thresholds, spec.eval_episodes, command, cells, title
+        )
+        print(f"wrote {written}")
     return 1 if counts.get("failed") else 0
 
 
@@ -456,13 +464,17 @@ def _report(args: argparse.Namespace) -> int:
     from .experiments.spec import load_spec
 
     spec_path = Path(args.spec) if args.spec else Path(args.sweep_dir) / "spec.yaml"
+    cells, title = None, None
     if spec_path.exists():
         spec = load_spec(spec_path)
         budgets, thresholds, episodes = spec.budgets, spec.thresholds, spec.eval_episodes
+        if args.spec:  # the spec's runs only: the directory may hold those of other specs
+            cells, title = [(c.env, c.label, c.seed) for c in spec.cells], spec_path.stem
     else:
         budgets, thresholds, episodes = None, None, 10
     command = f"qntrpo report {args.sweep_dir} --out {args.out}" + (f" --spec {args.spec}" if args.spec else "")
-    print(f"wrote {build_report(args.sweep_dir, args.out, budgets, thresholds, episodes, command)}")
+    written = build_report(args.sweep_dir, args.out, budgets, thresholds, episodes, command, cells, title)
+    print(f"wrote {written}")
     return 0
 
 

@@ -215,6 +215,9 @@ def _resume(
             continue
     if agent is None:
         agent = ALGORITHMS[algo](env_id, seed=seed, **hyperparameters)
+    else:  # where to sample is this command's choice, not the checkpoint's
+        outcome = set(CONFIGS[algo].outcome_fields())
+        agent.place_sampling(**{key: value for key, value in hyperparameters.items() if key not in outcome})
     progress = run.read_progress()
     # Rows after the checkpoint are dropped: they are recomputed. Missing values stay missing (written
     # back as empty fields, as the original run wrote them), so the file reads the same as before the kill.

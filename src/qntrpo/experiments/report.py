@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 import math
 from collections import defaultdict
+from collections.abc import Collection
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +38,10 @@ from .spec import parse_grid_label
 
 def find_runs(root: Path) -> list[RunDirectory]:
     return [RunDirectory(p.parent) for p in sorted(root.glob("*/*/seed-*/config.json"))]
+
+
+def _seed(run: RunDirectory) -> int:
+    return int(run.path.name.removeprefix("seed-"))
 
 
 def evaluate_run(run: RunDirectory, episodes: int) -> dict[str, Any]:
@@ -209,12 +214,20 @@ def build_report(
     thresholds: dict[str, float] | None = None,
     episodes: int = 10,
     command: str | None = None,
+    cells: Collection[tuple[str, str, int]] | None = None,
+    title: str | None = None,
 ) -> Path:
-    """Write ``out/report.md``, ``out/metrics.json`` and ``out/<env>.png``; return the Markdown path."""
+    """Write ``out/report.md``, ``out/metrics.json`` and ``out/<env>.png``; return the Markdown path.
+
+    ``cells`` (env, label, seed), if given, are the runs reported (a spec's cells: a sweep directory may
+    hold the runs of several specs); ``title`` names the report (default: the directory's name)."""
     from .plot import plot_runs
 
     root, out = Path(root), Path(out)
     runs = find_runs(root)
+    if cells is not None:
+        wanted = set(cells)
+        runs = [r for r in runs if (r.path.parent.parent.name, r.path.parent.name, _seed(r)) in wanted]
     if not runs:
         raise ConfigError(f"no runs under {root}: expected {root}/<env>/<label>/seed-<s>/config.json")
     budgets = budgets or [250_000, 500_000, 1_000_000]
@@ -226,7 +239,7 @@ def build_report(
         groups[run.path.parent.parent.name][run.path.parent.name].append(run)
     out.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(out)  # of a report killed while it was being written
-    lines = [f"# Results: {root.name}", ""]
+    lines = [f"# Results: {title or root.name}", ""]
     if command:
         lines += [f"Produced by `{command}`.", ""]
     lines += [

@@ -41,10 +41,22 @@ from .objective import FlatParameters, SurrogateProblem
 from .policies import DTYPE, CategoricalPolicy, GaussianPolicy, ValueFunction
 from .presets import resolve
 from .progress import column_names
+from .ray_sampler import RaySampler, connect
 from .sampler import BehaviourPolicy, ParallelSampler, Sampler
 from .steps import PolicyStep, qntrpo_step, trpo_step
 
 Callback = Callable[[dict[str, Any]], None]
+
+
+def _placed(config: CommonConfig) -> CommonConfig:
+    """``config`` with ``n_workers`` resolved: for auto, one per core this process may use or, on a Ray
+    cluster (joined here, so that a wrong address is refused before any work), one per CPU of the
+    cluster; at most ``n_envs``."""
+    workers = config.n_workers
+    if workers is None:
+        cores = connect(config.ray_address) if config.ray_address is not None else None
+        workers = config.sampling_workers() if cores is None else max(1, min(config.n_envs, cores))
+    return dataclasses.replace(config, n_workers=workers)
 
 
 def versions() -> dict[str, str]:
@@ -139,7 +151,7 @@ class PolicyOptimizer:
     def __init__(self, env: str, seed: int = 0, preset: str | None = None, **hyperparameters: Any):
         check_seed(seed)
         config = self.config_class.from_dict(resolve(preset, self.algo, env, hyperparameters))
-        self.config = dataclasses.replace(config, n_workers=config.sampling_workers())
+        self.config = _placed(config)
         self.env_info: EnvInfo = inspect_env(env)
         self.env_id, self.seed = env, seed
         cfg = self.config
@@ -172,7 +184,7 @@ class PolicyOptimizer:
         self.torch_generator = torch.Generator().manual_seed(seed)
         self.iteration = 0
         self.env_steps = 0
-        self._sampler: Sampler | ParallelSampler | None = None
+        self._sampler: Sampler | ParallelSampler | RaySampler | None = None
         self.time_physics = False  # benchmarks set it to time mujoco.mj_step inside sampling
         self._sampler_state: list[dict[str, Any]] | None = (
             None  # env states from a checkpoint, applied when sampling starts
@@ -316,13 +328,24 @@ class PolicyOptimizer:
         replace the step: ``problem.twin()`` gives the same problem with fresh counters for a comparison."""
         raise NotImplementedError
 
-    def _ensure_sampler(self) -> Sampler | ParallelSampler:
+    def _ensure_sampler(self) -> Sampler | ParallelSampler | RaySampler:
         if self._sampler is None:
             info, cfg = self.env_info, self.config
             # Fresh episodes, seeded by where the run is; a checkpoint's env states replace them just below.
             seed = self.seed + 7919 * self.iteration
             workers = cfg.sampling_workers()
-            if workers > 1:
+            if cfg.ray_address is not None:
+                self._sampler = RaySampler(
+                    self.env_id,
+                    cfg.n_envs,
+                    seed,
+                    workers,
+                    info.action_low,
+                    info.action_high,
+                    self.time_physics,
+                    address=cfg.ray_address,
+                )
+            elif workers > 1:
                 self._sampler = ParallelSampler(
                     self.env_id, cfg.n_envs, seed, workers, info.action_low, info.action_high, self.time_physics
                 )
@@ -388,7 +411,10 @@ class PolicyOptimizer:
                 else f"checkpoint {path} names an unknown algorithm {algo!r}"
             )
         try:
-            agent = target(state["env_id"], seed=int(state["seed"]), **state["config"])
+            # Where the saved run sampled (n_workers, ray_address) is not the model's: loaded, it samples here.
+            outcome = set(target.config_class.outcome_fields())
+            config = {key: value for key, value in state["config"].items() if key in outcome}
+            agent = target(state["env_id"], seed=int(state["seed"]), **config)
             agent.load_state_dict(state, trusted)
         except (KeyError, RuntimeError, TypeError, ValueError) as exc:
             if isinstance(exc, ConfigError):
@@ -397,6 +423,17 @@ class PolicyOptimizer:
                 f"checkpoint {path} does not match its own configuration ({type(exc).__name__}: {exc})"
             ) from None
         return agent
+
+    def place_sampling(self, **placement: Any) -> None:
+        """Sample the next batches elsewhere: ``n_workers`` and ``ray_address`` as the config takes them
+        (the transitions do not depend on them). A resumed run takes them from its new command line."""
+        names = set(self.config_class.field_names()) - set(self.config_class.outcome_fields())
+        unknown = sorted(set(placement) - names)
+        if unknown:
+            raise ConfigError(f"place_sampling takes {', '.join(sorted(names))}, not {', '.join(unknown)}")
+        values = {**self.config.to_dict(), "n_workers": None, "ray_address": None, **placement}
+        self.close()
+        self.config = _placed(self.config_class.from_dict(values))
 
     def load_state_dict(self, state: dict[str, Any], trusted: bool = False) -> None:
         """Restore the training state; pickled env states are used only if ``trusted`` (see :meth:`load`)."""

@@ -93,6 +93,17 @@ class CommonConfig:
             outcome=False,
         ),
     )
+    ray_address: str | None = field(
+        default=None,
+        metadata=_meta(
+            "sample on the actors of the Ray cluster at this address ('auto' or host:port), n_workers of them "
+            "(auto = one per CPU of the cluster, at most n_envs); none = local processes; the transitions do "
+            "not depend on it",
+            optional=True,
+            text=True,
+            outcome=False,
+        ),
+    )
     gamma: float = field(default=0.99, metadata=_meta("discount factor γ ∈ [0, 1]", unit=True))
     gae_lambda: float = field(default=0.97, metadata=_meta("GAE parameter λ ∈ [0, 1]", unit=True))
     hidden_sizes: tuple[int, ...] = field(
@@ -431,6 +442,10 @@ def coerce(f: dataclasses.Field[Any], raw: Any) -> Any:
             if not out or any(v < 1 for v in out):
                 raise ValueError
             return out
+        if meta.get("text"):
+            if not isinstance(raw, str) or not raw.strip():
+                raise ValueError
+            return raw.strip()
         if isinstance(default, int) or (default is None and "min" in meta):
             return _to_int(raw)
         if isinstance(default, float) or meta.get("optional"):
@@ -492,6 +507,8 @@ def _to_int(raw: Any) -> int:
 
 def _kind(f: dataclasses.Field[Any]) -> str:
     d = f.default
+    if f.metadata.get("text"):
+        return "a non-empty text or none"
     if isinstance(d, bool):
         return "true or false"
     if isinstance(d, tuple):
@@ -509,6 +526,8 @@ def _example(f: dataclasses.Field[Any]) -> str:
     d = f.default
     if isinstance(d, tuple):
         return ",".join(map(str, d))
+    if f.metadata.get("text"):
+        return "auto"
     if d is None:
         return "2" if "min" in f.metadata else "0.02"
     return str(d).lower() if isinstance(d, bool) else str(d)
@@ -519,6 +538,10 @@ def _check_field(f: dataclasses.Field[Any], value: Any) -> None:
     if value is None and meta.get("optional"):
         return
     fix = f"e.g. {name}={_example(f)}"
+    if meta.get("text"):
+        if not isinstance(value, str) or not value.strip():
+            raise ConfigError(f"{name} must be {_kind(f)}, got {value!r}: {fix}", (name,))
+        return
     if "choices" in meta:
         if value not in meta["choices"]:
             raise ConfigError(f"{name} must be one of {', '.join(meta['choices'])}, got {value!r}: {fix}", (name,))
