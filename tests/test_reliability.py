@@ -274,6 +274,32 @@ def uninterrupted(tmp_path_factory):
     return out
 
 
+def test_sibling_run_directories_probed_at_the_same_moment_all_pass(tmp_path):
+    """The runs of a sweep check their output directories together: one probe's undo of a parent it made
+    must not fail another that is creating a sibling in it (each probe makes and removes parents)."""
+    import threading
+
+    from qntrpo.io import check_writable_directory
+
+    failures = []
+    for attempt in range(100):
+        barrier = threading.Barrier(4)
+
+        def probe(i, root=tmp_path / f"sweep-{attempt}", barrier=barrier):
+            barrier.wait()
+            try:
+                check_writable_directory(root / "Hopper-v5" / "qntrpo" / f"seed-{i}")
+            except Exception as exc:
+                failures.append(repr(exc))
+
+        threads = [threading.Thread(target=probe, args=(i,)) for i in range(4)]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+    assert failures == []
+
+
 def test_an_output_directory_that_cannot_be_written_is_refused_before_anything_is_built(tmp_path, capsys):
     from qntrpo.cli import main
 

@@ -431,6 +431,8 @@ def _sweep(args: argparse.Namespace) -> int:
     with exclusive(root / ".sweep.lock"):  # sweeps of other cells into the same DIR may run side by side
         remove_stale_temporaries(root)  # of a sweep killed while writing its spec
         atomic_write_text(root / "spec.yaml", Path(args.spec).read_text())
+        for parent in {c.path(root).parent for c in spec.cells}:  # shared by runs that start side by side
+            parent.mkdir(parents=True, exist_ok=True)
 
     def done(outcome) -> None:
         c = outcome.cell

@@ -90,20 +90,31 @@ def check_writable_directory(path: str | Path, what: str = "output directory") -
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise ConfigError(f"{what} {path} is a file, not a directory: choose another out", ("out",))
-    created = []
-    try:
-        for parent in reversed([path, *path.parents]):
-            if not parent.exists():
-                parent.mkdir()
-                created.append(parent)
-        fd, probe = tempfile.mkstemp(dir=path, prefix=".qntrpo-probe.")
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as exc:
-        raise ConfigError(f"cannot write {what} {path}: {exc.strerror or exc}; choose another out", ("out",)) from None
-    finally:
-        for directory in reversed(created):
-            directory.rmdir()
+    for attempt in range(10):
+        created = []
+        try:
+            for parent in reversed([path, *path.parents]):
+                if not parent.exists():
+                    try:
+                        parent.mkdir()
+                        created.append(parent)
+                    except FileExistsError:  # made meanwhile by another process (a sweep's runs start together)
+                        pass
+            fd, probe = tempfile.mkstemp(dir=path, prefix=".qntrpo-probe.")
+            os.close(fd)
+            os.unlink(probe)
+            return
+        except FileNotFoundError as exc:  # a parent removed meanwhile by another process's probe: again
+            if attempt == 9:
+                raise ConfigError(f"cannot write {what} {path}: {exc.strerror}; choose another out", ("out",)) from None
+        except OSError as exc:
+            raise ConfigError(
+                f"cannot write {what} {path}: {exc.strerror or exc}; choose another out", ("out",)
+            ) from None
+        finally:
+            for directory in reversed(created):
+                with contextlib.suppress(OSError):  # not empty: another process is using it now
+                    directory.rmdir()
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:
