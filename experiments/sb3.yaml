@@ -1,17 +1,18 @@
 # sb3-contrib's TRPO against qntrpo.sb3.QNTRPO, both in Stable-Baselines3 with the rl-zoo MuJoCo settings:
 # the cleanest comparison there is, the policy step the only difference, in the peer's own code.
-# QNTRPO's step is the headline's (experiments/headline.yaml): δ̄ 0.4, K 10, the final KL check at the
-# zoo's target KL (0.01, HalfCheetah 0.04; per action dimension, as sb3-contrib measures it).
+# QNTRPO's step is the headline's (experiments/headline.yaml): δ̄ 0.4, K 10, the inner KL guard and the
+# final KL check at the zoo's target KL (0.01, HalfCheetah 0.04; per action dimension, as sb3-contrib
+# measures it).
 # Reproduce: qntrpo sweep experiments/sb3.yaml --out runs/parity --workers 2 --report docs/results/sb3
 # The sb3-trpo cells are those of experiments/parity.yaml (the same settings): sweeping into the parity
 # directory (qntrpo unpack docs/results/parity/runs.tar.gz --out runs/parity) reuses them.
 envs:
   Hopper-v5: {}
   Walker2d-v5: {}
-  HalfCheetah-v5: {sb3-qntrpo: {final_kl_limit: 0.04}}
+  HalfCheetah-v5: {sb3-qntrpo: {final_kl_limit: 0.04, inner_kl_limit: 0.04}}
 algos:
   sb3-trpo: {}
-  sb3-qntrpo: {max_radius: 0.4, inner_iterations: 10, final_kl_limit: 0.01}
+  sb3-qntrpo: {max_radius: 0.4, inner_iterations: 10, final_kl_limit: 0.01, inner_kl_limit: 0.01}
 seeds: 3
 total_steps: 1000000
 thresholds: {Hopper-v5: 1500, Walker2d-v5: 1500, HalfCheetah-v5: 1500}
