@@ -145,6 +145,8 @@ def _finite(*values: float) -> bool:
 
 
 def trpo_step(problem: PolicyProblem, opts: TRPOStepOptions) -> PolicyStep:
+    """TRPO's policy step on ``problem`` from θ_old: the natural gradient scaled to ``opts.max_kl``, then
+    the backtracking line search (the module docstring)."""
     theta0 = problem.theta_old
     f0, grad = problem.loss_and_grad(theta0)
 
@@ -191,6 +193,17 @@ def qntrpo_step(
     inner_kl_limit: float | None = None,
     ratio_limit: float | None = None,
 ) -> PolicyStep:
+    """QNTRPO's policy step: QNTRM with ``opts`` on ``problem`` from θ_old (the module docstring).
+
+    Args:
+        problem: the batch's surrogate, KL, log-ratios and Fisher products.
+        opts: QNTRM's options (:meth:`qntrpo.rl.config.QNTRPOConfig.qntrm_options`).
+        final_kl_limit: if set, a step whose actual KL exceeds it is scaled back until it does not.
+        holdout_fraction: if > 0, that fraction of the batch judges the inner iterates and stops the loop.
+        generator: the RNG of the held-out split.
+        inner_kl_limit: if set, the inner KL guard: no trial point further than this KL from θ_old.
+        ratio_limit: if set (c > 1), the ratio guard: every sample's π_θ/π_old within [1/c, c].
+    """
     theta0 = problem.theta_old
     guards = (inner_kl_limit, ratio_limit)
     if holdout_fraction > 0:
