@@ -24,6 +24,8 @@ TEXT = st.text(alphabet="abcxyz!@#", min_size=1, max_size=6)
 def bad_values(f):
     """A strategy of strings that are invalid for field ``f`` according to its type and metadata."""
     meta, default = f.metadata, f.default
+    if meta.get("text"):  # a text field with a pattern (ray_address: auto or host:port)
+        return TEXT.filter(lambda t: not meta["text"].fullmatch(t.strip()) and t.strip().lower() not in ("none", "off"))
     if isinstance(default, bool):
         return TEXT.filter(lambda t: t.lower() not in {"true", "false", "yes", "no", "on", "off"})
     if isinstance(default, tuple):

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -54,6 +55,9 @@ QNTRPO_STEP_SETTINGS = (
     *[name for name in QNTRM_NAMES if name not in ("cg_damping", "cg_iterations")],
     *QNTRPO_STEP_GUARDS,
 )
+
+
+RAY_ADDRESS = re.compile(r"auto|[\w.\-]+:\d{1,5}")  # what ray_address takes: auto or host:port
 
 
 def _meta(help: str, **kw: Any) -> dict[str, Any]:
@@ -100,7 +104,7 @@ class CommonConfig:
             "(auto = one per CPU of the cluster, at most n_envs); none = local processes; the transitions do "
             "not depend on it",
             optional=True,
-            text=True,
+            text=RAY_ADDRESS,
             outcome=False,
         ),
     )
@@ -508,7 +512,7 @@ def _to_int(raw: Any) -> int:
 def _kind(f: dataclasses.Field[Any]) -> str:
     d = f.default
     if f.metadata.get("text"):
-        return "a non-empty text or none"
+        return "auto, host:port or none"
     if isinstance(d, bool):
         return "true or false"
     if isinstance(d, tuple):
@@ -539,7 +543,7 @@ def _check_field(f: dataclasses.Field[Any], value: Any) -> None:
         return
     fix = f"e.g. {name}={_example(f)}"
     if meta.get("text"):
-        if not isinstance(value, str) or not value.strip():
+        if not isinstance(value, str) or not meta["text"].fullmatch(value):
             raise ConfigError(f"{name} must be {_kind(f)}, got {value!r}: {fix}", (name,))
         return
     if "choices" in meta:
