@@ -28,7 +28,7 @@ import numpy as np
 from ..errors import ConfigError, SamplerError
 from .batch import Batch
 from .normalizers import RunningMeanStd
-from .sampler import BehaviourPolicy, EnvGroup
+from .sampler import BehaviourPolicy, EnvGroup, env_chunks
 
 
 def _ray() -> Any:
@@ -124,7 +124,7 @@ class RaySampler:
         ray = _ray()
         connect(address)
         self.n_envs, self.max_replacements, self.replacements = n_envs, max_replacements, 0
-        self.chunks = [[int(i) for i in c] for c in np.array_split(np.arange(n_envs), n_workers) if len(c)]
+        self.chunks = env_chunks(n_envs, n_workers)
         self._actor_class = ray.remote(num_cpus=1, max_restarts=0)(_Group)
         self._args = [(env_id, chunk, n_envs, seed, action_low, action_high, time_physics) for chunk in self.chunks]
         self.actors = [self._actor_class.remote(*args) for args in self._args]

@@ -129,6 +129,11 @@ def env_streams(seed: int, n_envs: int) -> tuple[list[int], list[np.random.Gener
     return [int(c.generate_state(1)[0]) for c in children], [np.random.default_rng(c) for c in children]
 
 
+def env_chunks(n_envs: int, n_workers: int) -> list[list[int]]:
+    """The envs' global indices, split over ``n_workers`` workers as evenly as they go, in order."""
+    return [[int(i) for i in c] for c in np.array_split(np.arange(n_envs), n_workers) if len(c)]
+
+
 class EnvGroup:
     """Some of the environments (global indices ``indices``), stepped together in one process."""
 
@@ -384,14 +389,14 @@ class ParallelSampler:
         # fork: no re-import of the user's __main__ (no guard needed) and a fast start. The workers use
         # only NumPy and the environments, never torch, so torch's threads in the parent do not matter.
         context = mp.get_context("fork")
-        chunks = [list(c) for c in np.array_split(np.arange(n_envs), n_workers) if len(c)]
+        chunks = env_chunks(n_envs, n_workers)
         self.chunks = chunks
         self.workers, self.conns = [], []
         for chunk in chunks:
             parent, child = context.Pipe()
             proc = context.Process(
                 target=_worker,
-                args=(child, env_id, [int(i) for i in chunk], n_envs, seed, action_low, action_high, time_physics),
+                args=(child, env_id, chunk, n_envs, seed, action_low, action_high, time_physics),
                 daemon=True,
             )
             proc.start()
