@@ -14,13 +14,14 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
 # One stamp per set of extras: `make run` installs the package alone, `make test` adds what the tests use
-# (pytest and hypothesis, sb3-contrib for the peer, Ray for the cluster tests), `make check` the linters.
+# (pytest and hypothesis, sb3-contrib for the peer, Ray for the cluster tests, EnvPool for its backend),
+# `make check` the linters.
 $(VENV)/.installed-run: pyproject.toml | $(BIN)/python
 	$(BIN)/pip install --quiet -e .
 	touch $@
 
 $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
-	$(BIN)/pip install --quiet -e '.[test,sb3,ray,tensorboard,video,zoo]'
+	$(BIN)/pip install --quiet -e '.[test,sb3,ray,tensorboard,video,zoo,envpool]'
 	touch $@
 
 $(VENV)/.installed-check: pyproject.toml | $(BIN)/python

@@ -1,3 +1,4 @@
+import contextlib
 import os
 import shutil
 import socket
@@ -30,8 +31,8 @@ def free_port():
         return s.getsockname()[1]
 
 
-@pytest.fixture
-def ray_cluster():
+@contextlib.contextmanager
+def _ray_cluster():
     """A real one-node Ray cluster on loopback with 2 CPUs: (address, the environment its clients need)."""
     pytest.importorskip("ray")
     base = Path(tempfile.mkdtemp(prefix="/tmp/qr"))  # short: Ray's unix sockets have a path limit
@@ -60,3 +61,17 @@ def ray_cluster():
     finally:
         subprocess.run([RAY_BIN, "stop", "--force"], env=env, capture_output=True, timeout=120)
         shutil.rmtree(base, ignore_errors=True)
+
+
+@pytest.fixture
+def ray_cluster():
+    """A cluster of the test's own (its workers may be killed)."""
+    with _ray_cluster() as cluster:
+        yield cluster
+
+
+@pytest.fixture(scope="module")
+def shared_ray_cluster():
+    """One cluster for the tests of a module: starting one takes seconds."""
+    with _ray_cluster() as cluster:
+        yield cluster

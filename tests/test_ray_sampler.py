@@ -47,16 +47,16 @@ SCRIPT = textwrap.dedent(
 
 
 @pytest.mark.slow
-def test_a_ray_sampler_gives_the_serial_transitions_and_replaces_a_killed_actor(ray_cluster):
-    address, env = ray_cluster
+def test_a_ray_sampler_gives_the_serial_transitions_and_replaces_a_killed_actor(shared_ray_cluster):
+    address, env = shared_ray_cluster
     res = subprocess.run([sys.executable, "-c", SCRIPT, address], env=env, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr
     assert "replacements=1 new_actor=True" in res.stdout, res.stdout + res.stderr
 
 
 @pytest.mark.slow
-def test_train_on_ray_actors_equals_a_local_run(tmp_path, ray_cluster):
-    address, env = ray_cluster
+def test_train_on_ray_actors_equals_a_local_run(tmp_path, shared_ray_cluster):
+    address, env = shared_ray_cluster
     common = ["train", "--algo", "qntrpo", "--env", "Hopper-v5", "--seed", "3", "--batch-size", "512", "--n-envs", "4"]
     common += ["--total-steps", "1024", "--inner-iterations", "3", "--no-progress"]
     runs = {}

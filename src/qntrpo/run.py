@@ -198,6 +198,13 @@ def _resume(
     for key, given in (("algo", algo), ("env_id", env_id), ("seed", seed)):
         if saved.get(key) != given:
             raise ConfigError(f"cannot resume {run.path}: it was started with {key}={saved.get(key)!r}, not {given!r}")
+    if (saved.get("hyperparameters") or {}).get("env_backend") == "envpool":
+        raise ConfigError(
+            f"cannot resume {run.path}: it sampled with env_backend envpool, which cannot save its envs' "
+            "states, so its episodes cannot continue exactly; start it again (overwrite), or train with "
+            "env_backend=gymnasium to be able to resume",
+            ("env_backend", "overwrite"),
+        )
     changed = changed_hyperparameters(algo, hyperparameters, saved.get("hyperparameters") or {})
     if changed:
         raise ConfigError(

@@ -35,6 +35,7 @@ from .advantages import gae
 from .batch import Batch
 from .config import CommonConfig, QNTRPOConfig, TRPOConfig, check_seed, check_total_steps
 from .critic import AdamFit, LBFGSFit, ValueFit
+from .envpool_sampler import EnvPoolSampler, check_envpool_task
 from .envs import EnvInfo, inspect_env, make_env
 from .normalizers import IdentityNormalizer, ReturnNormalizer, RunningMeanStd
 from .objective import FlatParameters, SurrogateProblem
@@ -153,6 +154,8 @@ class PolicyOptimizer:
         config = self.config_class.from_dict(resolve(preset, self.algo, env, hyperparameters))
         self.config = _placed(config)
         self.env_info: EnvInfo = inspect_env(env)
+        if config.env_backend == "envpool":
+            check_envpool_task(env)
         self.env_id, self.seed = env, seed
         cfg = self.config
         self.policy: GaussianPolicy | CategoricalPolicy
@@ -184,7 +187,7 @@ class PolicyOptimizer:
         self.torch_generator = torch.Generator().manual_seed(seed)
         self.iteration = 0
         self.env_steps = 0
-        self._sampler: Sampler | ParallelSampler | RaySampler | None = None
+        self._sampler: Sampler | ParallelSampler | RaySampler | EnvPoolSampler | None = None
         self.time_physics = False  # benchmarks set it to time mujoco.mj_step inside sampling
         self._sampler_state: list[dict[str, Any]] | None = (
             None  # env states from a checkpoint, applied when sampling starts
@@ -328,13 +331,17 @@ class PolicyOptimizer:
         replace the step: ``problem.twin()`` gives the same problem with fresh counters for a comparison."""
         raise NotImplementedError
 
-    def _ensure_sampler(self) -> Sampler | ParallelSampler | RaySampler:
+    def _ensure_sampler(self) -> Sampler | ParallelSampler | RaySampler | EnvPoolSampler:
         if self._sampler is None:
             info, cfg = self.env_info, self.config
             # Fresh episodes, seeded by where the run is; a checkpoint's env states replace them just below.
             seed = self.seed + 7919 * self.iteration
             workers = cfg.sampling_workers()
-            if cfg.ray_address is not None:
+            if cfg.env_backend == "envpool":
+                self._sampler = EnvPoolSampler(
+                    self.env_id, cfg.n_envs, seed, workers, info.action_low, info.action_high
+                )
+            elif cfg.ray_address is not None:
                 self._sampler = RaySampler(
                     self.env_id,
                     cfg.n_envs,

@@ -97,6 +97,14 @@ class CommonConfig:
             outcome=False,
         ),
     )
+    env_backend: str = field(
+        default="gymnasium",
+        metadata=_meta(
+            "what steps the environments: gymnasium (the reference) or envpool (C++ threads, n_workers of "
+            "them; other seeding, no exact resume; the envpool extra)",
+            choices=("gymnasium", "envpool"),
+        ),
+    )
     ray_address: str | None = field(
         default=None,
         metadata=_meta(
@@ -204,6 +212,12 @@ class CommonConfig:
             raise ConfigError(
                 f"batch_size ({self.batch_size}) must be ≥ n_envs ({self.n_envs}): lower n_envs or raise batch_size",
                 ("batch_size", "n_envs"),
+            )
+        if self.env_backend == "envpool" and self.ray_address is not None:
+            raise ConfigError(
+                "env_backend envpool steps every env in this process: it cannot sample on a Ray cluster; "
+                "drop ray_address or use env_backend=gymnasium",
+                ("env_backend", "ray_address"),
             )
         if self.n_workers is not None and self.n_workers > self.n_envs:
             raise ConfigError(

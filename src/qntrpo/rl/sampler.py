@@ -206,21 +206,11 @@ class EnvGroup:
                 actions = np.empty((T, *action.shape), dtype=action.dtype)
             actions[t] = action
             env_action = action if self.action_low is None else np.clip(action, self.action_low, self.action_high)
-            current = np.empty_like(current)
-            for i, env in enumerate(self.envs):
-                try:
-                    o, reward, term, trunc, _ = env.step(env_action[i])
-                    o = np.asarray(o, dtype=np.float64)
-                    reward = float(reward)
-                    broken = not (np.isfinite(reward) and np.isfinite(o).all())
-                    if term or trunc or broken:
-                        final_obs[t, i] = 0.0 if broken else normalizer.normalize(o)
-                        o, _ = env.reset()
-                except Exception as exc:
-                    raise SamplerError(
-                        f"environment {self.env_id} raised in step: {type(exc).__name__}: {exc}"
-                    ) from exc
-                current[i] = o
+            current, step_rewards, step_term, step_trunc, step_broken, ends_in = self.step(env_action)
+            for j in np.flatnonzero((step_term | step_trunc) & ~step_broken):
+                final_obs[t, j] = normalizer.normalize(ends_in[j])
+            for i in range(E):
+                reward, term, trunc, broken = step_rewards[i], step_term[i], step_trunc[i], step_broken[i]
                 if broken:
                     # Drop the episode: its steps in this batch leave the update, and it ends here.
                     reasons.add("non-finite reward" if not np.isfinite(reward) else "non-finite observation")
@@ -261,6 +251,29 @@ class EnvGroup:
             dropped_episodes=dropped,
             dropped_reasons=sorted(reasons),
         )
+
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """One step of every env: the observations to act on next (an ended episode's env already reset),
+        rewards, terminations, truncations, which steps were broken (a non-finite reward or observation:
+        the env is reset too) and the observations the ended episodes ended in."""
+        E, dim = len(self.envs), self._obs.shape[1]
+        current, ends_in = np.empty((E, dim)), np.zeros((E, dim))
+        rewards = np.empty(E)
+        term, trunc, broken = np.zeros(E, dtype=bool), np.zeros(E, dtype=bool), np.zeros(E, dtype=bool)
+        for i, env in enumerate(self.envs):
+            try:
+                o, reward, term[i], trunc[i], _ = env.step(actions[i])
+                o, rewards[i] = np.asarray(o, dtype=np.float64), float(reward)
+                broken[i] = not (np.isfinite(rewards[i]) and np.isfinite(o).all())
+                if term[i] or trunc[i] or broken[i]:
+                    ends_in[i] = o
+                    o, _ = env.reset()
+            except Exception as exc:
+                raise SamplerError(f"environment {self.env_id} raised in step: {type(exc).__name__}: {exc}") from exc
+            current[i] = o
+        return current, rewards, term, trunc, broken, ends_in
 
     def get_state(self) -> list[dict]:
         """Per env: its state, its noise generator, the current observation and the episode so far."""

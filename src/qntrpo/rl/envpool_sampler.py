@@ -1,0 +1,116 @@
+"""Stepping a run's environments with EnvPool (``env_backend: envpool``; the ``envpool`` extra).
+
+EnvPool steps all envs of the batch in C++ threads, without Python per step. :class:`EnvPoolSampler` keeps
+what the Gymnasium sampler guarantees, with one exception:
+
+* *Episode edges.* EnvPool resets an ended env on the step *after* the end (the action of that step is
+  ignored); the sampler asks for that reset at once, stepping only the ended envs, so a batch has the
+  same-step semantics of :mod:`qntrpo.rl.sampler`: every transition real, the final observation kept, a
+  time-limit truncation (at EnvPool's ``max_episode_steps``, 1000 for the MuJoCo tasks) bootstrapped.
+* *Non-finite steps* drop their episode, as there.
+* *Seeding.* Action noise comes from the same per-env streams; the envs are seeded by EnvPool from the
+  run's seed (env i with seed + i), so the transitions are not Gymnasium's for the same seed.
+* *No exact resume.* EnvPool cannot save or restore its envs' states, so a run sampled with it cannot
+  continue its episodes: ``qntrpo train --resume`` refuses such a run, and a loaded model starts fresh
+  episodes.
+
+``bench/results/envpool-equivalence.md`` compares the tasks with Gymnasium's: Hopper-v5, Walker2d-v5 and
+HalfCheetah-v5 are the same to 1e-5; Humanoid-v5's contact-force observations differ.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError
+from .sampler import EnvGroup, env_streams
+
+
+def _envpool() -> Any:
+    try:
+        import envpool
+    except ImportError:
+        raise ConfigError(
+            "env_backend envpool needs EnvPool: pip install 'qntrpo[envpool]'", ("env_backend",)
+        ) from None
+    return envpool
+
+
+def check_envpool_task(env_id: str) -> None:
+    """Refuse, before any work, an env id that EnvPool does not have."""
+    tasks = _envpool().list_all_envs()
+    if env_id not in tasks:
+        family = env_id.split("-")[0]
+        close = sorted(t for t in tasks if t.split("-")[0] == family)
+        hint = f"it has {', '.join(close)}" if close else "see envpool.list_all_envs()"
+        raise ConfigError(
+            f"env_backend envpool: EnvPool has no {env_id} ({hint}); use env_backend=gymnasium for it",
+            ("env_backend",),
+        )
+
+
+class EnvPoolSampler(EnvGroup):
+    """All ``n_envs`` envs in one EnvPool with ``n_threads`` threads (the module docstring).
+
+    Same interface as :class:`~qntrpo.rl.sampler.Sampler`; ``get_state`` returns nothing (no env states
+    to save) and ``set_state`` ignores what it is given.
+    """
+
+    def __init__(
+        self,
+        env_id: str,
+        n_envs: int,
+        seed: int,
+        n_threads: int,
+        action_low: np.ndarray | None = None,
+        action_high: np.ndarray | None = None,
+    ):
+        self.env_id, self.indices, self.n_envs = env_id, list(range(n_envs)), n_envs
+        self.action_low, self.action_high = action_low, action_high
+        self.physics_seconds = 0.0
+        self.pool = _envpool().make_gymnasium(env_id, num_envs=n_envs, num_threads=n_threads, seed=seed)
+        self.envs: list[Any] = []
+        self.reset(seed, n_envs)
+
+    def reset(self, seed: int, n_envs: int) -> None:
+        self.rngs = env_streams(seed, n_envs)[1]
+        obs, info = self.pool.reset()
+        self._obs = self._ordered(np.asarray(obs, dtype=np.float64), info)
+        self._ep_return = np.zeros(n_envs)
+        self._ep_length = np.zeros(n_envs, dtype=np.int64)
+
+    @staticmethod
+    def _ordered(values: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        """``values`` in env order (EnvPool returns the envs in the order it finished them)."""
+        out = np.empty_like(values)
+        out[np.asarray(info["env_id"])] = values
+        return out
+
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        obs, reward, term, trunc, info = self.pool.step(np.asarray(actions), np.arange(self.n_envs))
+        obs = self._ordered(np.asarray(obs, dtype=np.float64), info)
+        reward, term, trunc = (self._ordered(np.asarray(x), info) for x in (reward, term, trunc))
+        reward = reward.astype(np.float64)
+        term, trunc = term.astype(bool), trunc.astype(bool)
+        broken = ~(np.isfinite(reward) & np.isfinite(obs).all(axis=1))
+        ended = term | trunc | broken
+        ends_in = np.where(ended[:, None], obs, 0.0)
+        if ended.any():  # EnvPool's reset of these would come with the next step: take it now
+            ids = np.flatnonzero(ended)
+            first, _, _, _, reset_info = self.pool.step(np.zeros_like(np.asarray(actions)[ids]), ids)
+            order = np.argsort(np.asarray(reset_info["env_id"]))
+            obs[np.sort(np.asarray(reset_info["env_id"]))] = np.asarray(first, dtype=np.float64)[order]
+        return obs, reward, term, trunc, broken, ends_in
+
+    def get_state(self) -> list[dict]:
+        return []
+
+    def set_state(self, states: list[dict]) -> None:
+        pass
+
+    def close(self) -> None:
+        self.pool.close()
