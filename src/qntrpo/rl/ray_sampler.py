@@ -16,7 +16,7 @@ Message sizes, per actor and iteration: out, the behaviour policy (its weights, 
 for a 64-64 MLP on Humanoid-v5's 348 inputs, 5k on Hopper-v5's 11) and the observation statistics; back,
 the segment, 8·(3·obs_dim + act_dim + 1) + 3 bytes per step (observations raw and normalised, final
 observations, actions, reward, three flags): 8.5 kB per step on Humanoid-v5 (127 MB per batch of 15000),
-0.3 kB on Hopper-v5 (4.4 MB). ``bench/ray_sampler.py`` measures the rates.
+0.3 kB on Hopper-v5 (4.4 MB). ``bench/samplers.py`` measures the rates.
 """
 
 from __future__ import annotations
