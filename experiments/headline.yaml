@@ -6,8 +6,9 @@
 # 0.04). qntrpo-zoo is the first screen's best (docs/results/fair-screen), the same without the guard; its
 # HalfCheetah cells were left out when the guard superseded it.
 # The trpo-zoo and sb3-trpo cells are those of experiments/parity.yaml (the same settings): sweeping into
-# the parity directory reuses them (qntrpo unpack docs/results/parity/runs.tar.gz --out runs/parity, and
-# docs/results/headline/qntrpo-runs.tar.gz into the same tree for the QNTRPO cells).
+# the parity directory reuses them (qntrpo unpack docs/results/parity/runs.tar.gz --out runs/parity; the
+# QNTRPO runs are docs/results/headline/qntrpo-innerkl-runs.tar.gz and qntrpo-runs.tar.gz, to unpack
+# elsewhere and move into the same tree).
 # Reproduce: qntrpo sweep experiments/headline.yaml --out runs/parity --workers 2 --report docs/results/headline
 envs:
   Hopper-v5: {}

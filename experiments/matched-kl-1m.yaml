@@ -4,7 +4,8 @@
 # KL overestimating the actual one), so TRPO runs here with max_kl raised by half (0.015; HalfCheetah
 # 0.06), the KL per iteration read beside each in the report.
 # The qntrpo-zoo-innerkl and trpo-zoo cells are the headline's (seeds 0-2): sweeping into its directory
-# reuses them.
+# reuses them. Stage 1 ran Hopper and Walker2d; HalfCheetah's trpo-zoo-kl cells are still to run. The
+# trpo-zoo-kl runs are docs/results/matched-kl-1m/runs.tar.gz.
 # Reproduce: qntrpo sweep experiments/matched-kl-1m.yaml --out runs/parity --workers 2 --report docs/results/matched-kl-1m
 envs:
   Hopper-v5: {}
