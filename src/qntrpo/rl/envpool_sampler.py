@@ -1,7 +1,7 @@
 """Stepping a run's environments with EnvPool (``env_backend: envpool``; the ``envpool`` extra).
 
 EnvPool steps all envs of the batch in C++ threads, without Python per step. :class:`EnvPoolSampler` keeps
-what the Gymnasium sampler guarantees, with one exception:
+what the Gymnasium sampler guarantees where EnvPool allows it:
 
 * *Episode edges.* EnvPool resets an ended env on the step *after* the end (the action of that step is
   ignored); the sampler asks for that reset at once, stepping only the ended envs, so a batch has the
@@ -9,7 +9,7 @@ what the Gymnasium sampler guarantees, with one exception:
   time-limit truncation (at EnvPool's ``max_episode_steps``, 1000 for the MuJoCo tasks) bootstrapped.
 * *Non-finite steps* drop their episode, as there.
 * *Seeding.* Action noise comes from the same per-env streams; the envs are seeded by EnvPool from the
-  run's seed (env i with seed + i), so the transitions are not Gymnasium's for the same seed.
+  run's seed, by its own rule, so the transitions are not Gymnasium's for the same seed.
 * *No exact resume.* EnvPool cannot save or restore its envs' states, so a run sampled with it cannot
   continue its episodes: ``qntrpo train --resume`` refuses such a run, and a loaded model starts fresh
   episodes.
