@@ -452,10 +452,15 @@ def _sweep(args: argparse.Namespace) -> int:
         from .experiments.report import build_report
 
         command = f"qntrpo sweep {args.spec} --out {args.out} --report {args.report}"
-        cells = [(c.env, c.label, c.seed) for c in spec.cells]
-        title = Path(args.spec).stem
         written = build_report(
-            root, args.report, spec.budgets, spec.thresholds, spec.eval_episodes, command, cells, title
+            root,
+            args.report,
+            spec.budgets,
+            spec.thresholds,
+            spec.eval_episodes,
+            command,
+            spec.run_keys(),
+            Path(args.spec).stem,
         )
         print(f"wrote {written}")
     return 1 if counts.get("failed") else 0
@@ -471,7 +476,7 @@ def _report(args: argparse.Namespace) -> int:
         spec = load_spec(spec_path)
         budgets, thresholds, episodes = spec.budgets, spec.thresholds, spec.eval_episodes
         if args.spec:  # the spec's runs only: the directory may hold those of other specs
-            cells, title = [(c.env, c.label, c.seed) for c in spec.cells], spec_path.stem
+            cells, title = spec.run_keys(), spec_path.stem
     else:
         budgets, thresholds, episodes = None, None, 10
     command = f"qntrpo report {args.sweep_dir} --out {args.out}" + (f" --spec {args.spec}" if args.spec else "")

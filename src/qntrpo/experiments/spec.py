@@ -84,6 +84,10 @@ class Spec:
     eval_episodes: int
     raw: dict[str, Any]
 
+    def run_keys(self) -> list[tuple[str, str, int]]:
+        """(env, label, seed) of every cell: the runs a report of this spec shows."""
+        return [(c.env, c.label, c.seed) for c in self.cells]
+
 
 def _all_hyperparameters() -> set[str]:
     names: set[str] = set()

@@ -102,8 +102,7 @@ class EnvPoolSampler(EnvGroup):
         if ended.any():  # EnvPool's reset of these would come with the next step: take it now
             ids = np.flatnonzero(ended)
             first, _, _, _, reset_info = self.pool.step(np.zeros_like(np.asarray(actions)[ids]), ids)
-            order = np.argsort(np.asarray(reset_info["env_id"]))
-            obs[np.sort(np.asarray(reset_info["env_id"]))] = np.asarray(first, dtype=np.float64)[order]
+            obs[np.asarray(reset_info["env_id"])] = np.asarray(first, dtype=np.float64)
         return obs, reward, term, trunc, broken, ends_in
 
     def get_state(self) -> list[dict]:
