@@ -352,6 +352,27 @@ def test_the_ratio_and_inner_kl_guards_bound_the_whole_step_while_qntrm_runs():
         assert step.details.inner_guarded <= step.details.inner_rejected
 
 
+def test_the_entropy_bound_scales_back_the_log_std_step_only():
+    """On noise advantages QNTRM's step narrows σ (the surrogate gains by concentrating on a few samples);
+    the bound cuts the mean log-std's fall to its limit and leaves the mean's parameters as QNTRM moved them."""
+    problem = gaussian_problem(n=500)
+    opts = QNTRMOptions(initial_radius=0.05, max_radius=0.4)
+    rows, theta_old = problem.log_std_rows, problem.theta_old
+    assert rows.tolist() == [0, 1, 2]  # GaussianPolicy registers log_std first
+    free = qntrpo_step(problem, opts)
+    assert float((free.theta[rows] - theta_old[rows]).mean()) < -0.05
+
+    bounded = qntrpo_step(problem, opts, entropy_drop_limit=0.01)
+    assert float((bounded.theta[rows] - theta_old[rows]).mean()) == pytest.approx(-0.01, abs=1e-12)
+    others = torch.ones_like(theta_old, dtype=torch.bool)
+    others[rows] = False
+    assert torch.equal(bounded.theta[others], free.theta[others])
+    assert bounded.kl < free.kl and problem.loss(bounded.theta) < problem.loss(theta_old)
+    assert "entropy bound" in bounded.reason
+    loose = qntrpo_step(problem, opts, entropy_drop_limit=10.0)
+    assert torch.equal(loose.theta, free.theta) and "entropy bound" not in loose.reason
+
+
 def test_predict_save_load_round_trip(tmp_path):
     agent = QNTRPO("Pendulum-v1", seed=3, batch_size=64, n_envs=2, inner_iterations=2)
     agent.learn(64)

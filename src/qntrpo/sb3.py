@@ -15,7 +15,7 @@ Every QNTRM setting is a keyword argument with the name and default of :class:`q
 (``inner_iterations``, ``max_radius``, ``initial_radius``, ``accept_ratio``, ``expand_ratio``,
 ``shrink_factor``, ``expand_factor``, ``min_curvature``, ``curvature_test``, ``scale_initial_hessian``,
 ``trust_region``, ``initial_hessian``, ``bfgs_cg_iterations``, ``final_kl_limit``, ``holdout_fraction``,
-``inner_kl_limit``, ``ratio_limit``);
+``inner_kl_limit``, ``ratio_limit``, ``entropy_drop_limit``);
 the damping of the metric is TRPO's ``cg_damping`` and its CG iterations TRPO's ``cg_max_steps``. The KL is
 measured as sb3-contrib measures it (per action dimension for Box actions). The solver's diagnostics are
 logged under ``train/`` (``inner_accepted``, ``bfgs_updates``, ``steps_qn``, ``steps_dogleg``,
@@ -74,6 +74,10 @@ class _RolloutProblem(Surrogate):
         self.shapes = [params[n].shape for n in names]
         self.dtype = params[names[0]].dtype
         self.theta_old = torch.cat([params[n].detach().reshape(-1) for n in names]).to(torch.float64)
+        self.log_std_rows = torch.zeros(0, dtype=torch.long)
+        if "log_std" in names:
+            start = sum(params[n].numel() for n in names[: names.index("log_std")])
+            self.log_std_rows = torch.arange(start, start + params["log_std"].numel())
         self.obs, self.actions, self.old_log_prob, self.advantages = obs, actions, old_log_prob, advantages
         with torch.no_grad():
             self.old = self._distribution(self.theta_old, obs)
@@ -152,12 +156,19 @@ class QNTRPO(TRPO):
         holdout_fraction: float = 0.0,
         inner_kl_limit: float | None = None,
         ratio_limit: float | None = None,
+        entropy_drop_limit: float | None = None,
         **trpo_kwargs: Any,
     ):
         qntrm = {name: value for name, value in locals().items() if name in QNTRPO_STEP_SETTINGS}
         self.qntrm_settings = qntrm
         self._config(trpo_kwargs.get("cg_damping", 0.1), trpo_kwargs.get("cg_max_steps", 15))  # refuse bad input first
         super().__init__(policy, env, **trpo_kwargs)
+        if entropy_drop_limit is not None and not (isinstance(self.action_space, spaces.Box) and not self.use_sde):
+            raise ConfigError(
+                "qntrpo.sb3.QNTRPO: entropy_drop_limit bounds the state-independent log-std of a Gaussian policy, "
+                "so it needs Box actions and use_sde=False: remove entropy_drop_limit",
+                ("entropy_drop_limit",),
+            )
 
     def _config(self, damping: float, cg_steps: int) -> QNTRPOConfig:
         try:

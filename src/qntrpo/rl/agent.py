@@ -156,6 +156,12 @@ class PolicyOptimizer:
         self.env_info: EnvInfo = inspect_env(env)
         if config.env_backend == "envpool":
             check_envpool_task(env)
+        if self.env_info.discrete and getattr(config, "entropy_drop_limit", None) is not None:
+            raise ConfigError(
+                f"entropy_drop_limit bounds a Gaussian policy's log-std, and {env} has discrete actions: "
+                "remove entropy_drop_limit",
+                ("entropy_drop_limit",),
+            )
         self.env_id, self.seed = env, seed
         cfg = self.config
         self.policy: GaussianPolicy | CategoricalPolicy

@@ -50,7 +50,7 @@ INITIAL_HESSIANS: dict[str, str | float] = {"identity": 1.0, "fisher": "metric"}
 
 # The settings of QNTRPO's policy step besides the metric's damping and CG iterations (TRPO's own
 # ``cg_damping`` and ``cg_iterations``): what ``qntrpo.sb3.QNTRPO`` takes as keyword arguments.
-QNTRPO_STEP_GUARDS = ("final_kl_limit", "holdout_fraction", "inner_kl_limit", "ratio_limit")
+QNTRPO_STEP_GUARDS = ("final_kl_limit", "holdout_fraction", "inner_kl_limit", "ratio_limit", "entropy_drop_limit")
 QNTRPO_STEP_SETTINGS = (
     *[name for name in QNTRM_NAMES if name not in ("cg_damping", "cg_iterations")],
     *QNTRPO_STEP_GUARDS,
@@ -381,6 +381,15 @@ class QNTRPOConfig(CommonConfig):
             "if set (c > 1), reject an inner step that moves any sample's ratio π/π_old out of [1/c, c]; "
             "none = off (the paper)",
             above=1,
+            optional=True,
+        ),
+    )
+    entropy_drop_limit: float | None = field(
+        default=None,
+        metadata=_meta(
+            "if set, a policy step lowers a Gaussian policy's entropy by at most this many nats per action "
+            "dimension (the log-std part of the step is scaled back); none = off (the paper)",
+            positive=True,
             optional=True,
         ),
     )

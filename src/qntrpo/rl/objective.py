@@ -35,6 +35,14 @@ class FlatParameters:
         self.shapes = [p.shape for _, p in module.named_parameters()]
         self.numels = [p.numel() for _, p in module.named_parameters()]
 
+    def rows(self, name: str) -> torch.Tensor:
+        """The positions of parameter ``name`` in the flat vector (none if the module has no such parameter)."""
+        if name not in self.names:
+            return torch.zeros(0, dtype=torch.long)
+        i = self.names.index(name)
+        start = sum(self.numels[:i])
+        return torch.arange(start, start + self.numels[i])
+
     def unflatten(self, theta: torch.Tensor) -> dict[str, torch.Tensor]:
         return {n: t.view(s) for n, t, s in zip(self.names, theta.split(self.numels), self.shapes)}
 
@@ -110,6 +118,7 @@ class SurrogateProblem(Surrogate):
         self.dist: Distribution = policy.distribution  # type: ignore[assignment]  # an nn.Module attribute
         self.flat = FlatParameters(policy)
         self.theta_old = FlatParameters.flatten(policy)
+        self.log_std_rows = self.flat.rows("log_std")
         self.obs, self.actions, self.advantages = obs, actions, advantages
         with torch.no_grad():
             self.old_params = tuple(t.detach() for t in self._dist_params(self.theta_old, obs))

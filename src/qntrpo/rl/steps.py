@@ -15,6 +15,14 @@ radius shrinks (:func:`qntrpo.optim.minimize_qntrm`'s ``guard``). The ratio guar
 ``docs/design.md`` diagnosed at small batches directly: the inner steps' positive feedback (the gradient
 of r·Â weights each sample by its ratio r) cannot make a few samples carry the step.
 
+A bound on the entropy answers the collapse the guards leave (``docs/design.md``): each inner step
+re-linearises f at an iterate whose mean has moved toward the batch's best actions, where narrowing σ
+gains surrogate, so QNTRM's steps lower the entropy faster than TRPO's single step from θ_old. With
+``entropy_drop_limit`` X, a step that lowers the mean log-std (the entropy per action dimension) by more
+than X has its log-std part scaled back to a drop of exactly X, before the final KL check (in every
+dimension where σ < σ_old, moving σ back toward σ_old lowers KL(N(μ_old, σ_old) ‖ N(μ, σ))). The mean's
+step is left as QNTRM found it.
+
 A held-out fraction h answers the failure ``docs/design.md`` found at small batches, inner steps that fit
 the surrogate on a few samples: QNTRM minimises f on the other 1 − h of the batch, each accepted inner
 iterate is scored by f on the held-out part, the loop stops at the first accepted iterate that scores
@@ -43,6 +51,7 @@ class PolicyProblem(Protocol):
 
     theta_old: torch.Tensor
     obs: torch.Tensor
+    log_std_rows: torch.Tensor  # where θ holds a Gaussian policy's state-independent log-std (empty if none)
     n_fun: int
     n_fvp: int
 
@@ -192,6 +201,7 @@ def qntrpo_step(
     *,
     inner_kl_limit: float | None = None,
     ratio_limit: float | None = None,
+    entropy_drop_limit: float | None = None,
 ) -> PolicyStep:
     """QNTRPO's policy step: QNTRM with ``opts`` on ``problem`` from θ_old (the module docstring).
 
@@ -203,6 +213,7 @@ def qntrpo_step(
         generator: the RNG of the held-out split.
         inner_kl_limit: if set, the inner KL guard: no trial point further than this KL from θ_old.
         ratio_limit: if set (c > 1), the ratio guard: every sample's π_θ/π_old within [1/c, c].
+        entropy_drop_limit: if set, the step lowers the entropy per action dimension by at most this.
     """
     theta0 = problem.theta_old
     guards = (inner_kl_limit, ratio_limit)
@@ -230,7 +241,11 @@ def qntrpo_step(
     reasons = sorted({r.reason for r in result.history if r.reason})
     if result.status == "nonfinite_start":
         reasons.append("non-finite surrogate or gradient at θ_old")
-    kl = problem.kl(theta) if result.n_accepted else 0.0
+    if entropy_drop_limit is not None and result.n_accepted:
+        theta, f, reason = _bound_entropy_drop(problem, theta, f, f0, entropy_drop_limit)
+        if reason:
+            reasons.append(reason)
+    kl = problem.kl(theta) if not torch.equal(theta, theta0) else 0.0
     if not _finite(kl):
         reasons.append("non-finite KL")
         theta, f, kl = theta0, f0, 0.0
@@ -260,6 +275,24 @@ def _guard(
         return ""
 
     return guard
+
+
+def _bound_entropy_drop(
+    problem: PolicyProblem, theta: torch.Tensor, f: float, f0: float, limit: float
+) -> tuple[torch.Tensor, float, str]:
+    """θ with its log-std step scaled so that the mean log-std falls by at most ``limit``, f there and what
+    was done (empty if nothing); θ_old if the scaled step no longer decreases f."""
+    rows, theta0 = problem.log_std_rows, problem.theta_old
+    drop = -float((theta[rows] - theta0[rows]).mean()) if rows.numel() else 0.0
+    if not drop > limit:
+        return theta, f, ""
+    scale = limit / drop
+    bounded = theta.clone()
+    bounded[rows] = theta0[rows] + scale * (theta[rows] - theta0[rows])
+    f_bounded = problem.loss(bounded)
+    if not (_finite(f_bounded) and f_bounded < f0):
+        return theta0, f0, f"entropy bound: the step with its log-std scaled by {scale:.3g} gains nothing; θ_old kept"
+    return bounded, f_bounded, f"entropy bound: log-std step scaled by {scale:.3g}"
 
 
 def _qntrm_with_holdout(

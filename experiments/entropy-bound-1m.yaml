@@ -1,0 +1,39 @@
+# The entropy bound against the collapse the inner KL guard leaves (docs/design.md): QNTRPO of the headline
+# (experiments/headline.yaml: zoo engine, δ̄ 0.4, K 10, final check and inner KL guard at the zoo's target
+# KL) with each policy step lowering the entropy by at most X nats per action dimension. X is TRPO's mean
+# entropy change per iteration on the same engine, read from the headline's trpo-zoo runs (seeds 0-2):
+# 0.0017 on Walker2d, 0.0023 on Hopper, 0.0039 on HalfCheetah per action dimension, so X = 0.002 (0.004
+# on HalfCheetah); QNTRPO's own were 0.0046, 0.0036 and 0.0057.
+# The qntrpo-zoo-innerkl, trpo-zoo and trpo-zoo-kl cells are the headline's and the matched-KL control's
+# (seeds 0-2): sweeping into their directory reuses them.
+# Reproduce: qntrpo sweep experiments/entropy-bound-1m.yaml --out runs/parity --workers 2 --report docs/results/entropy-bound-1m
+envs:
+  Walker2d-v5: {}
+  HalfCheetah-v5:
+    qntrpo-zoo-innerkl: {final_kl_limit: 0.04, inner_kl_limit: 0.04}
+    qntrpo-zoo-entropy: {final_kl_limit: 0.04, inner_kl_limit: 0.04, entropy_drop_limit: 0.004}
+    trpo-zoo-kl: {max_kl: 0.06}
+  Hopper-v5: {}
+algos:
+  qntrpo-zoo-entropy:
+    algo: qntrpo
+    preset: zoo
+    max_radius: 0.4
+    inner_iterations: 10
+    final_kl_limit: 0.01
+    inner_kl_limit: 0.01
+    entropy_drop_limit: 0.002
+  qntrpo-zoo-innerkl:
+    algo: qntrpo
+    preset: zoo
+    max_radius: 0.4
+    inner_iterations: 10
+    final_kl_limit: 0.01
+    inner_kl_limit: 0.01
+  trpo-zoo: {algo: trpo, preset: zoo}
+  trpo-zoo-kl: {algo: trpo, preset: zoo, max_kl: 0.015}
+seeds: 3
+total_steps: 1000000
+thresholds: {Hopper-v5: 1500, Walker2d-v5: 1500, HalfCheetah-v5: 1500}
+budgets: [250000, 500000, 1000000]
+eval_episodes: 10
