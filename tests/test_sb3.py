@@ -60,9 +60,24 @@ def test_save_load_gives_the_same_actions_and_a_seed_repeats(tmp_path):
         ({"initial_radius": 0.5}, "initial_radius"),
         ({"trust_region": "box"}, "trust_region"),
         ({"cg_damping": -0.1}, "cg_damping"),
+        ({"entropy_drop_limit": 0.01}, "Box actions.*remove entropy_drop_limit"),
     ],
 )
 def test_bad_arguments_are_refused_naming_the_argument(kwargs, name):
     with pytest.raises(ConfigError, match=name) as raised:
         QNTRPO("MlpPolicy", "CartPole-v1", device="cpu", **kwargs)
     assert "--" not in str(raised.value)
+
+
+def test_the_entropy_bound_holds_each_policy_step_to_its_limit():
+    """Four policy steps on Pendulum: unbounded, QNTRM narrows σ fast; bounded, the mean log-std falls by at
+    most the limit per step (it starts at 0)."""
+    log_std = {}
+    for limit in (None, 1e-3):
+        model = QNTRPO(
+            "MlpPolicy", "Pendulum-v1", n_steps=256, seed=0, device="cpu", max_radius=0.4, entropy_drop_limit=limit
+        )
+        model.learn(1024)
+        log_std[limit] = float(model.policy.log_std.mean())
+    assert log_std[None] < -0.05
+    assert log_std[1e-3] >= -4e-3 - 1e-9
