@@ -405,3 +405,27 @@ def test_a_grid_expands_into_one_label_per_point_and_the_report_draws_its_heatma
         bad = tmp_path / "bad.yaml"
         bad.write_text("envs: [CartPole-v1]\nalgos:\n  qntrpo: {grid: {max_radius: []}}\nseeds: [0]\ntotal_steps: 64\n")
         load_spec(bad)
+
+
+def test_the_narrowing_table_counts_every_iteration_of_a_qntrpo_sweep_once(tmp_path):
+    from qntrpo.experiments.narrowing import main as narrowing
+
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(
+        "envs: [Pendulum-v1]\nalgos:\n  qntrpo: {}\n  trpo: {}\nseeds: [0, 1]\ntotal_steps: 1024\n"
+        "batch_size: 128\nn_envs: 2\nthresholds: {Pendulum-v1: -1000}\nbudgets: [1024]\neval_episodes: 1\n"
+    )
+    sweep = tmp_path / "sweep"
+    res = subprocess.run([QNTRPO_BIN, "sweep", spec, "--out", sweep, "--workers", "2"], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+
+    out = tmp_path / "narrowing"
+    assert narrowing([str(sweep), "--label", "qntrpo", "--out", str(out)]) == 0
+    (table,) = json.loads((out / "narrowing.json").read_text())["tables"]
+    assert table["env"] == "Pendulum-v1" and table["seeds"] == 2 and table["act_dim"] == 1
+    assert sum(row["n"] for row in table["rows"]) == 2 * (1024 // 128 - 1)  # the first iteration has no change
+    runs = sorted((sweep / "Pendulum-v1" / "qntrpo").glob("seed-*/progress.csv"))
+    entropy_change = sum(pd.read_csv(p)["entropy"].diff().sum() for p in runs)  # last minus first, per seed
+    assert sum(row["n"] * row["entropy_change"] for row in table["rows"]) == pytest.approx(entropy_change)
+    assert "| accepted inner steps |" in (out / "narrowing.md").read_text()
+    assert narrowing([str(sweep), "--label", "trpo", "--out", str(out)]) == 2  # not a QNTRPO run
