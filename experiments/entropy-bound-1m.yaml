@@ -1,9 +1,9 @@
 # The entropy bound against the collapse the inner KL guard leaves (docs/design.md): QNTRPO of the headline
 # (experiments/headline.yaml: zoo engine, δ̄ 0.4, K 10, final check and inner KL guard at the zoo's target
-# KL) with each policy step lowering the entropy by at most X nats per action dimension. X is TRPO's mean
-# entropy change per iteration on the same engine, read from the headline's trpo-zoo runs (seeds 0-2):
-# 0.0017 on Walker2d, 0.0023 on Hopper, 0.0039 on HalfCheetah per action dimension, so X = 0.002 (0.004
-# on HalfCheetah); QNTRPO's own were 0.0046, 0.0036 and 0.0057.
+# KL) with each policy step lowering the entropy by at most X nats per action dimension. X is about TRPO's
+# mean entropy change per iteration on the same engine (docs/results/narrowing, the headline's trpo-zoo
+# runs): 0.0019 on Walker2d, 0.0023 on Hopper, 0.0038 on HalfCheetah per action dimension, so X = 0.002
+# (0.004 on HalfCheetah); QNTRPO's own are 0.0044, 0.0037 and 0.0053.
 # The qntrpo-zoo-innerkl, trpo-zoo and trpo-zoo-kl cells are the headline's and the matched-KL control's
 # (seeds 0-2): sweeping into their directory reuses them.
 # Reproduce: qntrpo sweep experiments/entropy-bound-1m.yaml --out runs/parity --workers 2 --report docs/results/entropy-bound-1m

@@ -420,9 +420,11 @@ def test_the_narrowing_table_counts_every_iteration_of_a_qntrpo_sweep_once(tmp_p
     assert res.returncode == 0, res.stderr
 
     out = tmp_path / "narrowing"
-    assert narrowing([str(sweep), "--label", "qntrpo", "--out", str(out)]) == 0
+    assert narrowing([str(sweep), "--label", "qntrpo", "--compare", "trpo", "--out", str(out)]) == 0
     (table,) = json.loads((out / "narrowing.json").read_text())["tables"]
     assert table["env"] == "Pendulum-v1" and table["seeds"] == 2 and table["act_dim"] == 1
+    assert list(table["distributions"]) == ["qntrpo", "trpo"]
+    assert all(d["seeds"] == 2 and d["q10"] <= d["mean"] <= d["q90"] for d in table["distributions"].values())
     assert sum(row["n"] for row in table["rows"]) == 2 * (1024 // 128 - 1)  # the first iteration has no change
     runs = sorted((sweep / "Pendulum-v1" / "qntrpo").glob("seed-*/progress.csv"))
     entropy_change = sum(pd.read_csv(p)["entropy"].diff().sum() for p in runs)  # last minus first, per seed

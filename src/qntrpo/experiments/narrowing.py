@@ -8,8 +8,9 @@ highest counts pooled) and reports for each group the number of iterations, the 
 policy's entropy per action dimension over the iteration and the mean KL of the step. If the inner steps
 after the first narrow σ around a mean that has already moved (``docs/design.md``), iterations with more
 accepted inner steps narrow it faster, at the same or a lower KL. The comparison is within a third of the
-run, so that the training phase does not stand in for the count. Writes ``OUT/narrowing.md`` and
-``OUT/narrowing.json``.
+run, so that the training phase does not stand in for the count. ``--compare LABEL`` adds, for that label
+and the main one, the distribution of the entropy change per iteration over the whole run (mean, 10th and
+90th percentiles): a TRPO's, for instance. Writes ``OUT/narrowing.md`` and ``OUT/narrowing.json``.
 """
 
 from __future__ import annotations
@@ -28,21 +29,38 @@ from ..rl.envs import inspect_env
 PHASES = 3
 
 
-def narrowing(sweep: Path, env: str, label: str, lowest: int = 5, highest: int = 8) -> dict[str, Any]:
-    """The table of the module docstring for one task: rows (phase, accepted, iterations, ΔH per action
-    dimension, KL), over all seeds of ``sweep/env/label``."""
+def _changes(sweep: Path, env: str, label: str, act_dim: int) -> tuple[pd.DataFrame, int]:
+    """Every iteration but the first of every seed of ``sweep/env/label``, with its ``entropy_change`` per
+    action dimension, and the number of seeds."""
     seeds = sorted((sweep / env / label).glob("seed-*/progress.csv"))
     if not seeds:
-        raise ConfigError(f"no runs in {sweep / env / label}: is --label one of the sweep's QNTRPO labels?")
-    act_dim = inspect_env(env).act_dim
+        raise ConfigError(f"no runs in {sweep / env / label}: is {label} one of the sweep's labels?")
     frames = []
     for path in seeds:
         progress = pd.read_csv(path)
-        if "inner_accepted" not in progress:
-            raise ConfigError(f"{path} has no inner_accepted column: {label} is not a QNTRPO run")
         progress["entropy_change"] = progress["entropy"].diff() / act_dim
         frames.append(progress.iloc[1:])
-    data = pd.concat(frames)
+    return pd.concat(frames), len(seeds)
+
+
+def _distribution(changes: pd.Series, seeds: int) -> dict[str, float]:
+    quantiles = changes.quantile([0.1, 0.9])
+    return {"seeds": seeds, "mean": float(changes.mean()), "q10": float(quantiles[0.1]), "q90": float(quantiles[0.9])}
+
+
+def narrowing(
+    sweep: Path, env: str, label: str, compare: tuple[str, ...] = (), lowest: int = 5, highest: int = 8
+) -> dict[str, Any]:
+    """The tables of the module docstring for one task: rows (phase, accepted, iterations, ΔH per action
+    dimension, KL) over all seeds of ``sweep/env/label``, and the distribution of ΔH for it and ``compare``."""
+    act_dim = inspect_env(env).act_dim
+    data, n_seeds = _changes(sweep, env, label, act_dim)
+    if "inner_accepted" not in data:
+        raise ConfigError(f"{sweep / env / label} has no inner_accepted column: {label} is not a QNTRPO run")
+    distributions = {label: _distribution(data["entropy_change"], n_seeds)}
+    for other in compare:
+        changes, seeds = _changes(sweep, env, other, act_dim)
+        distributions[other] = _distribution(changes["entropy_change"], seeds)
     last = int(data["iteration"].max())
     data["phase"] = ((data["iteration"] - 1) * PHASES // last).clip(upper=PHASES - 1)
     data["accepted"] = data["inner_accepted"].clip(lowest, highest)
@@ -61,11 +79,12 @@ def narrowing(sweep: Path, env: str, label: str, lowest: int = 5, highest: int =
     return {
         "env": env,
         "label": label,
-        "seeds": len(seeds),
+        "seeds": n_seeds,
         "act_dim": act_dim,
         "lowest": lowest,
         "highest": highest,
         "rows": rows,
+        "distributions": distributions,
     }
 
 
@@ -85,6 +104,13 @@ def markdown(tables: list[dict[str, Any]], command: str) -> str:
             lines.append(
                 f"| {row['iterations']} | {accepted} | {row['n']} | {row['entropy_change']:+.4f} | {row['kl']:.4f} |"
             )
+        lines += [
+            "\nΔH per action dimension and iteration over the whole run:\n",
+            "| label | seeds | mean | 10th percentile | 90th percentile |",
+            "|---|---|---|---|---|",
+        ]
+        for name, d in table["distributions"].items():
+            lines.append(f"| {name} | {d['seeds']} | {d['mean']:+.4f} | {d['q10']:+.4f} | {d['q90']:+.4f} |")
         lines.append("")
     return "\n".join(lines)
 
@@ -95,6 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("sweep", type=Path, help="sweep directory (DIR/<env>/<label>/seed-<s>/)")
     parser.add_argument("--label", required=True, help="the QNTRPO label to read")
+    parser.add_argument("--compare", action="append", default=[], help="another label to set beside it (repeatable)")
     parser.add_argument("--env", action="append", help="task (repeatable; default: every task that has the label)")
     parser.add_argument("--out", required=True, type=Path, help="directory for narrowing.md and narrowing.json")
     args = parser.parse_args(argv)
@@ -102,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if not envs:
             raise ConfigError(f"no task in {args.sweep} has runs labelled {args.label}")
-        tables = [narrowing(args.sweep, env, args.label) for env in envs]
+        tables = [narrowing(args.sweep, env, args.label, tuple(args.compare)) for env in envs]
     except ConfigError as exc:
         print(f"narrowing: error: {exc}", file=sys.stderr)
         return 2
