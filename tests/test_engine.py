@@ -13,8 +13,9 @@ import torch
 from qntrpo import QNTRPO, TRPO
 from qntrpo.cli import main
 from qntrpo.errors import ConfigError
-from qntrpo.rl.critic import AdamFit
+from qntrpo.rl.critic import AdamFit, LBFGSFit
 from qntrpo.rl.normalizers import ReturnNormalizer
+from qntrpo.rl.policies import ValueFunction
 from qntrpo.rl.presets import PRESETS, resolve
 
 QNTRPO_BIN = str(Path(sys.executable).parent / "qntrpo")
@@ -60,6 +61,24 @@ def test_adam_critic_fits_and_its_state_round_trips():
     b.load_state_dict(copy.deepcopy(a.state_dict()))  # as a checkpoint would: no tensor shared with a
     b.value.load_state_dict(a.value.state_dict())
     assert a.fit(obs, targets) == b.fit(obs, targets)  # the same moments, step counts and shuffles
+
+
+def test_a_float32_value_network_fits_as_well_as_float64_and_answers_in_float64():
+    """The same L-BFGS fit from the same weights in both precisions: V's predictions stay float64 for GAE,
+    and the fitted losses agree to float32's accuracy of the problem, not to an optimiser's luck."""
+    torch.manual_seed(0)
+    obs = torch.randn(2000, 11, dtype=torch.float64)
+    targets = torch.sin(obs[:, 0]) + obs[:, 1:4].pow(2).sum(-1) - 0.5 * obs[:, 5]
+    fits = {}
+    for precision in (torch.float64, torch.float32):
+        torch.manual_seed(1)
+        value = ValueFunction(11).to(precision)
+        fit = LBFGSFit(value, iterations=25, l2=1e-3).fit(obs, targets)
+        assert value(obs).dtype == torch.float64 and value.net[0].weight.dtype == precision
+        fits[precision] = fit
+    assert fits[torch.float32].loss_before == pytest.approx(fits[torch.float64].loss_before, rel=1e-5)
+    assert fits[torch.float64].loss_after < 0.3 * fits[torch.float64].loss_before
+    assert fits[torch.float32].loss_after == pytest.approx(fits[torch.float64].loss_after, rel=1e-3)
 
 
 class _Squeeze(torch.nn.Module):

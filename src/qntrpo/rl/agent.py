@@ -175,7 +175,7 @@ class PolicyOptimizer:
                 self.policy = GaussianPolicy(self.env_info.obs_dim, self.env_info.act_dim, cfg.hidden_sizes, gain)
             self.value = ValueFunction(self.env_info.obs_dim, cfg.hidden_sizes)
         self.policy.to(DTYPE)
-        self.value.to(DTYPE)
+        self.value.to(getattr(torch, cfg.value_precision))
         self.critic: LBFGSFit | AdamFit = (
             LBFGSFit(self.value, cfg.value_iterations, cfg.value_l2)
             if cfg.value_fit == "lbfgs"

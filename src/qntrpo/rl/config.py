@@ -161,6 +161,14 @@ class CommonConfig:
     value_lr: float = field(default=1e-3, metadata=_meta("Adam learning rate of the value fit", positive=True))
     value_epochs: int = field(default=20, metadata=_meta("Adam epochs over the batch per iteration", min=1))
     value_minibatch: int = field(default=128, metadata=_meta("Adam minibatch size of the value fit", min=1))
+    value_precision: str = field(
+        default="float64",
+        metadata=_meta(
+            "arithmetic of the value network (its fit and its predictions): float64 or float32 (cheaper); "
+            "the targets and advantages stay in float64",
+            choices=("float64", "float32"),
+        ),
+    )
     cg_iterations: int = field(
         default=10, metadata=_trpo_meta("conjugate-gradient iterations for F⁻¹g", "cg_iterations")
     )

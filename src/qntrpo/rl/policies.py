@@ -68,4 +68,6 @@ class ValueFunction(nn.Module):
         self.net = mlp([obs_dim, *hidden, 1], out_gain=1.0)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.net(obs).squeeze(-1)
+        """V(s) in ``obs``'s dtype, computed in the network's own (float32 if its parameters are)."""
+        dtype = self.net[0].weight.dtype
+        return self.net(obs.to(dtype)).squeeze(-1).to(obs.dtype)

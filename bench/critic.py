@@ -1,0 +1,115 @@
+"""The value fit in float64 and float32, side by side in one run, on real batches.
+
+    python -m bench.critic [--envs Hopper-v5,Walker2d-v5] [--repeats 5]
+
+Per env, a TRPO agent with the library's defaults (batch 15000, L-BFGS fit) trains a few iterations so
+that its value network and batch are those of a run, not of a fresh start. Then, on its next batch,
+the fit of the defaults (25 L-BFGS iterations on 15000 samples) and the zoo preset's (20 Adam epochs of
+minibatches of 128 on 2048 samples) run from the same weights in both precisions, alternating,
+``--repeats`` times each: the seconds per fit, their ratio, and the mean squared error each fit reaches
+(on the same targets), so that a faster fit that fits worse shows as such.
+
+Writes ``bench/results/critic.{json,md}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import torch
+
+from qntrpo import TRPO
+from qntrpo.rl.advantages import gae
+from qntrpo.rl.critic import AdamFit, LBFGSFit
+from qntrpo.rl.policies import DTYPE
+from qntrpo.rl.sampler import BehaviourPolicy
+
+RESULTS = Path(__file__).parent / "results"
+WARMUP_ITERATIONS = 3
+
+
+def batch_of(env_id: str) -> tuple[torch.nn.Module, torch.Tensor, torch.Tensor]:
+    """A trained-for-a-while value network (float64) and a fresh batch's observations and value targets."""
+    agent = TRPO(env_id, seed=0, n_workers=2)
+    for _ in range(WARMUP_ITERATIONS):
+        agent.train_iteration()
+    cfg = agent.config
+    batch = agent._ensure_sampler().collect(
+        BehaviourPolicy.from_module(agent.policy), agent.normalizer, cfg.batch_size // cfg.n_envs
+    )
+    _, targets = gae(batch, batch.rewards, agent.value, cfg.gamma, cfg.gae_lambda)
+    obs = torch.as_tensor(batch.flat(batch.obs), dtype=DTYPE)
+    value = copy.deepcopy(agent.value)
+    agent.close()
+    return value, obs, torch.as_tensor(batch.flat(targets), dtype=DTYPE)
+
+
+def measure(env_id: str, repeats: int) -> dict[str, dict[str, float]]:
+    value, obs, targets = batch_of(env_id)
+    fits = {
+        "lbfgs": (lambda v: LBFGSFit(v, iterations=25, l2=1e-3), obs, targets),
+        "adam": (lambda v: AdamFit(v, lr=1e-3, epochs=20, minibatch=128, seed=0), obs[:2048], targets[:2048]),
+    }
+    out: dict[str, dict[str, float]] = {}
+    for name, (make, x, y) in fits.items():
+        seconds = {"float64": 0.0, "float32": 0.0}
+        loss = {}
+        for _ in range(repeats):
+            for precision in seconds:
+                net = copy.deepcopy(value).to(getattr(torch, precision))
+                fit = make(net)
+                started = time.perf_counter()
+                result = fit.fit(x, y)
+                seconds[precision] += time.perf_counter() - started
+                loss[precision] = result.loss_after
+        out[name] = {
+            "samples": int(x.shape[0]),
+            "float64_s": seconds["float64"] / repeats,
+            "float32_s": seconds["float32"] / repeats,
+            "float64_loss": loss["float64"],
+            "float32_loss": loss["float32"],
+        }
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m bench.critic", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--envs", default="Hopper-v5,Walker2d-v5")
+    parser.add_argument("--repeats", type=int, default=5, help="timed fits per precision, alternating")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)  # as in a run: the sampling workers have the other core
+    results = {env: measure(env, args.repeats) for env in args.envs.split(",")}
+    machine = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}"
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "critic.json").write_text(json.dumps({"machine": machine, "results": results}, indent=2))
+    lines = [
+        "# The value fit in float64 and float32",
+        "",
+        f"`python -m bench.critic --envs {args.envs} --repeats {args.repeats}` on {machine}, one thread: the "
+        f"value network and a batch of a TRPO run with the defaults after {WARMUP_ITERATIONS} iterations; "
+        "each fit from the same weights in both precisions, alternating. Loss: the mean squared error "
+        "the fit reaches on the same targets.",
+        "",
+        "| env | fit | samples | float64 (s) | float32 (s) | float32 / float64 | loss float64 | loss float32 |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for env, by_fit in results.items():
+        for name, r in by_fit.items():
+            described = "L-BFGS, 25 iterations (defaults)" if name == "lbfgs" else "Adam, 20 epochs of 128 (zoo)"
+            lines.append(
+                f"| {env} | {described} | {r['samples']} | {r['float64_s']:.3f} | {r['float32_s']:.3f} "
+                f"| {r['float32_s'] / r['float64_s']:.2f} | {r['float64_loss']:.4g} | {r['float32_loss']:.4g} |"
+            )
+    (RESULTS / "critic.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
