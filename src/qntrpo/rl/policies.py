@@ -69,5 +69,5 @@ class ValueFunction(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """V(s) in ``obs``'s dtype, computed in the network's own (float32 if its parameters are)."""
-        dtype = self.net[0].weight.dtype
+        dtype = next(self.net.parameters()).dtype
         return self.net(obs.to(dtype)).squeeze(-1).to(obs.dtype)
