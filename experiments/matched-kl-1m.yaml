@@ -4,8 +4,9 @@
 # KL overestimating the actual one), so TRPO runs here with max_kl raised by half (0.015; HalfCheetah
 # 0.06), the KL per iteration read beside each in the report.
 # The qntrpo-zoo-innerkl and trpo-zoo cells are the headline's (seeds 0-2): sweeping into its directory
-# reuses them. Stage 1 ran Hopper and Walker2d; HalfCheetah's trpo-zoo-kl cells are still to run. The
-# trpo-zoo-kl runs are docs/results/matched-kl-1m/runs.tar.gz.
+# reuses them. The 9 trpo-zoo-kl runs are docs/results/matched-kl-1m/runs.tar.gz. On HalfCheetah QNTRPO's
+# steps turned out the smaller (a KL of 0.019 per iteration against the zoo TRPO's 0.027), so there the
+# zoo TRPO is already the control at a larger step, and max_kl 0.06 (0.046) a larger one still.
 # Reproduce: qntrpo sweep experiments/matched-kl-1m.yaml --out runs/parity --workers 2 --report docs/results/matched-kl-1m
 envs:
   Hopper-v5: {}
