@@ -172,6 +172,7 @@ BAD_TRAIN = [
     (["--trust-region", "box"], "--trust-region"),
     (["--max-kl", "0.01"], "--max-kl applies to --algo trpo"),
     (["--entropy-drop-limit", "0.01"], "CartPole-v1 has discrete actions: remove --entropy-drop-limit"),
+    (["--guard-stop", "true"], "no guard is set: set --inner-kl-limit"),
     (["--total-steps", "-5"], "--total-steps"),
     (["--seed", "x"], "--seed"),
     (["--frobnicate", "1"], "unrecognized arguments"),

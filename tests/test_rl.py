@@ -352,6 +352,19 @@ def test_the_ratio_and_inner_kl_guards_bound_the_whole_step_while_qntrm_runs():
         assert step.details.inner_guarded <= step.details.inner_rejected
 
 
+def test_the_guard_stop_ends_the_inner_loop_on_the_kl_boundary_at_the_first_refusal():
+    problem = gaussian_problem(n=500)
+    opts = QNTRMOptions(initial_radius=0.05, max_radius=0.4)
+    going_on = qntrpo_step(problem, opts, inner_kl_limit=0.01)
+    stopped = qntrpo_step(problem, opts, inner_kl_limit=0.01, guard_stop=True)
+    assert going_on.details.inner_iterations == 10 and going_on.details.inner_guarded >= 2
+    assert stopped.details.inner_guarded == 1 and stopped.details.solver_status == "callback"
+    assert stopped.details.inner_iterations == stopped.details.inner_accepted + 1  # grew, then stopped
+    assert 0.95 * 0.01 <= stopped.kl <= 0.01  # landed on the boundary, not at the last accepted iterate
+    assert "guard stop: the refused step landed" in stopped.reason
+    assert problem.loss(stopped.theta) < problem.loss(problem.theta_old)
+
+
 def test_the_entropy_bound_scales_back_the_log_std_step_only():
     """On noise advantages QNTRM's step narrows σ (the surrogate gains by concentrating on a few samples);
     the bound cuts the mean log-std's fall to its limit and leaves the mean's parameters as QNTRM moved them."""

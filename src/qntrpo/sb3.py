@@ -15,7 +15,7 @@ Every QNTRM setting is a keyword argument with the name and default of :class:`q
 (``inner_iterations``, ``max_radius``, ``initial_radius``, ``accept_ratio``, ``expand_ratio``,
 ``shrink_factor``, ``expand_factor``, ``min_curvature``, ``curvature_test``, ``scale_initial_hessian``,
 ``trust_region``, ``initial_hessian``, ``bfgs_cg_iterations``, ``final_kl_limit``, ``holdout_fraction``,
-``inner_kl_limit``, ``ratio_limit``, ``entropy_drop_limit``);
+``inner_kl_limit``, ``ratio_limit``, ``guard_stop``, ``entropy_drop_limit``);
 the damping of the metric is TRPO's ``cg_damping`` and its CG iterations TRPO's ``cg_max_steps``. The KL is
 measured as sb3-contrib measures it (per action dimension for Box actions). The solver's diagnostics are
 logged under ``train/`` (``inner_accepted``, ``bfgs_updates``, ``steps_qn``, ``steps_dogleg``,
@@ -156,6 +156,7 @@ class QNTRPO(TRPO):
         holdout_fraction: float = 0.0,
         inner_kl_limit: float | None = None,
         ratio_limit: float | None = None,
+        guard_stop: bool = False,
         entropy_drop_limit: float | None = None,
         **trpo_kwargs: Any,
     ):

@@ -50,7 +50,14 @@ INITIAL_HESSIANS: dict[str, str | float] = {"identity": 1.0, "fisher": "metric"}
 
 # The settings of QNTRPO's policy step besides the metric's damping and CG iterations (TRPO's own
 # ``cg_damping`` and ``cg_iterations``): what ``qntrpo.sb3.QNTRPO`` takes as keyword arguments.
-QNTRPO_STEP_GUARDS = ("final_kl_limit", "holdout_fraction", "inner_kl_limit", "ratio_limit", "entropy_drop_limit")
+QNTRPO_STEP_GUARDS = (
+    "final_kl_limit",
+    "holdout_fraction",
+    "inner_kl_limit",
+    "ratio_limit",
+    "guard_stop",
+    "entropy_drop_limit",
+)
 QNTRPO_STEP_SETTINGS = (
     *[name for name in QNTRM_NAMES if name not in ("cg_damping", "cg_iterations")],
     *QNTRPO_STEP_GUARDS,
@@ -392,6 +399,13 @@ class QNTRPOConfig(CommonConfig):
             optional=True,
         ),
     )
+    guard_stop: bool = field(
+        default=False,
+        metadata=_meta(
+            "end QNTRM's inner loop at the first trial point the inner KL or ratio guard refuses, that step "
+            "shortened to the guard's boundary; false = shrink the radius and go on"
+        ),
+    )
     entropy_drop_limit: float | None = field(
         default=None,
         metadata=_meta(
@@ -412,6 +426,17 @@ class QNTRPOConfig(CommonConfig):
 
     def _check_relations(self) -> None:
         super()._check_relations()
+        if self.guard_stop and self.inner_kl_limit is None and self.ratio_limit is None:
+            raise ConfigError(
+                "guard_stop ends the inner loop at a guard's boundary, and no guard is set: "
+                "set inner_kl_limit (e.g. 0.01) or ratio_limit, or drop guard_stop",
+                ("guard_stop", "inner_kl_limit", "ratio_limit"),
+            )
+        if self.guard_stop and self.holdout_fraction > 0:
+            raise ConfigError(
+                "guard_stop and holdout_fraction both stop the inner loop: use one of them",
+                ("guard_stop", "holdout_fraction"),
+            )
         if not self.holdout_fraction < 1:
             raise ConfigError(
                 f"holdout_fraction must be < 1, got {self.holdout_fraction}: e.g. holdout_fraction=0.2",

@@ -13,7 +13,10 @@ iterate: an inner step whose trial point has an actual D̄_KL(θ_old ‖ θ) abo
 sample whose importance ratio π_θ/π_old leaves [1/c, c] for c = ``ratio_limit``, is rejected and the
 radius shrinks (:func:`qntrpo.optim.minimize_qntrm`'s ``guard``). The ratio guard answers the failure
 ``docs/design.md`` diagnosed at small batches directly: the inner steps' positive feedback (the gradient
-of r·Â weights each sample by its ratio r) cannot make a few samples carry the step.
+of r·Â weights each sample by its ratio r) cannot make a few samples carry the step. With ``guard_stop``
+the inner loop ends at the first trial point a guard refuses instead, that last step shortened by
+bisection to the guards' boundary: QNTRM's steps grow toward the region's edge and stop there, as
+TRPO's single step does, instead of going on with smaller steps inside it.
 
 A bound on the entropy answers the collapse the guards leave (``docs/design.md``): each inner step
 re-linearises f at an iterate whose mean has moved toward the batch's best actions, where narrowing σ
@@ -202,6 +205,7 @@ def qntrpo_step(
     inner_kl_limit: float | None = None,
     ratio_limit: float | None = None,
     entropy_drop_limit: float | None = None,
+    guard_stop: bool = False,
 ) -> PolicyStep:
     """QNTRPO's policy step: QNTRM with ``opts`` on ``problem`` from θ_old (the module docstring).
 
@@ -214,16 +218,21 @@ def qntrpo_step(
         inner_kl_limit: if set, the inner KL guard: no trial point further than this KL from θ_old.
         ratio_limit: if set (c > 1), the ratio guard: every sample's π_θ/π_old within [1/c, c].
         entropy_drop_limit: if set, the step lowers the entropy per action dimension by at most this.
+        guard_stop: end the inner loop at the first trial point a guard refuses, landing on the boundary.
     """
     theta0 = problem.theta_old
     guards = (inner_kl_limit, ratio_limit)
+    landing = ""
     if holdout_fraction > 0:
         result, theta, f0, f = _qntrm_with_holdout(problem, opts, holdout_fraction, generator, guards)
     else:
         guard = _guard(problem, *guards)
-        result = minimize_qntrm(problem.loss_and_grad, theta0, problem.fisher_at, opts, guard=guard)
+        stop = _stop_at_guard if guard_stop else None
+        result = minimize_qntrm(problem.loss_and_grad, theta0, problem.fisher_at, opts, stop, guard)
         theta, f = result.x, result.fun
         f0 = result.history[0].f if result.history else result.fun
+        if guard is not None and guard.refused is not None and result.status == "callback":
+            theta, f, landing = _land(problem, theta, f, guard)
     kinds = result.kind_counts()
     details = QNTRMDetails(
         inner_iterations=result.nit,
@@ -241,6 +250,8 @@ def qntrpo_step(
     reasons = sorted({r.reason for r in result.history if r.reason})
     if result.status == "nonfinite_start":
         reasons.append("non-finite surrogate or gradient at θ_old")
+    if landing:
+        reasons.append(landing)
     if entropy_drop_limit is not None and result.n_accepted:
         theta, f, reason = _bound_entropy_drop(problem, theta, f, f0, entropy_drop_limit)
         if reason:
@@ -259,22 +270,59 @@ def qntrpo_step(
 KL_GUARD, RATIO_GUARD = "inner KL guard", "inner ratio guard"
 
 
-def _guard(
-    problem: PolicyProblem, inner_kl_limit: float | None, ratio_limit: float | None
-) -> Callable[[torch.Tensor], str] | None:
-    """QNTRM's guard for the two bounds on the distance of a trial point θ from θ_old (module docstring)."""
-    if inner_kl_limit is None and ratio_limit is None:
-        return None
-    log_limit = math.inf if ratio_limit is None else math.log(ratio_limit)
+class _Guard:
+    """QNTRM's guard for the two bounds on the distance of a trial point θ from θ_old (module docstring);
+    it keeps the last point it refused."""
 
-    def guard(theta: torch.Tensor) -> str:
-        if ratio_limit is not None and not float(problem.log_ratio(theta).abs().max()) <= log_limit:
+    def __init__(self, problem: PolicyProblem, inner_kl_limit: float | None, ratio_limit: float | None):
+        self.problem, self.inner_kl_limit = problem, inner_kl_limit
+        self.log_limit = math.inf if ratio_limit is None else math.log(ratio_limit)
+        self.refused: torch.Tensor | None = None
+
+    def reason(self, theta: torch.Tensor) -> str:
+        if self.log_limit < math.inf and not float(self.problem.log_ratio(theta).abs().max()) <= self.log_limit:
             return RATIO_GUARD
-        if inner_kl_limit is not None and not problem.kl(theta) <= inner_kl_limit:
+        if self.inner_kl_limit is not None and not self.problem.kl(theta) <= self.inner_kl_limit:
             return KL_GUARD
         return ""
 
-    return guard
+    def __call__(self, theta: torch.Tensor) -> str:
+        reason = self.reason(theta)
+        if reason:
+            self.refused = theta
+        return reason
+
+
+def _guard(problem: PolicyProblem, inner_kl_limit: float | None, ratio_limit: float | None) -> _Guard | None:
+    if inner_kl_limit is None and ratio_limit is None:
+        return None
+    return _Guard(problem, inner_kl_limit, ratio_limit)
+
+
+def _stop_at_guard(x: torch.Tensor, record: IterationRecord) -> bool:
+    return record.reason in (KL_GUARD, RATIO_GUARD)
+
+
+def _land(
+    problem: PolicyProblem, theta: torch.Tensor, f: float, guard: _Guard, bisections: int = 8
+) -> tuple[torch.Tensor, float, str]:
+    """The furthest point of the refused step θ → θ_refused that the guards allow (by bisection on its
+    fraction) if f is lower there than at θ, else θ; f there and what was done. The refused trial passed
+    QNTRM's ratio test, so the step improves f along most of its length."""
+    assert guard.refused is not None
+    step = guard.refused - theta
+    inside, outside = 0.0, 1.0
+    for _ in range(bisections):
+        middle = 0.5 * (inside + outside)
+        if guard.reason(theta + middle * step):
+            outside = middle
+        else:
+            inside = middle
+    landed = theta + inside * step
+    f_landed = problem.loss(landed) if inside > 0.0 else math.inf
+    if not (_finite(f_landed) and f_landed < f):
+        return theta, f, "guard stop: no gain on the refused step"
+    return landed, f_landed, f"guard stop: the refused step landed at {inside:.3g} of its length"
 
 
 def _bound_entropy_drop(
