@@ -47,6 +47,7 @@ def variants(check: float, radius: float) -> dict[str, Variant]:
     table: dict[str, Variant] = {"TRPO (δ = 0.01)": ("trpo", {"max_kl": 0.01})} if check != 0.01 else {}
     table |= {
         f"TRPO (δ = {c}, the KL of QNTRPO's checked steps)": ("trpo", {"max_kl": check}),
+        f"TRPO (δ = {1.5 * check:g}, the matched-KL control)": ("trpo", {"max_kl": 1.5 * check}),
         "QNTRPO, paper (no final check)": ("qntrpo", {"final_kl_limit": None}),
         f"QNTRPO, final KL check {c}": ("qntrpo", {}),
         f"QNTRPO, final KL check {c}, δ̄ = {2 * radius:g}": ("qntrpo", {"max_radius": 2 * radius}),
@@ -69,6 +70,14 @@ def variants(check: float, radius: float) -> dict[str, Variant]:
         ),
         f"QNTRPO, final KL check {c}, 20% held out": ("qntrpo", {"holdout_fraction": 0.2}),
         f"QNTRPO, final KL check {c}, inner KL guard {c}": ("qntrpo", {"inner_kl_limit": check}),
+        f"QNTRPO, final KL check {c}, inner KL guard {c}, guard stop": (
+            "qntrpo",
+            {"inner_kl_limit": check, "guard_stop": True},
+        ),
+        f"QNTRPO, final KL check {c}, inner KL guard {c}, entropy bound 0.002": (
+            "qntrpo",
+            {"inner_kl_limit": check, "entropy_drop_limit": 0.002},
+        ),
         f"QNTRPO, final KL check {c}, ratio guard c = 4": ("qntrpo", {"ratio_limit": 4.0}),
         f"QNTRPO, final KL check {c}, ratio guard c = 2": ("qntrpo", {"ratio_limit": 2.0}),
         f"QNTRPO, final KL check {c}, ratio guard c = 2, inner KL guard {c}": (
