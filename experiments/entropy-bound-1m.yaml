@@ -5,15 +5,13 @@
 # runs): 0.0019 on Walker2d, 0.0023 on Hopper, 0.0038 on HalfCheetah per action dimension, so X = 0.002
 # (0.004 on HalfCheetah); QNTRPO's own are 0.0044, 0.0037 and 0.0053.
 # The qntrpo-zoo-innerkl, trpo-zoo and trpo-zoo-kl cells are the headline's and the matched-KL control's
-# (seeds 0-2): sweeping into their directory reuses them.
+# (seeds 0-2): sweeping into their directory reuses them. Walker2d-v5 only, the task on which QNTRPO's
+# entropy fell furthest below TRPO's: there the bound held the entropy far above TRPO's own (6.8 at the
+# end against 2.8) and QNTRPO's AUC stayed well below TRPO's, so HalfCheetah and Hopper (entropy_drop_limit
+# 0.004 and 0.002) were not run. The 3 runs are docs/results/entropy-bound-1m/runs.tar.gz.
 # Reproduce: qntrpo sweep experiments/entropy-bound-1m.yaml --out runs/parity --workers 2 --report docs/results/entropy-bound-1m
 envs:
   Walker2d-v5: {}
-  HalfCheetah-v5:
-    qntrpo-zoo-innerkl: {final_kl_limit: 0.04, inner_kl_limit: 0.04}
-    qntrpo-zoo-entropy: {final_kl_limit: 0.04, inner_kl_limit: 0.04, entropy_drop_limit: 0.004}
-    trpo-zoo-kl: {max_kl: 0.06}
-  Hopper-v5: {}
 algos:
   qntrpo-zoo-entropy:
     algo: qntrpo
