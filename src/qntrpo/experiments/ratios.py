@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 import torch
+import yaml
 
 from ..io import atomic_write_json, atomic_write_text
 from ..rl.agent import QNTRPO
@@ -85,7 +86,12 @@ def variants(check: float, radius: float) -> dict[str, Variant]:
             {"ratio_limit": 2.0, "inner_kl_limit": check},
         ),
     }
-    return table
+    # Each QNTRPO row sets its own guards, whatever the agent runs with (--set).
+    unguarded = {"inner_kl_limit": None, "ratio_limit": None, "guard_stop": False, "entropy_drop_limit": None}
+    return {
+        name: (solver, {**unguarded, **changes} if solver == "qntrpo" else changes)
+        for name, (solver, changes) in table.items()
+    }
 
 
 TOP = 10
@@ -201,15 +207,26 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--final-kl-limit", type=float, default=None, help="the agent's final KL check (default 0.05, as SETTINGS)"
     )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="another setting of the agent, e.g. inner_kl_limit=0.01 (repeatable; the rows set their own guards)",
+    )
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
-    check = {} if args.final_kl_limit is None else {"final_kl_limit": args.final_kl_limit}
+    check: dict[str, Any] = {} if args.final_kl_limit is None else {"final_kl_limit": args.final_kl_limit}
+    for item in args.set:
+        key, _, value = item.partition("=")
+        check[key.strip()] = yaml.safe_load(value)
     if args.preset is None:
         settings, described = {**SETTINGS, **check}, ", ".join(f"{k} {v}" for k, v in {**SETTINGS, **check}.items())
         trpo_settings: dict[str, Any] = {}
     else:
         settings = resolve(args.preset, "qntrpo", args.env, {"final_kl_limit": 0.05, **check})
         described = f"preset {args.preset}, final_kl_limit {settings['final_kl_limit']}"
+        described += "".join(f", {item}" for item in args.set)
         own = set(TRPOConfig.field_names()) - set(CommonConfig.field_names())
         trpo_settings = {
             k: v for k, v in resolve(args.preset, "trpo", args.env, {}).items() if k in own and k != "max_kl"
