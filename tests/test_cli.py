@@ -173,6 +173,8 @@ BAD_TRAIN = [
     (["--max-kl", "0.01"], "--max-kl applies to --algo trpo"),
     (["--entropy-drop-limit", "0.01"], "CartPole-v1 has discrete actions: remove --entropy-drop-limit"),
     (["--guard-stop", "true"], "no guard is set: set --inner-kl-limit"),
+    (["--log-std-step", "trpo"], "--inner-kl-limit, and it is not set"),
+    (["--log-std-step", "trpo", "--inner-kl-limit", "0.01"], "CartPole-v1 has discrete actions"),
     (["--total-steps", "-5"], "--total-steps"),
     (["--seed", "x"], "--seed"),
     (["--frobnicate", "1"], "unrecognized arguments"),

@@ -365,6 +365,22 @@ def test_the_guard_stop_ends_the_inner_loop_on_the_kl_boundary_at_the_first_refu
     assert problem.loss(stopped.theta) < problem.loss(problem.theta_old)
 
 
+def test_with_the_log_std_step_of_trpo_qntrm_moves_the_mean_and_the_log_std_moves_as_trpos():
+    problem = gaussian_problem(n=500, seed=2)
+    opts = QNTRMOptions(initial_radius=0.05, max_radius=0.4)
+    rows, theta_old = problem.log_std_rows, problem.theta_old
+    trpo = trpo_step(problem, TRPOStepOptions(max_kl=0.01, cg_damping=opts.damping, cg_iterations=opts.cg_max_iter))
+    assert trpo.details.step_fraction == 1.0  # TRPO's full step: its log-std part is the one QNTRPO takes
+    own = qntrpo_step(problem, opts, inner_kl_limit=0.01)
+    split = qntrpo_step(problem, opts, inner_kl_limit=0.01, log_std_step="trpo")
+    torch.testing.assert_close(split.theta[rows], trpo.theta[rows])
+    assert not torch.allclose(own.theta[rows], trpo.theta[rows], atol=1e-3)  # QNTRM's own σ step differs
+    mean = torch.ones_like(theta_old, dtype=torch.bool)
+    mean[rows] = False
+    assert not torch.allclose(split.theta[mean], trpo.theta[mean])  # the mean is QNTRM's, not TRPO's
+    assert split.kl <= 0.01 and problem.loss(split.theta) < problem.loss(trpo.theta)
+
+
 def test_the_entropy_bound_scales_back_the_log_std_step_only():
     """On noise advantages QNTRM's step narrows σ (the surrogate gains by concentrating on a few samples);
     the bound cuts the mean log-std's fall to its limit and leaves the mean's parameters as QNTRM moved them."""

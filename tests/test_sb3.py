@@ -61,6 +61,7 @@ def test_save_load_gives_the_same_actions_and_a_seed_repeats(tmp_path):
         ({"trust_region": "box"}, "trust_region"),
         ({"cg_damping": -0.1}, "cg_damping"),
         ({"entropy_drop_limit": 0.01}, "Box actions.*remove entropy_drop_limit"),
+        ({"log_std_step": "trpo", "inner_kl_limit": 0.01}, "Box actions.*remove log_std_step"),
     ],
 )
 def test_bad_arguments_are_refused_naming_the_argument(kwargs, name):

@@ -15,7 +15,7 @@ Every QNTRM setting is a keyword argument with the name and default of :class:`q
 (``inner_iterations``, ``max_radius``, ``initial_radius``, ``accept_ratio``, ``expand_ratio``,
 ``shrink_factor``, ``expand_factor``, ``min_curvature``, ``curvature_test``, ``scale_initial_hessian``,
 ``trust_region``, ``initial_hessian``, ``bfgs_cg_iterations``, ``final_kl_limit``, ``holdout_fraction``,
-``inner_kl_limit``, ``ratio_limit``, ``guard_stop``, ``entropy_drop_limit``);
+``inner_kl_limit``, ``ratio_limit``, ``guard_stop``, ``log_std_step``, ``entropy_drop_limit``);
 the damping of the metric is TRPO's ``cg_damping`` and its CG iterations TRPO's ``cg_max_steps``. The KL is
 measured as sb3-contrib measures it (per action dimension for Box actions). The solver's diagnostics are
 logged under ``train/`` (``inner_accepted``, ``bfgs_updates``, ``steps_qn``, ``steps_dogleg``,
@@ -157,6 +157,7 @@ class QNTRPO(TRPO):
         inner_kl_limit: float | None = None,
         ratio_limit: float | None = None,
         guard_stop: bool = False,
+        log_std_step: str = "qntrm",
         entropy_drop_limit: float | None = None,
         **trpo_kwargs: Any,
     ):
@@ -164,12 +165,17 @@ class QNTRPO(TRPO):
         self.qntrm_settings = qntrm
         self._config(trpo_kwargs.get("cg_damping", 0.1), trpo_kwargs.get("cg_max_steps", 15))  # refuse bad input first
         super().__init__(policy, env, **trpo_kwargs)
-        if entropy_drop_limit is not None and not (isinstance(self.action_space, spaces.Box) and not self.use_sde):
-            raise ConfigError(
-                "qntrpo.sb3.QNTRPO: entropy_drop_limit bounds the state-independent log-std of a Gaussian policy, "
-                "so it needs Box actions and use_sde=False: remove entropy_drop_limit",
-                ("entropy_drop_limit",),
-            )
+        gaussian = isinstance(self.action_space, spaces.Box) and not self.use_sde
+        for name, on in (
+            ("entropy_drop_limit", entropy_drop_limit is not None),
+            ("log_std_step", log_std_step != "qntrm"),
+        ):
+            if on and not gaussian:
+                raise ConfigError(
+                    f"qntrpo.sb3.QNTRPO: {name} acts on the state-independent log-std of a Gaussian policy, "
+                    f"so it needs Box actions and use_sde=False: remove {name}",
+                    (name,),
+                )
 
     def _config(self, damping: float, cg_steps: int) -> QNTRPOConfig:
         try:

@@ -162,6 +162,13 @@ class PolicyOptimizer:
                 "remove entropy_drop_limit",
                 ("entropy_drop_limit",),
             )
+        log_std_step = getattr(config, "log_std_step", "qntrm")
+        if self.env_info.discrete and log_std_step != "qntrm":
+            raise ConfigError(
+                f"log_std_step {log_std_step} moves a Gaussian policy's log-std, and {env} has discrete "
+                "actions: remove log_std_step",
+                ("log_std_step",),
+            )
         self.env_id, self.seed = env, seed
         cfg = self.config
         self.policy: GaussianPolicy | CategoricalPolicy

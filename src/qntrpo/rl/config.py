@@ -56,6 +56,7 @@ QNTRPO_STEP_GUARDS = (
     "inner_kl_limit",
     "ratio_limit",
     "guard_stop",
+    "log_std_step",
     "entropy_drop_limit",
 )
 QNTRPO_STEP_SETTINGS = (
@@ -406,6 +407,14 @@ class QNTRPOConfig(CommonConfig):
             "shortened to the guard's boundary; false = shrink the radius and go on"
         ),
     )
+    log_std_step: str = field(
+        default="qntrm",
+        metadata=_meta(
+            "who moves a Gaussian policy's log-std: qntrm (every inner step, the paper) or trpo (TRPO's step at "
+            "θ_old, to inner_kl_limit; QNTRM then moves the mean only)",
+            choices=("qntrm", "trpo"),
+        ),
+    )
     entropy_drop_limit: float | None = field(
         default=None,
         metadata=_meta(
@@ -436,6 +445,17 @@ class QNTRPOConfig(CommonConfig):
             raise ConfigError(
                 "guard_stop and holdout_fraction both stop the inner loop: use one of them",
                 ("guard_stop", "holdout_fraction"),
+            )
+        if self.log_std_step == "trpo" and self.inner_kl_limit is None:
+            raise ConfigError(
+                "log_std_step trpo takes TRPO's step on the log-std to inner_kl_limit, and it is not set: "
+                "set inner_kl_limit (e.g. 0.01)",
+                ("log_std_step", "inner_kl_limit"),
+            )
+        if self.log_std_step == "trpo" and self.holdout_fraction > 0:
+            raise ConfigError(
+                "log_std_step trpo and holdout_fraction cannot be combined: drop one of them",
+                ("log_std_step", "holdout_fraction"),
             )
         if not self.holdout_fraction < 1:
             raise ConfigError(

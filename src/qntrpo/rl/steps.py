@@ -18,6 +18,13 @@ the inner loop ends at the first trial point a guard refuses instead, that last 
 bisection to the guards' boundary: QNTRM's steps grow toward the region's edge and stop there, as
 TRPO's single step does, instead of going on with smaller steps inside it.
 
+With ``log_std_step="trpo"`` QNTRM moves the mean's parameters only: the state-independent log-std takes
+its part of TRPO's step at θ_old first (the natural gradient −(F + λI)⁻¹∇f scaled so that its quadratic
+KL model is ``inner_kl_limit``; for a Gaussian F has no block between the mean and the log-std), and
+QNTRM then minimises f over the mean from there, the guards measuring the whole step from θ_old. The
+log-std is where the batch says least and re-linearising costs most: each inner step after the first
+sees the samples near a mean that has already moved, and narrows σ around them.
+
 A bound on the entropy answers the collapse the guards leave (``docs/design.md``): each inner step
 re-linearises f at an iterate whose mean has moved toward the batch's best actions, where narrowing σ
 gains surrogate, so QNTRM's steps lower the entropy faster than TRPO's single step from θ_old. With
@@ -206,6 +213,7 @@ def qntrpo_step(
     ratio_limit: float | None = None,
     entropy_drop_limit: float | None = None,
     guard_stop: bool = False,
+    log_std_step: str = "qntrm",
 ) -> PolicyStep:
     """QNTRPO's policy step: QNTRM with ``opts`` on ``problem`` from θ_old (the module docstring).
 
@@ -219,6 +227,8 @@ def qntrpo_step(
         ratio_limit: if set (c > 1), the ratio guard: every sample's π_θ/π_old within [1/c, c].
         entropy_drop_limit: if set, the step lowers the entropy per action dimension by at most this.
         guard_stop: end the inner loop at the first trial point a guard refuses, landing on the boundary.
+        log_std_step: ``"qntrm"`` (QNTRM moves every parameter) or ``"trpo"`` (the log-std takes TRPO's step
+            and QNTRM moves the rest; needs ``inner_kl_limit``).
     """
     theta0 = problem.theta_old
     guards = (inner_kl_limit, ratio_limit)
@@ -228,9 +238,19 @@ def qntrpo_step(
     else:
         guard = _guard(problem, *guards)
         stop = _stop_at_guard if guard_stop else None
-        result = minimize_qntrm(problem.loss_and_grad, theta0, problem.fisher_at, opts, stop, guard)
-        theta, f = result.x, result.fun
-        f0 = result.history[0].f if result.history else result.fun
+        if log_std_step == "trpo" and problem.log_std_rows.numel():
+            assert inner_kl_limit is not None, "log_std_step trpo takes its δ from inner_kl_limit"
+            start, f0, extra_cg, landing = _trpo_log_std_step(problem, opts, inner_kl_limit)
+            mean = _MeanOnly(problem, start)
+            result = minimize_qntrm(
+                mean.loss_and_grad, mean.restrict(start), mean.fisher_at, opts, stop, mean.guard(guard)
+            )
+            theta, f = mean.embed(result.x), result.fun
+            result.n_cg_iterations += extra_cg
+        else:
+            result = minimize_qntrm(problem.loss_and_grad, theta0, problem.fisher_at, opts, stop, guard)
+            theta, f = result.x, result.fun
+            f0 = result.history[0].f if result.history else result.fun
         if guard is not None and guard.refused is not None and result.status == "callback":
             theta, f, landing = _land(problem, theta, f, guard)
     kinds = result.kind_counts()
@@ -323,6 +343,69 @@ def _land(
     if not (_finite(f_landed) and f_landed < f):
         return theta, f, "guard stop: no gain on the refused step"
     return landed, f_landed, f"guard stop: the refused step landed at {inside:.3g} of its length"
+
+
+def _trpo_log_std_step(
+    problem: PolicyProblem, opts: QNTRMOptions, limit: float
+) -> tuple[torch.Tensor, float, int, str]:
+    """θ_old with its log-std moved by its part of TRPO's step at θ_old (the module docstring), f at θ_old,
+    the CG iterations taken and a note; θ_old itself if that move does not lower f."""
+    theta0 = problem.theta_old
+    f0, grad = problem.loss_and_grad(theta0)
+    if not (_finite(f0) and bool(torch.isfinite(grad).all())):
+        return theta0, f0, 0, ""
+    fisher = problem.fisher_at(theta0)
+
+    def metric(v: torch.Tensor) -> torch.Tensor:
+        return fisher(v) + opts.damping * v
+
+    cg = conjugate_gradient(metric, -grad, max_iter=opts.cg_max_iter)
+    quad = float(cg.x @ metric(cg.x))
+    if not (quad > 0 and _finite(quad)):
+        return theta0, f0, cg.iterations, ""
+    rows = problem.log_std_rows
+    start = theta0.clone()
+    start[rows] += math.sqrt(2.0 * limit / quad) * cg.x[rows]
+    f1 = problem.loss(start)
+    if not (_finite(f1) and f1 < f0):
+        return theta0, f0, cg.iterations, "log-std step: TRPO's gains nothing, the log-std is kept"
+    return start, f0, cg.iterations, ""
+
+
+class _MeanOnly:
+    """A policy problem over the coordinates of θ outside ``problem.log_std_rows``, the log-std held at
+    that of ``theta``: what QNTRM minimises over with ``log_std_step="trpo"``."""
+
+    def __init__(self, problem: PolicyProblem, theta: torch.Tensor):
+        self.problem, self.base = problem, theta.clone()
+        keep = torch.ones(theta.numel(), dtype=torch.bool)
+        keep[problem.log_std_rows] = False
+        self.free = keep.nonzero().squeeze(-1)
+
+    def restrict(self, theta: torch.Tensor) -> torch.Tensor:
+        return theta[self.free]
+
+    def embed(self, x: torch.Tensor) -> torch.Tensor:
+        theta = self.base.clone()
+        theta[self.free] = x
+        return theta
+
+    def loss_and_grad(self, x: torch.Tensor) -> tuple[float, torch.Tensor]:
+        f, grad = self.problem.loss_and_grad(self.embed(x))
+        return f, grad[self.free]
+
+    def fisher_at(self, x: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
+        product = self.problem.fisher_at(self.embed(x))
+
+        def restricted(v: torch.Tensor) -> torch.Tensor:
+            full = torch.zeros_like(self.base)
+            full[self.free] = v
+            return product(full)[self.free]
+
+        return restricted
+
+    def guard(self, guard: _Guard | None) -> Callable[[torch.Tensor], str] | None:
+        return None if guard is None else (lambda x: guard(self.embed(x)))
 
 
 def _bound_entropy_drop(
