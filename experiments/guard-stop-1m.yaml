@@ -5,15 +5,17 @@
 # narrowed the policy the faster the more inner steps QNTRM accepted (docs/results/narrowing); with the
 # stop, QNTRM's steps grow until they reach the KL limit and end there.
 # The qntrpo-zoo-innerkl, trpo-zoo and trpo-zoo-kl cells are the headline's and the matched-KL control's
-# (seeds 0-2): sweeping into their directory reuses them.
+# (seeds 0-2): sweeping into their directory reuses them. Stage 1 is Walker2d-v5, the task on which
+# QNTRPO's entropy fell furthest (HalfCheetah and Hopper follow: their cells are the ones commented out
+# below). The runs are docs/results/guard-stop-1m/runs.tar.gz.
 # Reproduce: qntrpo sweep experiments/guard-stop-1m.yaml --out runs/parity --workers 2 --report docs/results/guard-stop-1m
 envs:
   Walker2d-v5: {}
-  HalfCheetah-v5:
-    qntrpo-zoo-guardstop: {final_kl_limit: 0.04, inner_kl_limit: 0.04}
-    qntrpo-zoo-innerkl: {final_kl_limit: 0.04, inner_kl_limit: 0.04}
-    trpo-zoo-kl: {max_kl: 0.06}
-  Hopper-v5: {}
+  # HalfCheetah-v5:
+  #   qntrpo-zoo-guardstop: {final_kl_limit: 0.04, inner_kl_limit: 0.04}
+  #   qntrpo-zoo-innerkl: {final_kl_limit: 0.04, inner_kl_limit: 0.04}
+  #   trpo-zoo-kl: {max_kl: 0.06}
+  # Hopper-v5: {}
 algos:
   qntrpo-zoo-guardstop:
     algo: qntrpo
