@@ -165,10 +165,15 @@ class QNTRPO(TRPO):
         self.qntrm_settings = qntrm
         self._config(trpo_kwargs.get("cg_damping", 0.1), trpo_kwargs.get("cg_max_steps", 15))  # refuse bad input first
         super().__init__(policy, env, **trpo_kwargs)
+
+    def _setup_model(self) -> None:
+        """sb3-contrib's, then the check that needs the action space (``load`` sets the model up here too)."""
+        super()._setup_model()
         gaussian = isinstance(self.action_space, spaces.Box) and not self.use_sde
+        settings = self.qntrm_settings
         for name, on in (
-            ("entropy_drop_limit", entropy_drop_limit is not None),
-            ("log_std_step", log_std_step != "qntrm"),
+            ("entropy_drop_limit", settings.get("entropy_drop_limit") is not None),  # absent in older saves
+            ("log_std_step", settings.get("log_std_step", "qntrm") != "qntrm"),
         ):
             if on and not gaussian:
                 raise ConfigError(
