@@ -1,7 +1,9 @@
 # rl-baselines3-zoo hyperparameters for qntrpo.sb3.QNTRPO, in the zoo's format (read by `qntrpo zoo train
 # --algo qntrpo`, or pass your own with --conf-file). Each entry is the zoo's tuned TRPO entry for the task
 # (rl_zoo3/hyperparams/trpo.yml) with QNTRM as the policy step and its final KL check at TRPO's target_kl,
-# so that the two take steps of the same size; the QNTRM settings are qntrpo's defaults.
+# so that the two take steps of the same size. The MuJoCo entries take the step that experiments/sb3.yaml
+# measured against sb3-contrib's TRPO (docs/results/sb3): δ̄ 0.4, K 10 and the inner KL guard at the
+# target KL too; the others keep qntrpo's QNTRM defaults.
 default:
   n_timesteps: !!float 1e6
   policy: 'MlpPolicy'
@@ -45,7 +47,10 @@ Hopper-v5: &mujoco-defaults
   cg_damping: 0.1
   n_critic_updates: 20
   learning_rate: !!float 1e-3
+  max_radius: 0.4
+  inner_iterations: 10
   final_kl_limit: 0.01
+  inner_kl_limit: 0.01
 
 Walker2d-v5:
   <<: *mujoco-defaults
@@ -53,6 +58,7 @@ Walker2d-v5:
 HalfCheetah-v5:
   <<: *mujoco-defaults
   final_kl_limit: 0.04
+  inner_kl_limit: 0.04
 
 Ant-v5:
   <<: *mujoco-defaults
