@@ -6,6 +6,9 @@
 # QNTRPO's.
 # The qntrpo-zoo-guardstop, qntrpo-zoo-innerkl and trpo-zoo-kl cells are those of experiments/guard-stop-1m.yaml
 # and the matched-KL control (seeds 0-2): sweeping into their directory reuses them.
+# Next stage, HalfCheetah-v5 (final_kl_limit and inner_kl_limit 0.04, ratio_limit 20): seeds 0-1 ran and
+# are packed in docs/results/ratio-guard-1m/halfcheetah-seeds-0-1.tar.gz; the task joins this spec and its
+# report with seed 2.
 # Reproduce: qntrpo sweep experiments/ratio-guard-1m.yaml --out runs/parity --workers 2 --report docs/results/ratio-guard-1m
 envs:
   Walker2d-v5: {}
