@@ -4,6 +4,7 @@
 # final KL check at the zoo's target KL (0.01, HalfCheetah 0.04; per action dimension, as sb3-contrib
 # measures it).
 # Reproduce: qntrpo sweep experiments/sb3.yaml --out runs/parity --workers 2 --report docs/results/sb3
+# The 9 sb3-qntrpo runs are docs/results/sb3/sb3-qntrpo-runs.tar.gz.
 # The sb3-trpo cells are those of experiments/parity.yaml (the same settings): sweeping into the parity
 # directory (qntrpo unpack docs/results/parity/runs.tar.gz --out runs/parity) reuses them.
 envs:
