@@ -232,7 +232,7 @@ def qntrpo_step(
     """
     theta0 = problem.theta_old
     guards = (inner_kl_limit, ratio_limit)
-    landing = ""
+    landing = std_note = ""
     if holdout_fraction > 0:
         result, theta, f0, f = _qntrm_with_holdout(problem, opts, holdout_fraction, generator, guards)
     else:
@@ -240,7 +240,7 @@ def qntrpo_step(
         stop = _stop_at_guard if guard_stop else None
         if log_std_step == "trpo" and problem.log_std_rows.numel():
             assert inner_kl_limit is not None, "log_std_step trpo takes its δ from inner_kl_limit"
-            start, f0, extra_cg, landing = _trpo_log_std_step(problem, opts, inner_kl_limit)
+            start, f0, extra_cg, std_note = _trpo_log_std_step(problem, opts, inner_kl_limit)
             mean = _MeanOnly(problem, start)
             result = minimize_qntrm(
                 mean.loss_and_grad, mean.restrict(start), mean.fisher_at, opts, stop, mean.guard(guard)
@@ -270,9 +270,8 @@ def qntrpo_step(
     reasons = sorted({r.reason for r in result.history if r.reason})
     if result.status == "nonfinite_start":
         reasons.append("non-finite surrogate or gradient at θ_old")
-    if landing:
-        reasons.append(landing)
-    if entropy_drop_limit is not None and result.n_accepted:
+    reasons += [note for note in (std_note, landing) if note]
+    if entropy_drop_limit is not None and not torch.equal(theta, theta0):
         theta, f, reason = _bound_entropy_drop(problem, theta, f, f0, entropy_drop_limit)
         if reason:
             reasons.append(reason)
@@ -283,7 +282,9 @@ def qntrpo_step(
     elif final_kl_limit is not None and kl > final_kl_limit:
         theta, f, kl, fraction = _backtrack_to_kl(problem, theta0, theta - theta0, f0, final_kl_limit, kl)
         reasons.append(f"final KL check: step scaled by {fraction:.3g}")
-    accepted = bool(result.n_accepted) and not torch.equal(theta, theta0)
+    accepted = not torch.equal(
+        theta, theta0
+    )  # "whether the parameters moved": a landing or a log-std step alone counts
     return PolicyStep(theta, -f0, -f, kl, accepted, "; ".join(reasons), result.n_cg_iterations, details)
 
 
