@@ -169,18 +169,14 @@ class QNTRPO(TRPO):
     def _setup_model(self) -> None:
         """sb3-contrib's, then the check that needs the action space (``load`` sets the model up here too)."""
         super()._setup_model()
-        gaussian = isinstance(self.action_space, spaces.Box) and not self.use_sde
-        settings = self.qntrm_settings
-        for name, on in (
-            ("entropy_drop_limit", settings.get("entropy_drop_limit") is not None),  # absent in older saves
-            ("log_std_step", settings.get("log_std_step", "qntrm") != "qntrm"),
-        ):
-            if on and not gaussian:
-                raise ConfigError(
-                    f"qntrpo.sb3.QNTRPO: {name} acts on the state-independent log-std of a Gaussian policy, "
-                    f"so it needs Box actions and use_sde=False: remove {name}",
-                    (name,),
-                )
+        if isinstance(self.action_space, spaces.Box) and not self.use_sde:
+            return
+        for name in self._config(self.cg_damping, self.cg_max_steps).gaussian_only_settings():
+            raise ConfigError(
+                f"qntrpo.sb3.QNTRPO: {name} acts on the state-independent log-std of a Gaussian policy, "
+                f"so it needs Box actions and use_sde=False: remove {name}",
+                (name,),
+            )
 
     def _config(self, damping: float, cg_steps: int) -> QNTRPOConfig:
         try:

@@ -156,19 +156,12 @@ class PolicyOptimizer:
         self.env_info: EnvInfo = inspect_env(env)
         if config.env_backend == "envpool":
             check_envpool_task(env)
-        if self.env_info.discrete and getattr(config, "entropy_drop_limit", None) is not None:
-            raise ConfigError(
-                f"entropy_drop_limit bounds a Gaussian policy's log-std, and {env} has discrete actions: "
-                "remove entropy_drop_limit",
-                ("entropy_drop_limit",),
-            )
-        log_std_step = getattr(config, "log_std_step", "qntrm")
-        if self.env_info.discrete and log_std_step != "qntrm":
-            raise ConfigError(
-                f"log_std_step {log_std_step} moves a Gaussian policy's log-std, and {env} has discrete "
-                "actions: remove log_std_step",
-                ("log_std_step",),
-            )
+        if self.env_info.discrete and isinstance(config, QNTRPOConfig):
+            for name in config.gaussian_only_settings():
+                raise ConfigError(
+                    f"{name} acts on a Gaussian policy's log-std, and {env} has discrete actions: remove {name}",
+                    (name,),
+                )
         self.env_id, self.seed = env, seed
         cfg = self.config
         self.policy: GaussianPolicy | CategoricalPolicy

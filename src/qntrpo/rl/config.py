@@ -429,6 +429,17 @@ class QNTRPOConfig(CommonConfig):
     def algo(self) -> str:
         return "qntrpo"
 
+    def gaussian_only_settings(self) -> list[str]:
+        """The settings in use that act on the state-independent log-std of a Gaussian policy."""
+        return [
+            name
+            for name, on in (
+                ("log_std_step", self.log_std_step != "qntrm"),
+                ("entropy_drop_limit", self.entropy_drop_limit is not None),
+            )
+            if on
+        ]
+
     def step_guards(self) -> dict[str, Any]:
         """The keyword arguments of :func:`~qntrpo.rl.steps.qntrpo_step` besides QNTRM's options."""
         return {name: getattr(self, name) for name in QNTRPO_STEP_GUARDS}
