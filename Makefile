@@ -34,7 +34,7 @@ $(VENV)/.installed-docs: pyproject.toml | $(BIN)/python
 
 run: $(VENV)/.installed-run
 	$(BIN)/qntrpo train --env Hopper-v5 --algo qntrpo --total-steps $(RUN_STEPS) --seed 0 \
-		--batch-size 5000 --out $(RUN_DIR) --overwrite
+		--out $(RUN_DIR) --overwrite
 	$(BIN)/qntrpo evaluate $(RUN_DIR) --episodes 5
 	$(BIN)/qntrpo plot $(RUN_DIR) --out $(RUN_DIR)/learning-curve.png
 	@echo "learning curve: $(RUN_DIR)/learning-curve.png"

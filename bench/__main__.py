@@ -13,7 +13,8 @@ Everything is measured side by side in one run and reported as ratios, because a
    trajectories (time inside ``mujoco.mj_step``, recorded while sampling), and with 2 workers against 1;
 3. end to end against sb3-contrib's TRPO (rl-zoo hyperparameters) on Hopper-v5, same env steps;
    and (``defaults``) whole processes with the settings a user gets: QNTRPO against TRPO with no flags,
-   sb3-contrib's TRPO at the same batch, and our TRPO with ``--preset zoo`` against sb3-contrib's zoo run;
+   against sb3-contrib's TRPO with the rl-zoo settings (the same batch of 2 × 1024), and at the paper's
+   batch of 15000 (``--preset paper``) against sb3-contrib's at that batch;
 4. peak RSS of a Humanoid-v5 QNTRPO run at batch 15000 (main process and workers together).
 
 Writes ``bench/results/NAME.json`` and ``bench/results/NAME.md``.
@@ -313,8 +314,9 @@ def peer(steps: int) -> dict:
 
 def defaults(steps: int, zoo_steps: int) -> dict:
     """Whole-process wall time with the settings a user gets: ``qntrpo train`` with no flags for QNTRPO and
-    TRPO (batch 15000), sb3-contrib's TRPO at the same batch (rl-zoo settings, 2 envs × 7500 steps); and
-    like for like with the zoo settings, our TRPO with ``--preset zoo`` against sb3-contrib's."""
+    TRPO (the zoo engine, batch 2 × 1024) against sb3-contrib's TRPO with the rl-zoo settings, for
+    ``zoo_steps``; and at the paper's batch (``--preset paper``, 15000) against sb3-contrib's at that batch
+    (2 envs × 7500 steps), for ``steps``."""
 
     def qntrpo_train(algo: str, total: int, *flags: str) -> list[str]:
         return [
@@ -350,12 +352,13 @@ def defaults(steps: int, zoo_steps: int) -> dict:
             *flags,
         ]
 
+    paper = ("--preset", "paper", "--fisher-fraction", "0.2")
     commands = {
-        "qntrpo": qntrpo_train("qntrpo", steps),
-        "trpo": qntrpo_train("trpo", steps),
-        "sb3_trpo_same_batch": sb3_train(steps, "--n-steps", "7500"),
-        "trpo_zoo": qntrpo_train("trpo", zoo_steps, "--preset", "zoo"),
+        "qntrpo": qntrpo_train("qntrpo", zoo_steps),
+        "trpo": qntrpo_train("trpo", zoo_steps),
         "sb3_trpo_zoo": sb3_train(zoo_steps),
+        "qntrpo_paper": qntrpo_train("qntrpo", steps, *paper),
+        "sb3_trpo_same_batch": sb3_train(steps, "--n-steps", "7500"),
     }
     out: dict = {
         "env_steps": steps,
@@ -368,8 +371,9 @@ def defaults(steps: int, zoo_steps: int) -> dict:
             subprocess.run(command, check=True, capture_output=True, cwd=tmp)
             out[f"{name}_seconds"] = time.perf_counter() - started
     out["qntrpo_over_trpo"] = out["qntrpo_seconds"] / out["trpo_seconds"]
-    out["sb3_over_qntrpo_same_batch"] = out["sb3_trpo_same_batch_seconds"] / out["qntrpo_seconds"]
-    out["sb3_over_trpo_zoo"] = out["sb3_trpo_zoo_seconds"] / out["trpo_zoo_seconds"]
+    out["sb3_over_qntrpo"] = out["sb3_trpo_zoo_seconds"] / out["qntrpo_seconds"]
+    out["sb3_over_trpo"] = out["sb3_trpo_zoo_seconds"] / out["trpo_seconds"]
+    out["sb3_over_qntrpo_same_batch"] = out["sb3_trpo_same_batch_seconds"] / out["qntrpo_paper_seconds"]
     return out
 
 
@@ -544,12 +548,13 @@ def markdown(results: dict) -> str:
             "",
             "## 3b. With the defaults a user gets (whole processes, Hopper-v5)",
             "",
-            f"{d['env_steps']} env steps, no flags (batch 15000): QNTRPO {d['qntrpo_seconds']:.1f} s, TRPO "
-            f"{d['trpo_seconds']:.1f} s: QNTRPO/TRPO **{d['qntrpo_over_trpo']:.2f}**; sb3-contrib TRPO at the same "
-            f"batch {d['sb3_trpo_same_batch_seconds']:.1f} s: qntrpo QNTRPO **{d['sb3_over_qntrpo_same_batch']:.1f}x** "
-            f"faster. {d['zoo_env_steps']} env steps with the rl-zoo settings on both sides: our TRPO "
-            f"(`--preset zoo`) {d['trpo_zoo_seconds']:.1f} s, sb3-contrib's {d['sb3_trpo_zoo_seconds']:.1f} s: "
-            f"**{d['sb3_over_trpo_zoo']:.1f}x**.",
+            f"{d['zoo_env_steps']} env steps, no flags (batch 2 × 1024): QNTRPO {d['qntrpo_seconds']:.1f} s, TRPO "
+            f"{d['trpo_seconds']:.1f} s: QNTRPO/TRPO **{d['qntrpo_over_trpo']:.2f}**; sb3-contrib TRPO with the "
+            f"rl-zoo settings (the same batch) {d['sb3_trpo_zoo_seconds']:.1f} s: our QNTRPO "
+            f"**{d['sb3_over_qntrpo']:.1f}x** and TRPO **{d['sb3_over_trpo']:.1f}x** faster. {d['env_steps']} env "
+            f"steps at the paper's batch of 15000: our QNTRPO (`--preset paper`) {d['qntrpo_paper_seconds']:.1f} s, "
+            f"sb3-contrib's TRPO {d['sb3_trpo_same_batch_seconds']:.1f} s: "
+            f"**{d['sb3_over_qntrpo_same_batch']:.1f}x**.",
             "Commands: " + "; ".join(f"`{c}`" for c in d["commands"].values()) + ".",
         ]
     if "memory" in results:

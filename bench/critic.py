@@ -2,9 +2,9 @@
 
     python -m bench.critic [--envs Hopper-v5,Walker2d-v5] [--repeats 5]
 
-Per env, a TRPO agent with the library's defaults (batch 15000, L-BFGS fit) trains a few iterations so
-that its value network and batch are those of a run, not of a fresh start. Then, on its next batch,
-the fit of the defaults (25 L-BFGS iterations on 15000 samples) and the zoo preset's (20 Adam epochs of
+Per env, a TRPO agent with the paper's engine (``preset="paper"``: batch 15000, L-BFGS fit) trains a few
+iterations so that its value network and batch are those of a run, not of a fresh start. Then, on its
+next batch, the paper's fit (25 L-BFGS iterations on 15000 samples) and the defaults' (20 Adam epochs of
 minibatches of 128 on 2048 samples) run from the same weights in both precisions, alternating,
 ``--repeats`` times each: the seconds per fit, their ratio, and the mean squared error each fit reaches
 (on the same targets), so that a faster fit that fits worse shows as such.
@@ -36,7 +36,7 @@ WARMUP_ITERATIONS = 3
 
 def batch_of(env_id: str) -> tuple[torch.nn.Module, torch.Tensor, torch.Tensor]:
     """A trained-for-a-while value network (float64) and a fresh batch's observations and value targets."""
-    agent = TRPO(env_id, seed=0, n_workers=2)
+    agent = TRPO(env_id, seed=0, preset="paper", fisher_fraction=0.2, n_workers=2)
     for _ in range(WARMUP_ITERATIONS):
         agent.train_iteration()
     cfg = agent.config
@@ -92,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
         "# The value fit in float64 and float32",
         "",
         f"`python -m bench.critic --envs {args.envs} --repeats {args.repeats}` on {machine}, one thread: the "
-        f"value network and a batch of a TRPO run with the defaults after {WARMUP_ITERATIONS} iterations; "
+        f"value network and a batch of a TRPO run with the paper preset after {WARMUP_ITERATIONS} iterations; "
         "each fit from the same weights in both precisions, alternating. Loss: the mean squared error "
         "the fit reaches on the same targets.",
         "",
@@ -101,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     ]
     for env, by_fit in results.items():
         for name, r in by_fit.items():
-            described = "L-BFGS, 25 iterations (defaults)" if name == "lbfgs" else "Adam, 20 epochs of 128 (zoo)"
+            described = "L-BFGS, 25 iterations (paper)" if name == "lbfgs" else "Adam, 20 epochs of 128 (defaults)"
             lines.append(
                 f"| {env} | {described} | {r['samples']} | {r['float64_s']:.3f} | {r['float32_s']:.3f} "
                 f"| {r['float32_s'] / r['float64_s']:.2f} | {r['float64_loss']:.4g} | {r['float32_loss']:.4g} |"

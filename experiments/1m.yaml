@@ -12,6 +12,7 @@ envs:
   HalfCheetah-v5: {}
   Humanoid-v5: {skip: [sb3-trpo], total_steps: 500000}   # what fit on 2 cores beside the rest in one session
 algos: [qntrpo, trpo, sb3-trpo]
+preset: paper   # the library's defaults when these runs were made (the paper's, Fisher on a fifth)
 seeds: 3
 total_steps: 1000000
 batch_size: 5000

@@ -8,6 +8,7 @@ envs:
 algos:
   qntrpo-b15000: {algo: qntrpo, final_kl_limit: 0.05}
   trpo-b15000: {algo: trpo}
+preset: paper   # the library's defaults when these runs were made (the paper's, Fisher on a fifth)
 seeds: [0, 1, 2]
 total_steps: 1000000
 batch_size: 15000

@@ -6,6 +6,7 @@ envs:
   Walker2d-v5: {}
 algos:
   qntrpo-clip0.2: {algo: qntrpo, surrogate_clip: 0.2}
+preset: paper   # the library's defaults when these runs were made (the paper's, Fisher on a fifth)
 seeds: [0]
 total_steps: 1000000
 batch_size: 5000

@@ -10,6 +10,7 @@ algos:
   qntrpo-kl0.01: {algo: qntrpo, final_kl_limit: 0.01}
   qntrpo-kl0.02: {algo: qntrpo, final_kl_limit: 0.02}
   trpo-kl0.05: {algo: trpo, max_kl: 0.05}
+preset: paper   # the library's defaults when these runs were made (the paper's, Fisher on a fifth)
 seeds: [0, 1]
 total_steps: 1000000
 batch_size: 5000

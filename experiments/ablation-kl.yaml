@@ -10,6 +10,7 @@ algos:
   qntrpo-kl0.02: {algo: qntrpo, final_kl_limit: 0.02}
   qntrpo-kl0.05: {algo: qntrpo, final_kl_limit: 0.05}
   trpo: {}
+preset: paper   # the library's defaults when these runs were made (the paper's, Fisher on a fifth)
 seeds: [0, 1, 2]
 fisher_fraction: 0.2
 thresholds: {CartPole-v1: 475, InvertedPendulum-v5: 950, Hopper-v5: 1000}

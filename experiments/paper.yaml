@@ -16,6 +16,8 @@ envs:
   Hopper-v5: {}
   Walker2d-v5: {}
 algos: [qntrpo, trpo]
+preset: paper   # with the Fisher on a fifth of the batch: the speed setting the header names
+fisher_fraction: 0.2
 seeds: 3
 total_steps: 3000000
 batch_size: 15000

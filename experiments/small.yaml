@@ -8,6 +8,7 @@ envs:
   InvertedPendulum-v5: {total_steps: 50000, batch_size: 2048, qntrpo: {final_kl_limit: 0.02}}
   Hopper-v5: {total_steps: 300000, batch_size: 5000}
 algos: [qntrpo, trpo]
+preset: paper   # the library's defaults when these runs were made (the paper's, Fisher on a fifth)
 seeds: [0, 1]
 fisher_fraction: 0.2
 thresholds: {CartPole-v1: 475, InvertedPendulum-v5: 950, Hopper-v5: 1000}

@@ -10,6 +10,7 @@ algos:
   trpo-exact: {algo: trpo, fisher_fraction: 1.0, fisher_precision: float64}
   trpo-fast: {algo: trpo, fisher_fraction: 0.2, fisher_precision: float32}
   trpo-tenth: {algo: trpo, fisher_fraction: 0.1, fisher_precision: float32}
+preset: paper   # the library's defaults when these runs were made (the paper's, Fisher on a fifth)
 seeds: [0, 1]
 thresholds: {Hopper-v5: 500}
 budgets: [50000, 100000, 150000]

@@ -13,10 +13,12 @@ import torch
 from qntrpo import QNTRPO, TRPO
 from qntrpo.cli import main
 from qntrpo.errors import ConfigError
+from qntrpo.io import load_checkpoint, save_checkpoint
 from qntrpo.rl.critic import AdamFit, LBFGSFit
 from qntrpo.rl.normalizers import ReturnNormalizer
 from qntrpo.rl.policies import ValueFunction
 from qntrpo.rl.presets import PRESETS, resolve
+from qntrpo.run import changed_hyperparameters
 
 QNTRPO_BIN = str(Path(sys.executable).parent / "qntrpo")
 
@@ -97,14 +99,49 @@ def test_presets_resolve_defaults_then_preset_then_explicit_values():
     assert cfg.max_kl == 0.04 and cfg.normalize_reward and cfg.cg_iterations == 25  # the per-task exception
     q = QNTRPO("Hopper-v5", preset="zoo")
     assert q.config.value_fit == "adam" and not hasattr(q.config, "max_kl")  # TRPO-only values are left out
+    assert (q.config.max_radius, q.config.ratio_limit, q.config.guard_stop) == (0.1, None, False)  # the paper's step
     paper = QNTRPO("Hopper-v5", preset="paper")
     assert (paper.config.batch_size, paper.config.fisher_fraction, paper.config.final_kl_limit) == (15000, 1.0, None)
-    assert QNTRPO("Hopper-v5").config.fisher_fraction == 0.2  # the default preset is the config's defaults
+    assert (paper.config.n_envs, paper.config.value_fit, paper.config.kl_per_action_dim) == (8, "lbfgs", False)
+    assert (paper.config.inner_kl_limit, paper.config.ratio_limit, paper.config.guard_stop) == (None, None, False)
+    best = QNTRPO("Hopper-v5").config  # the default preset is the config's defaults: the zoo engine, guarded
+    assert (best.batch_size, best.value_fit, best.ratio_limit, best.guard_stop, best.inner_kl_limit) == (
+        2048,
+        "adam",
+        20.0,
+        True,
+        0.01,
+    )
     assert resolve("default", "qntrpo", "Hopper-v5", {}) == {}
     with pytest.raises(ConfigError, match=r"unknown preset 'zo'.*default, paper, zoo"):
         QNTRPO("Hopper-v5", preset="zo")
     for made in (agent, q, paper):
         made.close()
+
+
+def test_a_run_saved_before_a_setting_existed_reads_it_as_it_ran(tmp_path):
+    """The defaults moved from the paper's to the guarded configuration; a checkpoint or config.json that
+    predates the guards ran without them and must load, resume and compare as it ran, not with the new
+    defaults."""
+    agent = QNTRPO("Pendulum-v1", seed=0, preset="zoo", batch_size=64, n_envs=2, inner_iterations=2)
+    agent.learn(64)
+    path = tmp_path / "m.pt"
+    agent.save(path)
+    agent.close()
+    state = load_checkpoint(path)
+    for key in ("guard_stop", "ratio_limit", "inner_kl_limit", "kl_per_action_dim"):  # settings added since
+        del state["config"][key]
+    save_checkpoint(path, state)
+    loaded = QNTRPO.load(path).config
+    assert (loaded.guard_stop, loaded.ratio_limit, loaded.inner_kl_limit, loaded.kl_per_action_dim) == (
+        False,
+        None,
+        None,
+        False,
+    )
+    given = resolve("zoo", "qntrpo", "Pendulum-v1", {"batch_size": 64, "n_envs": 2, "inner_iterations": 2})
+    assert changed_hyperparameters("qntrpo", given, state["config"]) == ["kl_per_action_dim"]
+    assert changed_hyperparameters("qntrpo", {**given, "kl_per_action_dim": False}, state["config"]) == []
 
 
 def test_cli_preset_is_stored_resolved_and_an_unknown_one_is_refused(tmp_path, capsys):

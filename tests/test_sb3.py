@@ -1,5 +1,7 @@
 """qntrpo.sb3.QNTRPO: sb3-contrib's TRPO with QNTRM as its policy step, in Stable-Baselines3's own tools."""
 
+import inspect
+
 import numpy as np
 import pytest
 import torch
@@ -11,6 +13,8 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from qntrpo.errors import ConfigError
+from qntrpo.rl.config import QNTRPO_STEP_SETTINGS, QNTRPOConfig
+from qntrpo.rl.presets import PRESETS
 from qntrpo.sb3 import QNTRPO
 
 
@@ -51,6 +55,16 @@ def test_save_load_gives_the_same_actions_and_a_seed_repeats(tmp_path):
     obs = np.random.default_rng(0).normal(size=(7, 3)).astype(np.float32)
     np.testing.assert_array_equal(a.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
     assert loaded.qntrm_settings["inner_iterations"] == 3
+
+
+def test_its_step_defaults_are_the_papers():
+    """As sb3-contrib's TRPO keeps the paper's defaults, QNTRPO's step settings default to the paper preset's,
+    not to the library's guarded defaults (rl-zoo's hyperparams/qntrpo.yml holds the tuned ones)."""
+    paper = QNTRPOConfig.from_dict(PRESETS["paper"].resolve("qntrpo", "Hopper-v5"))
+    signature = inspect.signature(QNTRPO.__init__).parameters
+    assert {name: signature[name].default for name in QNTRPO_STEP_SETTINGS} == {
+        name: getattr(paper, name) for name in QNTRPO_STEP_SETTINGS
+    }
 
 
 @pytest.mark.parametrize(

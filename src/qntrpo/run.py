@@ -26,6 +26,7 @@ from .errors import CheckpointError, ConfigError
 from .io import atomic_write_json, atomic_write_text, check_writable_directory
 from .rl.agent import ALGORITHMS, PolicyOptimizer, versions
 from .rl.config import CONFIGS, check_total_steps
+from .rl.presets import saved_hyperparameters
 
 CHECKPOINT_RE = re.compile(r"iter-(\d+)\.pt$")
 
@@ -184,9 +185,12 @@ def prepare_run(
 
 def changed_hyperparameters(algo: str, given: dict[str, Any], saved: dict[str, Any]) -> list[str]:
     """The hyperparameters of ``algo`` in which ``given`` (as a run would be started now) and a run's saved
-    ones differ. Both are read through the config, so a setting added to qntrpo after the run started
-    counts as its default; settings that do not change what a run computes (``n_workers``) are not compared."""
-    config, started_with = (CONFIGS[algo].from_dict(values).to_dict() for values in (given, saved))
+    ones differ. Both are read through the config, a setting added to qntrpo after the run started at the
+    value it ran with (:func:`~qntrpo.rl.presets.saved_hyperparameters`); settings that do not change what
+    a run computes (``n_workers``) are not compared."""
+    config, started_with = (
+        CONFIGS[algo].from_dict(values).to_dict() for values in (given, saved_hyperparameters(algo, saved))
+    )
     compared = CONFIGS[algo].outcome_fields()
     return sorted(key for key in compared if config[key] != started_with.get(key))
 

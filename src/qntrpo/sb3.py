@@ -11,15 +11,16 @@ Install with ``pip install 'qntrpo[sb3]'``::
     model = QNTRPO("MlpPolicy", "Hopper-v5", max_radius=0.1, verbose=1)
     model.learn(1_000_000)
 
-Every QNTRM setting is a keyword argument with the name and default of :class:`qntrpo.QNTRPOConfig`
-(``inner_iterations``, ``max_radius``, ``initial_radius``, ``accept_ratio``, ``expand_ratio``,
-``shrink_factor``, ``expand_factor``, ``min_curvature``, ``curvature_test``, ``scale_initial_hessian``,
-``trust_region``, ``initial_hessian``, ``bfgs_cg_iterations``, ``final_kl_limit``, ``holdout_fraction``,
-``inner_kl_limit``, ``ratio_limit``, ``guard_stop``, ``log_std_step``, ``entropy_drop_limit``);
-the damping of the metric is TRPO's ``cg_damping`` and its CG iterations TRPO's ``cg_max_steps``. The KL is
-measured as sb3-contrib measures it (per action dimension for Box actions). The solver's diagnostics are
-logged under ``train/`` (``inner_accepted``, ``bfgs_updates``, ``steps_qn``, ``steps_dogleg``,
-``steps_gd``, ``final_radius``, ``kl_divergence``).
+Every QNTRM setting is a keyword argument named as in :class:`qntrpo.QNTRPOConfig` (``inner_iterations``,
+``max_radius``, ``initial_radius``, ``accept_ratio``, ``expand_ratio``, ``shrink_factor``, ``expand_factor``,
+``min_curvature``, ``curvature_test``, ``scale_initial_hessian``, ``trust_region``, ``initial_hessian``,
+``bfgs_cg_iterations``, ``final_kl_limit``, ``holdout_fraction``, ``inner_kl_limit``, ``ratio_limit``,
+``guard_stop``, ``log_std_step``, ``entropy_drop_limit``), with the paper's value as its default, as
+sb3-contrib's TRPO keeps the paper's defaults and rl-zoo's files hold the tuned ones
+(``hyperparams/qntrpo.yml``); the damping of the metric is TRPO's ``cg_damping`` and its CG iterations TRPO's
+``cg_max_steps``. The KL is measured as sb3-contrib measures it (per action dimension for Box actions). The
+solver's diagnostics are logged under ``train/`` (``inner_accepted``, ``bfgs_updates``, ``steps_qn``,
+``steps_dogleg``, ``steps_gd``, ``final_radius``, ``kl_divergence``).
 """
 
 from __future__ import annotations

@@ -26,6 +26,7 @@ import numpy as np
 from ..errors import ConfigError, flag
 from ..io import atomic_write_json, atomic_write_text
 from ..rl.config import QNTRPO_STEP_SETTINGS, QNTRPOConfig
+from ..rl.presets import PRESETS
 
 ZOO_MUJOCO = {
     "n_envs": 2,
@@ -158,8 +159,9 @@ def main(argv: list[str] | None = None) -> int:
         _require_sb3()
         if step and args.algo != "sb3-qntrpo":
             raise ConfigError(f"{', '.join(map(flag, step))}: settings of --algo sb3-qntrpo, not of {args.algo}")
-        if step:  # checked and converted as the class checks them, before any work
-            config = QNTRPOConfig.from_dict(step)
+        if step:  # checked and converted as the class checks them, from its (the paper's) defaults, before any work
+            paper = PRESETS["paper"].resolve("qntrpo", args.env)
+            config = QNTRPOConfig.from_dict({**{k: v for k, v in paper.items() if k in QNTRPO_STEP_SETTINGS}, **step})
             step = {key: getattr(config, key) for key in step}
     except ConfigError as exc:
         print(f"error: {exc.for_cli()}", file=sys.stderr)

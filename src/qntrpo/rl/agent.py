@@ -40,7 +40,7 @@ from .envs import EnvInfo, inspect_env, make_env
 from .normalizers import IdentityNormalizer, ReturnNormalizer, RunningMeanStd
 from .objective import FlatParameters, SurrogateProblem
 from .policies import DTYPE, CategoricalPolicy, GaussianPolicy, ValueFunction
-from .presets import resolve
+from .presets import resolve, saved_hyperparameters
 from .progress import column_names
 from .ray_sampler import RaySampler, connect
 from .sampler import BehaviourPolicy, ParallelSampler, Sampler
@@ -426,7 +426,8 @@ class PolicyOptimizer:
         try:
             # Where the saved run sampled (n_workers, ray_address) is not the model's: loaded, it samples here.
             outcome = set(target.config_class.outcome_fields())
-            config = {key: value for key, value in state["config"].items() if key in outcome}
+            saved = saved_hyperparameters(algo, state["config"])
+            config = {key: value for key, value in saved.items() if key in outcome}
             agent = target(state["env_id"], seed=int(state["seed"]), **config)
             agent.load_state_dict(state, trusted)
         except (KeyError, RuntimeError, TypeError, ValueError) as exc:

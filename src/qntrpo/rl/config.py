@@ -1,10 +1,12 @@
 """Hyperparameters of TRPO and QNTRPO, with validation that names the offending field and the fix.
 
-The defaults are the paper's (batch 15000, γ 0.99, λ 0.97, K 10, ν̄ 0.75, ν_ 0.1, ω_ 0.3, ω̄ 2, κ 1e-3, δ̄ 0.1)
-and, where the paper is silent, the authors' released code (64-64 tanh networks, observations normalised
-and clipped to ±5, advantages normalised, value function fitted by 25 L-BFGS iterations with L2 1e-3),
-with two speed settings whose harmlessness is measured: Fisher products on a fifth of the batch and one
-sampling process per usable core. The paper's exact settings are the ``paper`` preset
+The defaults are the best configuration measured at 1M steps on MuJoCo tasks (the fair test in the README):
+the engine of sb3-contrib's tuned TRPO (2 envs × 1024 steps, λ 0.95, observations clipped to ±10, reward
+normalisation, an Adam critic, CG 25, its line search, the KL per action dimension at 0.01) and, for
+QNTRPO, the paper's QNTRM (K 10, ν̄ 0.75, ν_ 0.1, ω_ 0.3, ω̄ 2, κ 1e-3) with δ̄ 0.4, the inner KL guard and
+the final KL check at 0.01, the ratio guard at 20 and the guard stop. The paper's settings (batch 15000,
+λ 0.97, δ̄ 0.1, no check or guard, and where the paper is silent the authors' released code: observations
+clipped to ±5, a value function fitted by 25 L-BFGS iterations with L2 1e-3) are the ``paper`` preset
 (:mod:`qntrpo.rl.presets`).
 Field names are the Python keyword arguments; the CLI flag is the name with dashes (``batch_size`` →
 ``--batch-size``).
@@ -90,9 +92,9 @@ def _qntrm_meta(help: str, name: str, **kw: Any) -> dict[str, Any]:
 class CommonConfig:
     """Settings shared by TRPO and QNTRPO (only the policy step differs)."""
 
-    batch_size: int = field(default=15000, metadata=_meta("environment steps collected per iteration (N)", min=1))
+    batch_size: int = field(default=2048, metadata=_meta("environment steps collected per iteration (N)", min=1))
     n_envs: int = field(
-        default=8, metadata=_meta("environments stepped side by side; batch_size/n_envs steps each", min=1)
+        default=2, metadata=_meta("environments stepped side by side; batch_size/n_envs steps each", min=1)
     )
     n_workers: int | None = field(
         default=None,
@@ -125,14 +127,14 @@ class CommonConfig:
         ),
     )
     gamma: float = field(default=0.99, metadata=_meta("discount factor γ ∈ [0, 1]", unit=True))
-    gae_lambda: float = field(default=0.97, metadata=_meta("GAE parameter λ ∈ [0, 1]", unit=True))
+    gae_lambda: float = field(default=0.95, metadata=_meta("GAE parameter λ ∈ [0, 1]", unit=True))
     hidden_sizes: tuple[int, ...] = field(
         default=(64, 64), metadata=_meta("hidden layer widths of policy and value MLPs, e.g. 64,64")
     )
     normalize_obs: bool = field(default=True, metadata=_meta("running mean/std observation normalisation"))
-    obs_clip: float = field(default=5.0, metadata=_meta("clip normalised observations to ±obs_clip", positive=True))
+    obs_clip: float = field(default=10.0, metadata=_meta("clip normalised observations to ±obs_clip", positive=True))
     normalize_reward: bool = field(
-        default=False,
+        default=True,
         metadata=_meta(
             "divide rewards by the running std of the discounted return and clip them (VecNormalize's norm_reward)"
         ),
@@ -140,14 +142,14 @@ class CommonConfig:
     reward_clip: float = field(default=10.0, metadata=_meta("clip normalised rewards to ±reward_clip", positive=True))
     normalize_advantages: bool = field(default=True, metadata=_meta("standardise advantages per batch"))
     kl_per_action_dim: bool = field(
-        default=False,
+        default=True,
         metadata=_meta(
             "measure a Box policy's KL as the mean over its A action dimensions, not their sum, as sb3-contrib's "
             "TRPO does: max_kl then allows a joint KL of A·max_kl and the damping acts as A·cg_damping"
         ),
     )
     policy_head_gain: float | None = field(
-        default=None,
+        default=0.01,
         metadata=_meta(
             "orthogonal-init gain of the policy's output layer; none = 0.1 for a Gaussian mean (the authors' "
             "code), 0.01 for logits; SB3 uses 0.01 for both",
@@ -156,7 +158,7 @@ class CommonConfig:
         ),
     )
     value_fit: str = field(
-        default="lbfgs",
+        default="adam",
         metadata=_meta(
             "how V is fitted each iteration: lbfgs (full batch, the paper) or adam (minibatch epochs, SB3)",
             choices=("lbfgs", "adam"),
@@ -178,11 +180,11 @@ class CommonConfig:
         ),
     )
     cg_iterations: int = field(
-        default=10, metadata=_trpo_meta("conjugate-gradient iterations for F⁻¹g", "cg_iterations")
+        default=25, metadata=_trpo_meta("conjugate-gradient iterations for F⁻¹g", "cg_iterations")
     )
     cg_damping: float = field(default=0.1, metadata=_trpo_meta("damping λ in F + λI", "cg_damping"))
     fisher_fraction: float = field(
-        default=0.2,
+        default=1.0,
         metadata=_meta("fraction of the batch used for Fisher-vector products, (0, 1] (1 = the paper)", fraction=True),
     )
     fisher_precision: str = field(
@@ -288,13 +290,13 @@ class TRPOConfig(CommonConfig):
         default=10, metadata=_trpo_meta("backtracking steps before giving up", "line_search_steps")
     )
     line_search_shrink: float = field(
-        default=0.5, metadata=_trpo_meta("step fraction factor per backtrack, (0, 1)", "line_search_shrink")
+        default=0.8, metadata=_trpo_meta("step fraction factor per backtrack, (0, 1)", "line_search_shrink")
     )
     kl_tolerance: float = field(
-        default=1.5, metadata=_trpo_meta("accept a line-search step with KL ≤ kl_tolerance × max_kl", "kl_tolerance")
+        default=1.0, metadata=_trpo_meta("accept a line-search step with KL ≤ kl_tolerance × max_kl", "kl_tolerance")
     )
     line_search_accept: float = field(
-        default=0.1, metadata=_trpo_meta("accept if improvement ≥ this × expected improvement", "line_search_accept")
+        default=0.0, metadata=_trpo_meta("accept if improvement ≥ this × expected improvement", "line_search_accept")
     )
 
     @property
@@ -314,7 +316,7 @@ class QNTRPOConfig(CommonConfig):
     inner_iterations: int = field(
         default=10, metadata=_qntrm_meta("K, QNTRM iterations per policy step", "inner_iterations")
     )
-    max_radius: float = field(default=0.1, metadata=_qntrm_meta("δ̄, the largest trust-region radius", "max_radius"))
+    max_radius: float = field(default=0.4, metadata=_qntrm_meta("δ̄, the largest trust-region radius", "max_radius"))
     initial_radius: float = field(
         default=0.01, metadata=_qntrm_meta("δ₀ ∈ (0, δ̄], the radius of the first inner step", "initial_radius")
     )
@@ -375,7 +377,7 @@ class QNTRPOConfig(CommonConfig):
         ),
     )
     final_kl_limit: float | None = field(
-        default=None,
+        default=0.01,
         metadata=_meta(
             "if set, scale back a policy step whose actual KL(π_old‖π_new) exceeds it; none = off (the paper)",
             positive=True,
@@ -383,7 +385,7 @@ class QNTRPOConfig(CommonConfig):
         ),
     )
     inner_kl_limit: float | None = field(
-        default=None,
+        default=0.01,
         metadata=_meta(
             "if set, reject an inner step whose trial point's actual KL(π_old‖π) exceeds it, so that the whole "
             "step stays within it while QNTRM runs; none = off (the paper)",
@@ -392,7 +394,7 @@ class QNTRPOConfig(CommonConfig):
         ),
     )
     ratio_limit: float | None = field(
-        default=None,
+        default=20.0,
         metadata=_meta(
             "if set (c > 1), reject an inner step that moves any sample's ratio π/π_old out of [1/c, c]; "
             "none = off (the paper)",
@@ -401,7 +403,7 @@ class QNTRPOConfig(CommonConfig):
         ),
     )
     guard_stop: bool = field(
-        default=False,
+        default=True,
         metadata=_meta(
             "end QNTRM's inner loop at the first trial point the inner KL or ratio guard refuses, that step "
             "shortened to the guard's boundary; false = shrink the radius and go on"
@@ -449,12 +451,13 @@ class QNTRPOConfig(CommonConfig):
         if self.guard_stop and self.inner_kl_limit is None and self.ratio_limit is None:
             raise ConfigError(
                 "guard_stop ends the inner loop at a guard's boundary, and no guard is set: "
-                "set inner_kl_limit (e.g. 0.01) or ratio_limit, or drop guard_stop",
+                "set inner_kl_limit (e.g. 0.01) or ratio_limit, or set guard_stop=False",
                 ("guard_stop", "inner_kl_limit", "ratio_limit"),
             )
         if self.guard_stop and self.holdout_fraction > 0:
             raise ConfigError(
-                "guard_stop and holdout_fraction both stop the inner loop: use one of them",
+                "guard_stop (on by default) and holdout_fraction both stop the inner loop: use one of them "
+                "(guard_stop=False for the held-out stop)",
                 ("guard_stop", "holdout_fraction"),
             )
         if self.log_std_step == "trpo" and self.inner_kl_limit is None:
