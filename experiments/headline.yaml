@@ -1,22 +1,34 @@
 # The headline (the fair-test issue): the best QNTRPO configuration of the screens, our TRPO with the zoo
 # preset and sb3-contrib's TRPO with the rl-zoo settings, 1M steps, 5 seeds, the same final evaluation
 # (10 deterministic episodes) and AUC (mean training return over the run) for all.
-# qntrpo-zoo-innerkl is the second screen's best (docs/results/guard-screen): the zoo engine, δ̄ 0.4, K 10,
-# the inner KL guard and the final KL check both at TRPO's target (0.01 per action dimension, HalfCheetah
-# 0.04). qntrpo-zoo is the first screen's best (docs/results/fair-screen), the same without the guard; its
-# HalfCheetah cells were left out when the guard superseded it.
+# qntrpo-zoo-guardstop-ratio20 is the third screen's best (docs/results/ratio-guard-1m) and the library's
+# defaults: the zoo engine, δ̄ 0.4, K 10, the inner KL guard and the final check at TRPO's target (0.01
+# per action dimension, HalfCheetah 0.04), the ratio guard at 20 and the guard stop.
+# qntrpo-zoo-innerkl is the second screen's best (docs/results/guard-screen), the same without the ratio
+# guard and the guard stop; qntrpo-zoo is the first screen's best (docs/results/fair-screen), without any
+# guard, its HalfCheetah cells left out when the guard superseded it.
 # The trpo-zoo and sb3-trpo cells are those of experiments/parity.yaml (the same settings): sweeping into
 # the parity directory reuses them (qntrpo unpack docs/results/parity/runs.tar.gz --out runs/parity; the
-# QNTRPO runs are docs/results/headline/qntrpo-innerkl-runs.tar.gz and qntrpo-runs.tar.gz, to unpack
-# elsewhere and move into the same tree).
+# QNTRPO runs are docs/results/headline/qntrpo-ratio-runs.tar.gz, qntrpo-innerkl-runs.tar.gz and
+# qntrpo-runs.tar.gz, to unpack elsewhere and move into the same tree).
 # Reproduce: qntrpo sweep experiments/headline.yaml --out runs/parity --workers 2 --report docs/results/headline
 envs:
   Hopper-v5: {}
   Walker2d-v5: {}
   HalfCheetah-v5:
     skip: [qntrpo-zoo]
+    qntrpo-zoo-guardstop-ratio20: {final_kl_limit: 0.04, inner_kl_limit: 0.04}
     qntrpo-zoo-innerkl: {final_kl_limit: 0.04, inner_kl_limit: 0.04}
 algos:
+  qntrpo-zoo-guardstop-ratio20:
+    algo: qntrpo
+    preset: zoo
+    max_radius: 0.4
+    inner_iterations: 10
+    final_kl_limit: 0.01
+    inner_kl_limit: 0.01
+    guard_stop: true
+    ratio_limit: 20
   qntrpo-zoo-innerkl:
     algo: qntrpo
     preset: zoo

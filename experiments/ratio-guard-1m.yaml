@@ -6,12 +6,19 @@
 # QNTRPO's.
 # The qntrpo-zoo-guardstop, qntrpo-zoo-innerkl and trpo-zoo-kl cells are those of experiments/guard-stop-1m.yaml
 # and the matched-KL control (seeds 0-2): sweeping into their directory reuses them.
-# Next stage, HalfCheetah-v5 (final_kl_limit and inner_kl_limit 0.04, ratio_limit 20): seeds 0-1 ran and
-# are packed in docs/results/ratio-guard-1m/halfcheetah-seeds-0-1.tar.gz; the task joins this spec and its
-# report with seed 2.
+# Hopper-v5 and HalfCheetah-v5 (the headline's per-task KL targets, HalfCheetah 0.04) joined after Walker2d;
+# the guard stop alone was run on Walker2d only. The ratio-guard runs are packed with the headline's
+# (docs/results/headline/qntrpo-ratio-runs.tar.gz, seeds 0-4); trpo-zoo is the parity cell, reused.
 # Reproduce: qntrpo sweep experiments/ratio-guard-1m.yaml --out runs/parity --workers 2 --report docs/results/ratio-guard-1m
 envs:
+  Hopper-v5:
+    skip: [qntrpo-zoo-guardstop]
   Walker2d-v5: {}
+  HalfCheetah-v5:
+    skip: [qntrpo-zoo-guardstop]
+    qntrpo-zoo-guardstop-ratio20: {final_kl_limit: 0.04, inner_kl_limit: 0.04}
+    qntrpo-zoo-innerkl: {final_kl_limit: 0.04, inner_kl_limit: 0.04}
+    trpo-zoo-kl: {max_kl: 0.06}
 algos:
   qntrpo-zoo-guardstop-ratio20:
     algo: qntrpo
@@ -37,9 +44,10 @@ algos:
     inner_iterations: 10
     final_kl_limit: 0.01
     inner_kl_limit: 0.01
+  trpo-zoo: {algo: trpo, preset: zoo}
   trpo-zoo-kl: {algo: trpo, preset: zoo, max_kl: 0.015}
 seeds: 3
 total_steps: 1000000
-thresholds: {Walker2d-v5: 1500}
+thresholds: {Hopper-v5: 1500, Walker2d-v5: 1500, HalfCheetah-v5: 1500}
 budgets: [250000, 500000, 1000000]
 eval_episodes: 10
