@@ -222,6 +222,7 @@ def test_the_sb3_peer_runs_in_the_same_sweep_and_report(tmp_path):
         ("sb3-trpo", ["--max-radius", "0.4"], "--max-radius: settings of --algo sb3-qntrpo"),
         ("sb3-qntrpo", ["--max-radius", "-1"], "--max-radius must be > 0"),
         ("sb3-qntrpo", ["--curvature-test", "sometimes"], "--curvature-test"),
+        ("sb3-qntrpo", ["--guard-stop", "true"], "no guard is set"),  # checked from the class's (paper) defaults
     ],
 )
 def test_a_peer_refuses_a_step_setting_it_cannot_use_before_any_work(tmp_path, algo, flags, named):
