@@ -312,7 +312,7 @@ def peer(steps: int) -> dict:
     return out
 
 
-def defaults(steps: int, zoo_steps: int) -> dict:
+def defaults(env: str, steps: int, zoo_steps: int) -> dict:
     """Whole-process wall time with the settings a user gets: ``qntrpo train`` with no flags for QNTRPO and
     TRPO (the zoo engine, batch 2 × 1024) against sb3-contrib's TRPO with the rl-zoo settings, for
     ``zoo_steps``; and at the paper's batch (``--preset paper``, 15000) against sb3-contrib's at that batch
@@ -325,7 +325,7 @@ def defaults(steps: int, zoo_steps: int) -> dict:
             "qntrpo.cli",
             "train",
             "--env",
-            "Hopper-v5",
+            env,
             "--algo",
             algo,
             "--total-steps",
@@ -342,7 +342,7 @@ def defaults(steps: int, zoo_steps: int) -> dict:
             "-m",
             "qntrpo.experiments.peer",
             "--env",
-            "Hopper-v5",
+            env,
             "--total-steps",
             str(total),
             "--out",
@@ -543,20 +543,29 @@ def markdown(results: dict) -> str:
             f"Commands: `{p['commands']['sb3_trpo']}` and `{p['commands']['qntrpo']}`.",
         ]
     if "defaults" in results:
-        d = results["defaults"]
+        first_env, first = next(iter(results["defaults"].items()))
         lines += [
             "",
-            "## 3b. With the defaults a user gets (whole processes, Hopper-v5)",
+            "## 3b. With the defaults a user gets (whole processes)",
             "",
-            f"{d['zoo_env_steps']} env steps, no flags (batch 2 × 1024): QNTRPO {d['qntrpo_seconds']:.1f} s, TRPO "
-            f"{d['trpo_seconds']:.1f} s: QNTRPO/TRPO **{d['qntrpo_over_trpo']:.2f}**; sb3-contrib TRPO with the "
-            f"rl-zoo settings (the same batch) {d['sb3_trpo_zoo_seconds']:.1f} s: our QNTRPO "
-            f"**{d['sb3_over_qntrpo']:.1f}x** and TRPO **{d['sb3_over_trpo']:.1f}x** faster. {d['env_steps']} env "
-            f"steps at the paper's batch of 15000: our QNTRPO (`--preset paper`) {d['qntrpo_paper_seconds']:.1f} s, "
-            f"sb3-contrib's TRPO {d['sb3_trpo_same_batch_seconds']:.1f} s: "
-            f"**{d['sb3_over_qntrpo_same_batch']:.1f}x**.",
-            "Commands: " + "; ".join(f"`{c}`" for c in d["commands"].values()) + ".",
+            f"No flags, {first['zoo_env_steps']} env steps (batch 2 × 1024), against sb3-contrib's TRPO with the "
+            f"rl-zoo settings (the same batch); and `--preset paper` (batch 15000), {first['env_steps']} env "
+            "steps, against sb3-contrib's TRPO at that batch. Seconds, and the ratios (target: QNTRPO/TRPO ≤ "
+            "1.10; sb3-contrib over ours ≥ 6x with its rl-zoo settings, ≥ 4x at the same batch).",
+            "",
+            "| env | QNTRPO | TRPO | sb3-contrib (zoo) | QNTRPO/TRPO | sb3/QNTRPO | sb3/TRPO "
+            "| QNTRPO paper | sb3-contrib at 15000 | sb3/QNTRPO at 15000 |",
+            "|---|---|---|---|---|---|---|---|---|---|",
         ]
+        for env, d in results["defaults"].items():
+            lines.append(
+                f"| {env} | {d['qntrpo_seconds']:.1f} | {d['trpo_seconds']:.1f} | {d['sb3_trpo_zoo_seconds']:.1f} "
+                f"| **{d['qntrpo_over_trpo']:.2f}** | **{d['sb3_over_qntrpo']:.1f}x** | {d['sb3_over_trpo']:.1f}x "
+                f"| {d['qntrpo_paper_seconds']:.1f} | {d['sb3_trpo_same_batch_seconds']:.1f} "
+                f"| **{d['sb3_over_qntrpo_same_batch']:.1f}x** |"
+            )
+        lines.append("")
+        lines.append(f"Commands ({first_env}): " + "; ".join(f"`{c}`" for c in first["commands"].values()) + ".")
     if "memory" in results:
         mm = results["memory"]
         lines += [
@@ -626,9 +635,11 @@ def main(argv: list[str] | None = None) -> int:
         results["peer"] = peer(args.peer_steps)
         save()
     if "defaults" not in skip:
-        print("defaults: Hopper-v5", flush=True)
-        results["defaults"] = defaults(args.defaults_steps, args.zoo_steps)
-        save()
+        results["defaults"] = {}
+        for env in args.envs:
+            print(f"defaults: {env}", flush=True)
+            results["defaults"][env] = defaults(env, args.defaults_steps, args.zoo_steps)
+            save()
     if "memory" not in skip:
         print("memory: Humanoid-v5", flush=True)
         results["memory"] = memory(args.memory_steps)
