@@ -202,7 +202,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--batches", type=int, default=5, help="batches on which the steps are compared")
     parser.add_argument("--out", required=True, help="directory for ratios.md and ratios.json")
     parser.add_argument(
-        "--preset", default=None, help="train the agent with a preset (and TRPO's rows with its TRPO settings)"
+        "--preset",
+        default=None,
+        help="train the agent with a preset (and TRPO's rows with its TRPO settings); none = paper with SETTINGS",
     )
     parser.add_argument(
         "--final-kl-limit", type=float, default=None, help="the agent's final KL check (default 0.05, as SETTINGS)"
@@ -220,17 +222,17 @@ def main(argv: list[str] | None = None) -> int:
     for item in args.set:
         key, _, value = item.partition("=")
         check[key.strip()] = yaml.safe_load(value)
+    # Without a preset the agent is the paper's engine with SETTINGS, as it was when the defaults were the paper's.
+    preset = args.preset or "paper"
     if args.preset is None:
-        settings, described = {**SETTINGS, **check}, ", ".join(f"{k} {v}" for k, v in {**SETTINGS, **check}.items())
-        trpo_settings: dict[str, Any] = {}
+        settings = resolve(preset, "qntrpo", args.env, {**SETTINGS, **check})
+        described = ", ".join(f"{k} {v}" for k, v in {**SETTINGS, **check}.items())
     else:
-        settings = resolve(args.preset, "qntrpo", args.env, {"final_kl_limit": 0.05, **check})
-        described = f"preset {args.preset}, final_kl_limit {settings['final_kl_limit']}"
+        settings = resolve(preset, "qntrpo", args.env, {"final_kl_limit": 0.05, **check})
+        described = f"preset {preset}, final_kl_limit {settings['final_kl_limit']}"
         described += "".join(f", {item}" for item in args.set)
-        own = set(TRPOConfig.field_names()) - set(CommonConfig.field_names())
-        trpo_settings = {
-            k: v for k, v in resolve(args.preset, "trpo", args.env, {}).items() if k in own and k != "max_kl"
-        }
+    own = set(TRPOConfig.field_names()) - set(CommonConfig.field_names())
+    trpo_settings = {k: v for k, v in resolve(preset, "trpo", args.env, {}).items() if k in own and k != "max_kl"}
     agent = ComparingQNTRPO(args.env, seed=args.seed, trpo_settings=trpo_settings, **settings)
     for _ in range(args.iterations):
         agent.train_iteration()
