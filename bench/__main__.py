@@ -35,7 +35,15 @@ import numpy as np
 
 RESULTS = Path(__file__).resolve().parent / "results"
 ENVS = ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5", "Humanoid-v5"]
-SETTINGS = {"batch_size": 15000, "n_envs": 8, "n_workers": 2, "fisher_fraction": 0.1, "fisher_precision": "float32"}
+# The paper's engine at its batch, the setting every part but ``defaults`` has measured since the first release.
+SETTINGS = {
+    "preset": "paper",
+    "batch_size": 15000,
+    "n_envs": 8,
+    "n_workers": 2,
+    "fisher_fraction": 0.1,
+    "fisher_precision": "float32",
+}
 PARTS = ("solvers", "speedups", "envloop", "sampling", "peer", "defaults", "memory")
 
 
@@ -153,14 +161,14 @@ def speedups(env_id: str, repeats: int) -> dict:
 
     from qntrpo import QNTRPO, TRPOConfig
     from qntrpo.rl.objective import SurrogateProblem
+    from qntrpo.rl.presets import resolve
     from qntrpo.rl.steps import qntrpo_step, trpo_step
 
     out: dict = {}
 
     def time_variants(agent: QNTRPO, problem: SurrogateProblem) -> None:
-        trpo_options = TRPOConfig(
-            cg_damping=agent.config.cg_damping, cg_iterations=agent.config.cg_iterations
-        ).trpo_options()
+        engine = {"cg_damping": agent.config.cg_damping, "cg_iterations": agent.config.cg_iterations}
+        trpo_options = TRPOConfig.from_dict(resolve("paper", "trpo", env_id, engine)).trpo_options()
         for name, analytic, dtype, fraction in SPEEDUP_VARIANTS:
             times = {"qntrpo": [], "trpo": []}
             for _ in range(repeats):
