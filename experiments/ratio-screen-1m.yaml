@@ -2,10 +2,10 @@
 # --ratio-limit 20), whose steps end at the ratio guard in nearly every inner loop and so take less KL per
 # iteration than the zoo TRPO: 0.0043 against 0.0050 on Walker2d-v5, 0.0047 against 0.026 on
 # HalfCheetah-v5. A larger ratio limit c (50, 100) lets the step grow towards the KL guard, a smaller
-# one (10, HalfCheetah only, after the larger ones lost there) shortens it further. With B₀ = I
-# the guarded step is a short path along the plain gradient, measured in the Fisher metric; B₀ = the damped
-# Fisher (initial_hessian fisher; the fair-test issue's part 3) makes its first inner step TRPO's
-# natural-gradient direction and lets BFGS correct the Fisher from there. 1M steps, seeds 0-1: a screen,
+# one (10, HalfCheetah only, after the larger ones lost there) shortens it further. The guarded step's
+# inner steps are the dogleg's scaled gradient steps -βF⁻¹∇f, whose length β the model B sets; B₀ = the
+# damped Fisher (initial_hessian fisher; the fair-test issue's part 3) makes that model TRPO's quadratic
+# one (β = 1) and lets BFGS correct it from there. 1M steps, seeds 0-1: a screen,
 # to choose what to confirm. The c = 20 and trpo-zoo cells are those of experiments/headline.yaml and
 # parity.yaml.
 # Reproduce: qntrpo sweep experiments/ratio-screen-1m.yaml --out runs/parity --workers 2 --report docs/results/ratio-screen-1m
