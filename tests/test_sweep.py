@@ -140,6 +140,21 @@ def ray_task_workers():
     return found
 
 
+def _runs_of(worker):
+    """The run directories (``--out``) of the training processes a Ray task worker has started."""
+    import psutil
+
+    runs = []
+    try:
+        for child in worker.children(recursive=True):
+            cmd = child.cmdline()
+            if "--out" in cmd:
+                runs.append(Path(cmd[cmd.index("--out") + 1]))
+    except psutil.Error:  # the worker or its child ended meanwhile
+        pass
+    return runs
+
+
 @pytest.mark.slow
 def test_ray_sweep_survives_a_killed_worker(tmp_path, ray_cluster):
     address, env = ray_cluster
@@ -155,11 +170,11 @@ def test_ray_sweep_survives_a_killed_worker(tmp_path, ray_cluster):
     killed = None
     deadline = time.time() + 240
     while time.time() < deadline and killed is None:
-        checkpoints = list(out.glob("CartPole-v1/*/seed-*/checkpoints/*.pt"))
-        workers = ray_task_workers()
-        if len(checkpoints) >= 2 and workers:
-            workers[0].send_signal(signal.SIGKILL)
-            killed = workers[0].pid
+        for worker in ray_task_workers():  # one whose run has a checkpoint, so that its retry must resume
+            if any(list((run / "checkpoints").glob("*.pt")) for run in _runs_of(worker)):
+                worker.send_signal(signal.SIGKILL)
+                killed = worker.pid
+                break
         time.sleep(0.1)
     assert killed is not None, "no Ray task worker was seen running"
     output, _ = sweep.communicate(timeout=600)
