@@ -11,6 +11,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from qntrpo import QNTRPO
+
 QNTRPO_BIN = str(Path(sys.executable).parent / "qntrpo")
 
 
@@ -147,9 +149,10 @@ def test_a_killed_run_leaves_loadable_checkpoints_and_resumes(tmp_path):
     proc.wait()
     checkpoints = sorted((out / "checkpoints").glob("*.pt"))
     assert len(checkpoints) >= 3 and not (out / "model.pt").exists()
-    for path in checkpoints:
-        res = qntrpo("evaluate", path, "--episodes", 1, "--json")
-        assert res.returncode == 0, res.stderr
+    for path in checkpoints[:-1]:
+        QNTRPO.load(path).evaluate(episodes=1)
+    res = qntrpo("evaluate", checkpoints[-1], "--episodes", 1, "--json")  # the newest, as a user would
+    assert res.returncode == 0, res.stderr
     res = subprocess.run([*args, "--resume"], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     progress = pd.read_csv(out / "progress.csv")
@@ -182,16 +185,20 @@ BAD_TRAIN = [
 
 
 @pytest.mark.parametrize("extra, needle", BAD_TRAIN, ids=[" ".join(e) for e, _ in BAD_TRAIN])
-def test_bad_train_input_is_refused_in_one_line_before_anything_is_written(tmp_path, extra, needle):
+def test_bad_train_input_is_refused_in_one_line_before_anything_is_written(tmp_path, capsys, extra, needle):
+    # In this process, through the command's own entry point: the refusals are the same code either way, and
+    # twenty interpreter start-ups would dominate the suite (the binary itself refuses in the next test).
+    from qntrpo.cli import main
+
     out = tmp_path / "never"
     base = {"--env": "CartPole-v1", "--algo": "qntrpo", "--total-steps": "1000", "--out": str(out)}
     for flag_, value in zip(extra[::2], extra[1::2]):
         base[flag_] = value
     argv = [x for kv in base.items() for x in kv]
-    res = qntrpo("train", *argv)
-    assert res.returncode == 2
-    lines = res.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
+    assert main(["train", *argv]) == 2
+    stderr = capsys.readouterr().err
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in stderr, stderr
     assert needle in lines[0]
     assert not out.exists()
 
@@ -201,7 +208,7 @@ def test_existing_output_directory_needs_overwrite(tmp_path):
     out.mkdir()
     (out / "keep.txt").write_text("mine")
     res = qntrpo("train", "--env", "CartPole-v1", "--algo", "trpo", "--total-steps", 100, "--out", out)
-    assert res.returncode == 2 and "--overwrite" in res.stderr
+    assert res.returncode == 2 and "--overwrite" in res.stderr and len(res.stderr.strip().splitlines()) == 1
     assert (out / "keep.txt").read_text() == "mine"
 
 

@@ -61,7 +61,7 @@ def test_qntrpo_trained_on_envpool_solves_inverted_pendulum_evaluated_on_gymnasi
     agent = QNTRPO(
         "InvertedPendulum-v5", seed=0, batch_size=2048, fisher_fraction=0.2, final_kl_limit=0.02, env_backend="envpool"
     )
-    agent.learn(50_000)
+    agent.learn(30_000)
     returns = agent.evaluate(episodes=10)  # Gymnasium's env, the reference
     agent.close()
     assert np.mean(returns) >= 950.0, np.mean(returns)

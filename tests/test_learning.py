@@ -10,8 +10,8 @@ pytestmark = pytest.mark.slow
 # What counts as solved: deterministic evaluation ≥ 475 (CartPole-v1, max 500) and ≥ 950
 # (InvertedPendulum-v5, max 1000), with the defaults a user gets (batch 2048; QNTRPO's guarded step).
 CASES = [
-    ("CartPole-v1", 80_000, 475.0),
-    ("InvertedPendulum-v5", 50_000, 950.0),
+    ("CartPole-v1", 30_000, 475.0),
+    ("InvertedPendulum-v5", 30_000, 950.0),
 ]
 
 
