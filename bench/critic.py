@@ -5,7 +5,8 @@
 Per env, a TRPO agent with the paper's engine (``preset="paper"``: batch 15000, L-BFGS fit) trains a few
 iterations so that its value network and batch are those of a run, not of a fresh start. Then, on its
 next batch, the paper's fit (25 L-BFGS iterations on 15000 samples) and the defaults' (20 Adam epochs of
-minibatches of 128 on 2048 samples) run from the same weights in both precisions, alternating,
+minibatches of 128 on 2048 samples, with PyTorch's fused Adam kernel and with the per-tensor one SB3 uses)
+run from the same weights in both precisions, alternating,
 ``--repeats`` times each: the seconds per fit, their ratio, and the mean squared error each fit reaches
 (on the same targets), so that a faster fit that fits worse shows as such.
 
@@ -55,25 +56,31 @@ def measure(env_id: str, repeats: int) -> dict[str, dict[str, float]]:
     fits = {
         "lbfgs": (lambda v: LBFGSFit(v, iterations=25, l2=1e-3), obs, targets),
         "adam": (lambda v: AdamFit(v, lr=1e-3, epochs=20, minibatch=128, seed=0), obs[:2048], targets[:2048]),
+        "adam-sb3": (
+            lambda v: AdamFit(v, lr=1e-3, epochs=20, minibatch=128, seed=0, fused=False),
+            obs[:2048],
+            targets[:2048],
+        ),
     }
-    out: dict[str, dict[str, float]] = {}
-    for name, (make, x, y) in fits.items():
-        seconds = {"float64": 0.0, "float32": 0.0}
-        loss = {}
-        for _ in range(repeats):
-            for precision in seconds:
+    seconds = {name: {"float64": 0.0, "float32": 0.0} for name in fits}
+    loss: dict[str, dict[str, float]] = {name: {} for name in fits}
+    for _ in range(repeats):  # every fit and precision once per round, so that the machine's drift is shared
+        for name, (make, x, y) in fits.items():
+            for precision in ("float64", "float32"):
                 net = copy.deepcopy(value).to(getattr(torch, precision))
                 fit = make(net)
                 started = time.perf_counter()
                 result = fit.fit(x, y)
-                seconds[precision] += time.perf_counter() - started
-                loss[precision] = result.loss_after
+                seconds[name][precision] += time.perf_counter() - started
+                loss[name][precision] = result.loss_after
+    out: dict[str, dict[str, float]] = {}
+    for name, (_, x, _) in fits.items():
         out[name] = {
             "samples": int(x.shape[0]),
-            "float64_s": seconds["float64"] / repeats,
-            "float32_s": seconds["float32"] / repeats,
-            "float64_loss": loss["float64"],
-            "float32_loss": loss["float32"],
+            "float64_s": seconds[name]["float64"] / repeats,
+            "float32_s": seconds[name]["float32"] / repeats,
+            "float64_loss": loss[name]["float64"],
+            "float32_loss": loss[name]["float32"],
         }
     return out
 
@@ -101,7 +108,11 @@ def main(argv: list[str] | None = None) -> int:
     ]
     for env, by_fit in results.items():
         for name, r in by_fit.items():
-            described = "L-BFGS, 25 iterations (paper)" if name == "lbfgs" else "Adam, 20 epochs of 128 (defaults)"
+            described = {
+                "lbfgs": "L-BFGS, 25 iterations (paper)",
+                "adam": "Adam, 20 epochs of 128 (defaults, fused kernel)",
+                "adam-sb3": "Adam, 20 epochs of 128 (SB3's kernel)",
+            }[name]
             lines.append(
                 f"| {env} | {described} | {r['samples']} | {r['float64_s']:.3f} | {r['float32_s']:.3f} "
                 f"| {r['float32_s'] / r['float64_s']:.2f} | {r['float64_loss']:.4g} | {r['float32_loss']:.4g} |"

@@ -65,6 +65,32 @@ def test_adam_critic_fits_and_its_state_round_trips():
     assert a.fit(obs, targets) == b.fit(obs, targets)  # the same moments, step counts and shuffles
 
 
+def test_the_fused_adam_critic_is_sb3s_update_and_a_run_resumes_with_the_kernel_it_started_with():
+    torch.manual_seed(0)
+    obs = torch.randn(300, 4, dtype=torch.float64)
+    targets = obs @ torch.tensor([1.0, -2.0, 0.5, 0.0], dtype=torch.float64)
+
+    def critic(**kernel):
+        torch.manual_seed(1)
+        net = torch.nn.Sequential(torch.nn.Linear(4, 16), torch.nn.Tanh(), torch.nn.Linear(16, 1)).double()
+        return AdamFit(_Squeeze(net), lr=1e-2, epochs=5, minibatch=64, seed=3, **kernel)
+
+    def weights(fit):
+        return torch.cat([p.detach().flatten() for p in fit.value.parameters()])
+
+    fused, per_tensor = critic(), critic(fused=False)
+    fused.fit(obs, targets), per_tensor.fit(obs, targets)
+    torch.testing.assert_close(weights(fused), weights(per_tensor), rtol=0, atol=1e-12)
+
+    # A checkpoint made with the per-tensor kernel (runs before the fused one) resumes with it, bit for bit.
+    resumed = critic()
+    resumed.load_state_dict(copy.deepcopy(per_tensor.state_dict()))
+    resumed.value.load_state_dict(per_tensor.value.state_dict())
+    assert fused.optimizer.param_groups[0]["fused"] and not resumed.optimizer.param_groups[0]["fused"]
+    assert resumed.fit(obs, targets) == per_tensor.fit(obs, targets)
+    assert torch.equal(weights(resumed), weights(per_tensor))
+
+
 def test_a_float32_value_network_fits_as_well_as_float64_and_answers_in_float64():
     """The same L-BFGS fit from the same weights in both precisions: V's predictions stay float64 for GAE,
     and the fitted losses agree to float32's accuracy of the problem, not to an optimiser's luck."""

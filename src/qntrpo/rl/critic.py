@@ -62,11 +62,16 @@ class LBFGSFit:
 class AdamFit:
     """``epochs`` passes over the batch in shuffled minibatches of ``minibatch`` samples (the last one
     smaller if the batch does not divide), one Adam step on mean((V(s) − target)²) each, with learning rate
-    ``lr`` and SB3's ε = 1e-5. The shuffling draws from a generator seeded by ``seed``."""
+    ``lr`` and SB3's ε = 1e-5. The shuffling draws from a generator seeded by ``seed``.
 
-    def __init__(self, value: nn.Module, lr: float, epochs: int, minibatch: int, seed: int):
+    ``fused`` takes PyTorch's fused Adam kernel: SB3's update to a unit or two in the last place, faster
+    because at minibatches of 128 the per-tensor dispatch of the update is much of a fit's cost
+    (``bench/results/critic.md``). A checkpoint's optimiser state carries the kernel it was made with, so a
+    run resumes with the kernel it started with."""
+
+    def __init__(self, value: nn.Module, lr: float, epochs: int, minibatch: int, seed: int, fused: bool = True):
         self.value, self.epochs, self.minibatch = value, epochs, minibatch
-        self.optimizer = torch.optim.Adam(value.parameters(), lr=lr, eps=1e-5)
+        self.optimizer = torch.optim.Adam(value.parameters(), lr=lr, eps=1e-5, fused=fused)
         self.generator = torch.Generator().manual_seed(seed)
 
     def fit(self, obs: torch.Tensor, targets: torch.Tensor) -> ValueFit:
