@@ -114,6 +114,17 @@ def test_local_sweep_is_resumable_and_reports(tmp_path):
     shares = [float(cell.split(" ± ")[0]) for cell in qn_row[3:6]]  # QN, dogleg, gradient steps
     assert sum(shares) == pytest.approx(1.0, abs=0.02)
     assert (tmp_path / "report" / "CartPole-v1.png").exists()
+    # The paper's Table 2: seconds per iteration, each label against TRPO's, on the machine that timed them.
+    from qntrpo.rl.agent import machine
+
+    times = report.split("## Seconds per iteration")[1]
+    assert f"Machines: {machine()}." in times
+    rows = [line.strip(" |").split(" | ") for line in times.splitlines() if line.startswith("| ")]
+    seconds = {row[0]: row[1] for row in rows}
+    trpo_s, qntrpo_s = (float(seconds[label].split(" ± ")[0]) for label in ("trpo", "qntrpo-kl"))
+    ratio = float(seconds["qntrpo-kl / trpo"])  # of the unrounded means: within what the rounding allows
+    assert (qntrpo_s - 0.005) / (trpo_s + 0.005) - 0.005 <= ratio <= (qntrpo_s + 0.005) / (trpo_s - 0.005) + 0.005
+    assert json.loads((run / "config.json").read_text())["machines"] == [machine()]  # resumed here: one entry
     # The spec edited between two invocations: its cells no longer match their finished directories.
     spec.write_text(spec.read_text().replace("max_radius: 0.02", "max_radius: 0.05"))
     before = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}
@@ -322,6 +333,23 @@ def _sweep(spec, out, *extra):
     )
     assert res.returncode == 0, res.stderr + res.stdout
     return res
+
+
+@pytest.mark.slow
+def test_a_report_over_several_tasks_draws_them_side_by_side_against_iterations(tmp_path):
+    from qntrpo.experiments.report import build_report
+
+    for env in ("CartPole-v1", "Pendulum-v1"):  # episodes that end within the runs' 384 steps per env
+        out = tmp_path / "runs" / env / "trpo" / "seed-0"
+        args = ["--env", env, "--algo", "trpo", "--total-steps", "768", "--batch-size", "256", "--n-envs", "2"]
+        res = subprocess.run([QNTRPO_BIN, "train", *args, "--out", str(out), "--no-progress"], capture_output=True)
+        assert res.returncode == 0, res.stderr
+    text = build_report(tmp_path / "runs", tmp_path / "report", episodes=1).read_text()
+    assert "Average batch return against iterations of 256 steps" in text and "![every task](curves.png)" in text
+    from PIL import Image
+
+    with Image.open(tmp_path / "report" / "curves.png") as figure:  # two panels side by side: wider than tall
+        assert figure.width > 1.5 * figure.height
 
 
 @pytest.mark.slow

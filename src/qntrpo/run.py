@@ -2,7 +2,8 @@
 
 Layout of ``DIR``::
 
-    config.json            algorithm, env, seed, total steps, every hyperparameter, package versions
+    config.json            algorithm, env, seed, total steps, every hyperparameter, package versions,
+                           the machines it ran on
     progress.csv           one row per iteration (rewritten atomically after each iteration)
     checkpoints/iter-NNNNNN.pt   full training state every ``checkpoint_every`` iterations and at the end
     model.pt               the final model (written when the run completes; model.zip for an sb3-trpo peer run)
@@ -24,7 +25,7 @@ import pandas as pd
 
 from .errors import CheckpointError, ConfigError
 from .io import atomic_write_json, atomic_write_text, check_writable_directory
-from .rl.agent import ALGORITHMS, PolicyOptimizer, versions
+from .rl.agent import ALGORITHMS, PolicyOptimizer, machine, versions
 from .rl.config import CONFIGS, check_total_steps
 from .rl.presets import saved_hyperparameters
 
@@ -177,6 +178,7 @@ def prepare_run(
             "total_steps": total_steps,
             "hyperparameters": agent.config.to_dict(),
             "versions": versions(),
+            "machines": [machine()],
             "command": command or [],
         },
     )
@@ -233,8 +235,12 @@ def _resume(
     # Rows after the checkpoint are dropped: they are recomputed. Missing values stay missing (written
     # back as empty fields, as the original run wrote them), so the file reads the same as before the kill.
     rows = [] if progress.empty else [row for row in progress.to_dict("records") if row["iteration"] <= agent.iteration]
-    if saved.get("total_steps") != total_steps:
+    # Every machine the run's iterations were timed on, for reading its times ("not recorded" for the part
+    # run before qntrpo recorded them).
+    machines, here = saved.get("machines", ["not recorded"]), machine()
+    if saved.get("total_steps") != total_steps or machines != saved.get("machines") or here not in machines:
         saved["total_steps"] = total_steps
+        saved["machines"] = machines if here in machines else [*machines, here]
         atomic_write_json(run.config_path, saved)
     run.model_path.unlink(missing_ok=True)
     return agent, run, rows

@@ -170,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from ..rl.agent import versions
+    from ..rl.agent import machine, versions
     from ..run import RunDirectory
 
     torch.set_num_threads(1)
@@ -206,6 +206,7 @@ def main(argv: list[str] | None = None) -> int:
                 "total_steps": args.total_steps,
                 "hyperparameters": {"n_envs": n_envs, **params, "normalize": True},
                 "versions": {**versions(), "sb3_contrib": sys.modules["sb3_contrib"].__version__},
+                "machines": [machine()],
                 "command": sys.argv,
             },
         )

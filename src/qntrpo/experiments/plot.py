@@ -25,20 +25,30 @@ def load_curves(run_dirs: Sequence[str | Path]) -> dict[str, dict[str, list[pd.D
         if progress.empty or "return_mean" not in progress:
             raise ConfigError(f"{run.progress_path} has no iterations yet: train the run before plotting it")
         label = config.get("label") or config["algo"]
-        curves[config["env_id"]][label].append(progress[["env_steps", "return_mean"]].dropna())
+        curves[config["env_id"]][label].append(progress[["iteration", "env_steps", "return_mean"]].dropna())
     return curves
 
 
-def mean_std_curve(frames: list[pd.DataFrame], points: int = 200) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Interpolate each run's return onto a common step grid (up to the shortest run) and average."""
-    end = min(f["env_steps"].max() for f in frames)
-    start = max(f["env_steps"].min() for f in frames)
+def mean_std_curve(
+    frames: list[pd.DataFrame], points: int = 200, x: str = "env_steps"
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Interpolate each run's return onto a common grid of ``x`` (up to the shortest run) and average."""
+    end = min(f[x].max() for f in frames)
+    start = max(f[x].min() for f in frames)
     grid = np.linspace(start, end, points) if end > start else np.array([end])
-    values = np.stack([np.interp(grid, f["env_steps"], f["return_mean"]) for f in frames])
+    values = np.stack([np.interp(grid, f[x], f["return_mean"]) for f in frames])
     return grid, values.mean(0), values.std(0)
 
 
-def plot_runs(run_dirs: Sequence[str | Path], out: str | Path, title: str | None = None) -> Path:
+def plot_runs(
+    run_dirs: Sequence[str | Path],
+    out: str | Path,
+    title: str | None = None,
+    x: str = "env_steps",
+    columns: int | None = None,
+) -> Path:
+    """One panel per env, return against ``x`` (``"env_steps"`` or ``"iteration"``), ``columns`` panels a row
+    (default: all in one row)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -46,17 +56,21 @@ def plot_runs(run_dirs: Sequence[str | Path], out: str | Path, title: str | None
 
     curves = load_curves(run_dirs)
     envs = sorted(curves)
-    fig, axes = plt.subplots(1, len(envs), figsize=(5.5 * len(envs), 4), squeeze=False)
-    for ax, env in zip(axes[0], envs):
+    columns = min(columns or len(envs), len(envs))
+    rows = -(-len(envs) // columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(5.5 * columns, 4 * rows), squeeze=False)
+    for ax in axes.flat[len(envs) :]:
+        ax.set_visible(False)
+    for ax, env in zip(axes.flat, envs):
         for algo in sorted(curves[env]):
             frames = curves[env][algo]
-            steps, mean, std = mean_std_curve(frames)
+            steps, mean, std = mean_std_curve(frames, x=x)
             color = COLORS.get(algo)  # known labels keep their colour; variants get matplotlib's cycle
             ax.plot(steps, mean, label=f"{algo} ({len(frames)} seed{'s' if len(frames) > 1 else ''})", color=color)
             if len(frames) > 1:
                 ax.fill_between(steps, mean - std, mean + std, alpha=0.2, color=color)
         ax.set_title(env)
-        ax.set_xlabel("environment steps")
+        ax.set_xlabel("iterations" if x == "iteration" else "environment steps")
         ax.set_ylabel("average batch return")
         ax.grid(alpha=0.3)
         ax.legend()

@@ -12,6 +12,10 @@ For every (env, label) group of runs under ``DIR/<env>/<label>/seed-<s>/``:
   batch return reaches it (median over the seeds that did, with their count);
 * wall time per iteration and per 1M env steps (mean over seeds).
 
+Then the paper's Table 2, seconds per iteration per label and env with each label's ratio to TRPO's and the
+machines the runs were timed on, and, for several envs, the paper's Figure 2: a panel per env, return
+against iterations when every run has the same batch size.
+
 and, for qntrpo's own algorithms, what the policy steps did (means over iterations, then over seeds): the
 KL(π_old‖π_new) per iteration, the policy's entropy at the end, the share of QNTRM's inner steps that were
 quasi-Newton, dogleg and scaled-gradient steps, and the share of iterations whose step the final KL check
@@ -145,6 +149,47 @@ def step_metrics(runs: list[RunDirectory]) -> dict[str, list[float]] | None:
                 reasons = p["step_reason"].fillna("").astype(str)
                 out["shortened"].append(float(reasons.str.contains("final KL check").mean()))
     return out
+
+
+def time_section(groups: dict[str, dict[str, list[RunDirectory]]]) -> list[str]:
+    """The paper's Table 2: seconds per iteration, mean ± std over every iteration of every seed, per label
+    and env; each label's ratio to TRPO's where one label of the report is TRPO; the machines named."""
+    labels = sorted({label for by_label in groups.values() for label in by_label})
+    envs = sorted(groups)
+    seconds = {}
+    for env, by_label in groups.items():
+        for label, runs in by_label.items():
+            frames = [r.read_progress() for r in runs]
+            timed = [f["time_total"].dropna().to_numpy() for f in frames if "time_total" in f]
+            if timed:
+                seconds[env, label] = np.concatenate(timed)
+    runs = [r for by_label in groups.values() for rs in by_label.values() for r in rs]
+    configs = [r.read_config() for r in runs]
+    machines = sorted({m for c in configs for m in c.get("machines", ["not recorded"])})
+    trpo = sorted({c.get("label") or c["algo"] for c in configs if c["algo"] == "trpo"})
+    lines = [
+        "## Seconds per iteration",
+        "",
+        "Wall time of an iteration (sampling, value fit, policy step), mean ± std over every iteration of "
+        "every seed, under the runs' own conditions (a sweep on the local pool runs several at a time). "
+        f"Machines: {'; '.join(machines)}.",
+        "",
+        "| algorithm | " + " | ".join(envs) + " |",
+        "|---|" + "---|" * len(envs),
+    ]
+    for label in labels:
+        cells = [_pm(list(seconds[env, label]), 2) + " s" if (env, label) in seconds else "—" for env in envs]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    if len(trpo) == 1:
+        for label in (label for label in labels if label != trpo[0]):
+            cells = [
+                f"{seconds[env, label].mean() / seconds[env, trpo[0]].mean():.2f}"
+                if (env, label) in seconds and (env, trpo[0]) in seconds
+                else "—"
+                for env in envs
+            ]
+            lines.append(f"| {label} / {trpo[0]} | " + " | ".join(cells) + " |")
+    return [*lines, ""]
 
 
 def grid_section(
@@ -311,6 +356,15 @@ def build_report(
                 grids[base][label] = point
         for base, points in grids.items():
             lines += grid_section(env, base, points, metrics[env], out)
+    lines += time_section(groups)
+    if len(groups) > 1:  # the paper's Figure 2: a panel per task, in two columns
+        every = [r for labels in groups.values() for rs in labels.values() for r in rs]
+        batches = {r.read_config().get("hyperparameters", {}).get("batch_size") for r in every}
+        x = "iteration" if len(batches) == 1 and None not in batches else "env_steps"
+        plot_runs([r.path for r in every], out / "curves.png", x=x, columns=2)
+        axis = f"iterations of {batches.pop():,} steps" if x == "iteration" else "environment steps"
+        lines += ["## Every task", "", f"Average batch return against {axis}, mean ± std over seeds.", ""]
+        lines += ["![every task](curves.png)", ""]
     atomic_write_json(out / "metrics.json", metrics)
     report = out / "report.md"
     atomic_write_text(report, "\n".join(lines) + "\n")

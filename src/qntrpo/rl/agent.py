@@ -73,6 +73,26 @@ def versions() -> dict[str, str]:
     }
 
 
+def machine() -> str:
+    """The CPU model and the cores this process may use, as a run records where its times were measured."""
+    import os
+    import platform
+    from pathlib import Path
+
+    cpu = platform.processor() or platform.machine()
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.exists():
+        cpu = next(
+            (
+                line.split(":", 1)[1].strip()
+                for line in cpuinfo.read_text().splitlines()
+                if line.startswith("model name")
+            ),
+            cpu,
+        )
+    return f"{cpu}, {len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else os.cpu_count()} cores"
+
+
 @dataclass(frozen=True)
 class Timings:
     """Wall time (s) of the phases of one iteration; ``env`` is the part of sampling spent in the envs."""
