@@ -101,6 +101,22 @@ def test_subsampled_fisher_is_the_fisher_of_the_subsample():
     torch.testing.assert_close(sub.fisher_at(sub.theta_old)(v), reference.fisher_at(reference.theta_old)(v))
 
 
+def test_kl_and_ratios_after_an_evaluation_are_those_of_a_fresh_forward_pass():
+    """The problem keeps the forward pass of the last θ (the guards ask again for the point just evaluated):
+    what it answers is bit for bit a fresh problem's, at that θ and at any other."""
+    problem = gaussian_problem()
+    fresh = problem.twin()  # the same batch and policy, nothing evaluated yet
+    gen = torch.Generator().manual_seed(5)
+    a, b = (problem.theta_old + 0.05 * torch.randn(problem.theta_old.shape, generator=gen, dtype=DT) for _ in "ab")
+    problem.loss_and_grad(a)
+    assert problem.kl(a) == fresh.kl(a) and torch.equal(problem.log_ratio(a), fresh.log_ratio(a))
+    assert problem.kl(b) == fresh.kl(b) and problem.entropy(b) == fresh.entropy(b)
+    a.add_(0.1)  # a caller's tensor changed in place is a new point
+    assert problem.kl(a) == fresh.kl(a) and problem.kl(a) != problem.kl(b)
+    rows = torch.arange(0, 300, 3)
+    assert problem.restricted(rows).kl(a) == fresh.restricted(rows).kl(a)  # not the whole batch's
+
+
 def test_surrogate_gradient_is_fresh_at_each_point():
     problem = gaussian_problem()
     theta = problem.theta_old + 0.05

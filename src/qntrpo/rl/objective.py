@@ -134,6 +134,7 @@ class SurrogateProblem(Surrogate):
         self.fisher_dtype = fisher_dtype
         self.clip, self.entropy_coef = clip, entropy_coef
         self.kl_scale = kl_scale
+        self._last: tuple[torch.Tensor, tuple[torch.Tensor, ...]] | None = None
 
     def twin(self, clip: float | None = None, entropy_coef: float = 0.0) -> SurrogateProblem:
         """The same batch, θ_old and Fisher sub-sample, with fresh counters and the given surrogate options:
@@ -152,13 +153,26 @@ class SurrogateProblem(Surrogate):
             other.old_params = tuple(t.detach() for t in self._dist_params(self.theta_old, other.obs))
         other.old_log_prob = self.old_log_prob[rows]
         other.n_fun = other.n_fvp = 0
+        other._last = None
         return other
 
     def _dist_params(self, theta: torch.Tensor, obs: torch.Tensor) -> tuple[torch.Tensor, ...]:
         return functional_call(self.policy, self.flat.unflatten(theta), (obs,))
 
+    def _batch_params(self, theta: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """π_θ's distribution parameters on the batch, without autograd. Those of the last θ are kept: the
+        guards, the landing and the final check ask for the KL and the ratios at the point the solver has
+        just evaluated, and the forward pass is the same one (the same values, bit for bit)."""
+        if self._last is not None and torch.equal(self._last[0], theta):
+            return self._last[1]
+        with torch.no_grad():
+            params = tuple(t.detach() for t in self._dist_params(theta, self.obs))
+        self._last = (theta.detach().clone(), params)
+        return params
+
     def _loss(self, theta: torch.Tensor) -> torch.Tensor:
         params = self._dist_params(theta, self.obs)
+        self._last = (theta.detach().clone(), tuple(t.detach() for t in params))
         ratio = torch.exp(self.dist.log_prob(params, self.actions) - self.old_log_prob)
         if self.clip is None:
             loss = -(ratio * self.advantages).mean()
@@ -172,17 +186,17 @@ class SurrogateProblem(Surrogate):
     def kl(self, theta: torch.Tensor) -> float:
         """D̄_KL(θ) = mean KL(π_old ‖ π_θ) over the batch (times ``kl_scale``)."""
         with torch.no_grad():
-            kl = self.dist.kl(self.old_params, self._dist_params(theta, self.obs)).mean()
+            kl = self.dist.kl(self.old_params, self._batch_params(theta)).mean()
             return float(kl) * self.kl_scale
 
     def log_ratio(self, theta: torch.Tensor) -> torch.Tensor:
         """log π_θ(a_i|s_i) − log π_old(a_i|s_i) for every sample."""
         with torch.no_grad():
-            return self.dist.log_prob(self._dist_params(theta, self.obs), self.actions) - self.old_log_prob
+            return self.dist.log_prob(self._batch_params(theta), self.actions) - self.old_log_prob
 
     def entropy(self, theta: torch.Tensor) -> float:
         with torch.no_grad():
-            return float(self.dist.entropy(self._dist_params(theta, self.obs)).mean())
+            return float(self.dist.entropy(self._batch_params(theta)).mean())
 
     def fisher_at(self, theta: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
         """v ↦ F(θ)·v, undamped, with the forward pass at θ cached for repeated products.
