@@ -22,7 +22,7 @@ from qntrpo.sb3 import QNTRPO
 def test_learns_inverted_pendulum_with_vecnormalize_and_logs_its_solver():
     env = VecNormalize(DummyVecEnv([lambda: gym.make("InvertedPendulum-v5")] * 2), gamma=0.99, norm_reward=False)
     model = QNTRPO("MlpPolicy", env, n_steps=1024, seed=0, device="cpu", final_kl_limit=0.02)
-    model.learn(30_720)
+    model.learn(20_480)  # solved from 16k steps on
     assert {"train/bfgs_updates", "train/steps_dogleg", "train/final_radius", "train/kl_divergence_loss"} <= set(
         model.logger.name_to_value
     )
