@@ -263,7 +263,7 @@ def _train(args: argparse.Namespace) -> int:
     board = None
     if args.tensorboard is not None:
         saved = run.read_config()
-        settings = {k: v for k, v in saved.items() if k not in ("hyperparameters", "versions", "command")}
+        settings = {k: v for k, v in saved.items() if k not in ("hyperparameters", "versions", "machines", "command")}
         board = TensorBoardLogger(
             run_log_dir(args.tensorboard, args.env, saved["label"], seed),
             {**settings, **saved["hyperparameters"]},
