@@ -10,6 +10,9 @@
 #   qntrpo sweep experiments/paper.yaml --out runs/paper --workers 2 --until 3000000
 #   qntrpo sweep experiments/paper.yaml --out runs/paper --workers 2 --report docs/results/paper
 # (a new machine starts each stage with qntrpo unpack docs/results/paper/runs.tar.gz --out runs/paper).
+# Stage 1 (every run to 1M steps, 24M steps) ran on 2026-12-15 on a 2-core AMD EPYC in 87 minutes, two
+# runs at a time; its runs are the archive (4.7 MB, 195 kB per run), its report docs/results/paper/report.md
+# (qntrpo report runs/paper --out docs/results/paper --spec experiments/paper.yaml). Stages 2 and 3 follow.
 envs:
   Humanoid-v5: {total_steps: 5250000}
   HalfCheetah-v5: {}
