@@ -109,7 +109,11 @@ def test_kl_and_ratios_after_an_evaluation_are_those_of_a_fresh_forward_pass():
     gen = torch.Generator().manual_seed(5)
     a, b = (problem.theta_old + 0.05 * torch.randn(problem.theta_old.shape, generator=gen, dtype=DT) for _ in "ab")
     problem.loss_and_grad(a)
+    passes = []
+    forward = problem._dist_params
+    problem._dist_params = lambda theta, obs: passes.append(obs) or forward(theta, obs)  # type: ignore[method-assign]
     assert problem.kl(a) == fresh.kl(a) and torch.equal(problem.log_ratio(a), fresh.log_ratio(a))
+    assert passes == []  # the KL and the ratios at the point just evaluated reuse its forward pass
     assert problem.kl(b) == fresh.kl(b) and problem.entropy(b) == fresh.entropy(b)
     a.add_(0.1)  # a caller's tensor changed in place is a new point
     assert problem.kl(a) == fresh.kl(a) and problem.kl(a) != problem.kl(b)

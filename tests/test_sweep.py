@@ -226,7 +226,10 @@ def test_the_sb3_peer_runs_in_the_same_sweep_and_report(tmp_path):
     report = (tmp_path / "report" / "report.md").read_text()
     assert "| sb3-trpo | 1/1 |" in report and "| trpo | 1/1 |" in report and "| sb3-qntrpo | 1/1 |" in report
     # The policy-step table lists our TRPO (no inner steps) but not the peer, whose progress has no step details.
-    assert report.count("| sb3-trpo |") == 1 and report.count("| trpo |") == 2
+    tables = report.split("## Seconds per iteration")[0]
+    assert tables.count("| sb3-trpo |") == 1 and tables.count("| trpo |") == 2
+    times = report.split("## Seconds per iteration")[1]  # every label timed, each against our TRPO
+    assert "| sb3-trpo | " in times and "| sb3-qntrpo / trpo | " in times and "| sb3-trpo / trpo | " in times
     assert "| trpo | " + "0.0" in report.split("QN steps")[1] and "| — | — | — | — |" in report
     # A report of one spec out of a directory that holds more: that spec's runs only, under its name.
     only = tmp_path / "only-trpo.yaml"
