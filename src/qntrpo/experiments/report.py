@@ -12,14 +12,14 @@ For every (env, label) group of runs under ``DIR/<env>/<label>/seed-<s>/``:
   batch return reaches it (median over the seeds that did, with their count);
 * wall time per iteration and per 1M env steps (mean over seeds).
 
-Then the paper's Table 2, seconds per iteration per label and env with each label's ratio to TRPO's and the
-machines the runs were timed on, and, for several envs, the paper's Figure 2: a panel per env, return
-against iterations when every run has the same batch size.
-
 and, for qntrpo's own algorithms, what the policy steps did (means over iterations, then over seeds): the
 KL(π_old‖π_new) per iteration, the policy's entropy at the end, the share of QNTRM's inner steps that were
 quasi-Newton, dogleg and scaled-gradient steps, and the share of iterations whose step the final KL check
 shortened.
+
+Then the paper's Table 2, seconds per iteration per label and env with each label's ratio to TRPO's and the
+machines the runs were timed on, and, for several envs, the paper's Figure 2: a panel per env, return
+against iterations when every run has the same batch size.
 """
 
 from __future__ import annotations
