@@ -50,18 +50,10 @@ PARTS = ("solvers", "speedups", "envloop", "sampling", "peer", "defaults", "memo
 def machine() -> dict:
     import torch
 
-    from qntrpo.rl.agent import versions
+    from qntrpo.rl.agent import cpu_model, versions
 
-    cpu = next(
-        (
-            line.split(":", 1)[1].strip()
-            for line in Path("/proc/cpuinfo").read_text().splitlines()
-            if line.startswith("model name")
-        ),
-        platform.processor(),
-    )
     return {
-        "cpu": cpu,
+        "cpu": cpu_model(),
         "cores": os.cpu_count(),
         "python": platform.python_version(),
         "platform": platform.platform(),

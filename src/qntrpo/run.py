@@ -237,10 +237,11 @@ def _resume(
     rows = [] if progress.empty else [row for row in progress.to_dict("records") if row["iteration"] <= agent.iteration]
     # Every machine the run's iterations were timed on, for reading its times ("not recorded" for the part
     # run before qntrpo recorded them).
-    machines, here = saved.get("machines", ["not recorded"]), machine()
-    if saved.get("total_steps") != total_steps or machines != saved.get("machines") or here not in machines:
-        saved["total_steps"] = total_steps
-        saved["machines"] = machines if here in machines else [*machines, here]
+    machines = saved.get("machines", ["not recorded"])
+    if machine() not in machines:
+        machines = [*machines, machine()]
+    if saved.get("total_steps") != total_steps or saved.get("machines") != machines:
+        saved.update(total_steps=total_steps, machines=machines)
         atomic_write_json(run.config_path, saved)
     run.model_path.unlink(missing_ok=True)
     return agent, run, rows

@@ -73,24 +73,22 @@ def versions() -> dict[str, str]:
     }
 
 
-def machine() -> str:
-    """The CPU model and the cores this process may use, as a run records where its times were measured."""
-    import os
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo``; the platform's processor where there is none)."""
     import platform
     from pathlib import Path
 
-    cpu = platform.processor() or platform.machine()
     cpuinfo = Path("/proc/cpuinfo")
-    if cpuinfo.exists():
-        cpu = next(
-            (
-                line.split(":", 1)[1].strip()
-                for line in cpuinfo.read_text().splitlines()
-                if line.startswith("model name")
-            ),
-            cpu,
-        )
-    return f"{cpu}, {len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else os.cpu_count()} cores"
+    lines = cpuinfo.read_text().splitlines() if cpuinfo.exists() else []
+    fallback = platform.processor() or platform.machine()
+    return next((line.split(":", 1)[1].strip() for line in lines if line.startswith("model name")), fallback)
+
+
+def machine() -> str:
+    """The CPU model and the cores this process may use, as a run records where its times were measured."""
+    import os
+
+    return f"{cpu_model()}, {len(os.sched_getaffinity(0))} cores"
 
 
 @dataclass(frozen=True)
