@@ -20,6 +20,14 @@ def qntrpo(*args, timeout=600):
     return subprocess.run([QNTRPO_BIN, *map(str, args)], capture_output=True, text=True, timeout=timeout)
 
 
+def in_process(capsys, *args):
+    """``qntrpo ARGS`` run by the CLI's ``main`` in this process: its exit code and standard error."""
+    from qntrpo.cli import main
+
+    code = main([str(a) for a in args])
+    return code, capsys.readouterr().err
+
+
 @pytest.mark.slow
 def test_hopper_run_directory_evaluate_and_plot(tmp_path):
     out = tmp_path / "hopper"
@@ -89,7 +97,7 @@ def test_hopper_run_directory_evaluate_and_plot(tmp_path):
     assert (tmp_path / "curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_resume_continues_without_counting_an_iteration_twice(tmp_path):
+def test_resume_continues_without_counting_an_iteration_twice(tmp_path, capsys):
     out = tmp_path / "run"
     common = [
         "--env",
@@ -106,18 +114,18 @@ def test_resume_continues_without_counting_an_iteration_twice(tmp_path):
         1,
         "--no-progress",
     ]
-    assert qntrpo("train", "--total-steps", 512, *common).returncode == 0
+    assert in_process(capsys, "train", "--total-steps", 512, *common)[0] == 0
     # As a run started before a setting existed: it resumes with the setting at its default.
     config = json.loads((out / "config.json").read_text())
     del config["hyperparameters"]["surrogate_clip"]
     (out / "config.json").write_text(json.dumps(config))
-    res = qntrpo("train", "--total-steps", 1024, "--resume", *common)
-    assert res.returncode == 0, res.stderr
+    code, err = in_process(capsys, "train", "--total-steps", 1024, "--resume", *common)
+    assert code == 0, err
     progress = pd.read_csv(out / "progress.csv")
     assert list(progress["iteration"]) == [1, 2, 3, 4]
     assert list(progress["env_steps"]) == [256, 512, 768, 1024]
-    res = qntrpo("train", "--total-steps", 1024, "--resume", *common, "--max-kl", 0.05)
-    assert res.returncode == 2 and "max_kl" in res.stderr
+    code, err = in_process(capsys, "train", "--total-steps", 1024, "--resume", *common, "--max-kl", 0.05)
+    assert code == 2 and "max_kl" in err
 
 
 def test_a_killed_run_leaves_loadable_checkpoints_and_resumes(tmp_path):
@@ -212,17 +220,17 @@ def test_existing_output_directory_needs_overwrite(tmp_path):
     assert (out / "keep.txt").read_text() == "mine"
 
 
-def test_missing_and_corrupt_checkpoints_are_refused(tmp_path):
-    res = qntrpo("evaluate", tmp_path / "nothing.pt")
-    assert res.returncode == 2 and "no checkpoint" in res.stderr
+def test_missing_and_corrupt_checkpoints_are_refused(tmp_path, capsys):
+    code, err = in_process(capsys, "evaluate", tmp_path / "nothing.pt")
+    assert code == 2 and "no checkpoint" in err
     empty = tmp_path / "empty-run"
     empty.mkdir()
-    res = qntrpo("evaluate", empty)
-    assert res.returncode == 2 and "no model.pt" in res.stderr
+    code, err = in_process(capsys, "evaluate", empty)
+    assert code == 2 and "no model.pt" in err
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"\x00" * 100)
-    res = qntrpo("evaluate", bad)
-    assert res.returncode == 2 and "corrupt" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    code, err = in_process(capsys, "evaluate", bad)
+    assert code == 2 and "corrupt" in err and len(err.strip().splitlines()) == 1
 
 
 def test_readme_lists_the_progress_columns_and_a_run_writes_exactly_them(tmp_path):

@@ -1,10 +1,6 @@
 """env_backend envpool: EnvPool's C++ envs behind the sampler, with its episode edges, learning, and the
 resume it cannot offer refused."""
 
-import subprocess
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 import torch
@@ -17,7 +13,6 @@ from qntrpo.rl.policies import GaussianPolicy
 from qntrpo.rl.sampler import BehaviourPolicy
 
 pytest.importorskip("envpool")
-QNTRPO_BIN = str(Path(sys.executable).parent / "qntrpo")
 
 
 def sampler_and_policy(env_id, n_envs):
@@ -67,15 +62,15 @@ def test_qntrpo_trained_on_envpool_solves_inverted_pendulum_evaluated_on_gymnasi
     assert np.mean(returns) >= 950.0, np.mean(returns)
 
 
-def test_a_run_sampled_with_envpool_is_refused_resume_and_unknown_tasks_before_any_work(tmp_path):
+def test_a_run_sampled_with_envpool_is_refused_resume_and_unknown_tasks_before_any_work(tmp_path, capsys):
+    from test_cli import in_process
+
     out = tmp_path / "run"
-    cmd = [QNTRPO_BIN, "train", "--algo", "trpo", "--env", "Hopper-v5", "--env-backend", "envpool", "--out", str(out)]
-    first = subprocess.run([*cmd, "--total-steps", "1024", "--batch-size", "512"], capture_output=True, text=True)
-    assert first.returncode == 0, first.stderr
-    again = subprocess.run(
-        [*cmd, "--total-steps", "2048", "--batch-size", "512", "--resume"], capture_output=True, text=True
-    )
-    assert again.returncode == 2 and "--env-backend envpool" in again.stderr and "cannot resume" in again.stderr
+    cmd = ["train", "--algo", "trpo", "--env", "Hopper-v5", "--env-backend", "envpool", "--out", out]
+    code, err = in_process(capsys, *cmd, "--total-steps", "1024", "--batch-size", "512")
+    assert code == 0, err
+    code, err = in_process(capsys, *cmd, "--total-steps", "2048", "--batch-size", "512", "--resume")
+    assert code == 2 and "--env-backend envpool" in err and "cannot resume" in err
     assert len((out / "progress.csv").read_text().splitlines()) == 3  # the run as it was: header + 2 iterations
     with pytest.raises(ConfigError, match="EnvPool has no ShortCartPole-v1"):
         QNTRPO("ShortCartPole-v1", env_backend="envpool")  # a Gymnasium id (registered by the tests) only

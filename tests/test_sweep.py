@@ -60,15 +60,29 @@ def test_spec_builds_the_grid_with_overrides(tmp_path):
         ("envs: [CartPole-v1\n", "not valid YAML"),
     ],
 )
-def test_bad_specs_are_refused_naming_the_problem(tmp_path, text, needle):
+def test_bad_specs_are_refused_naming_the_problem(tmp_path, capsys, text, needle):
+    from qntrpo.cli import main
+
     path = tmp_path / "bad.yaml"
     path.write_text(text)
     with pytest.raises(ConfigError, match=needle):
         load_spec(path)
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and not (tmp_path / "out").exists()
+
+
+def test_the_sweep_binary_refuses_a_bad_spec_in_one_line_before_any_work(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text("envs: [CartPole-v1]\nalgos: [ppo]\nseeds: [0]\ntotal_steps: 10\n")
     res = subprocess.run(
         [QNTRPO_BIN, "sweep", str(path), "--out", str(tmp_path / "out")], capture_output=True, text=True
     )
-    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1 and not (tmp_path / "out").exists()
+    assert res.returncode == 2 and res.stderr.strip().splitlines() == [
+        "qntrpo: error: algos.ppo: unknown algorithm 'ppo'; choose from trpo, qntrpo, sb3-trpo, sb3-qntrpo "
+        "(or set its algo key)"
+    ]
+    assert not (tmp_path / "out").exists()
 
 
 def check_complete(root, steps=1024, batch=256):
@@ -340,13 +354,13 @@ def _sweep(spec, out, *extra):
 
 @pytest.mark.slow
 def test_a_report_over_several_tasks_draws_them_side_by_side_against_iterations(tmp_path):
+    from qntrpo.cli import main
     from qntrpo.experiments.report import build_report
 
     for env in ("CartPole-v1", "Pendulum-v1"):  # episodes that end within the runs' 384 steps per env
         out = tmp_path / "runs" / env / "trpo" / "seed-0"
         args = ["--env", env, "--algo", "trpo", "--total-steps", "768", "--batch-size", "256", "--n-envs", "2"]
-        res = subprocess.run([QNTRPO_BIN, "train", *args, "--out", str(out), "--no-progress"], capture_output=True)
-        assert res.returncode == 0, res.stderr
+        assert main(["train", *args, "--out", str(out), "--no-progress"]) == 0
     text = build_report(tmp_path / "runs", tmp_path / "report", episodes=1).read_text()
     assert "Average batch return against iterations of 256 steps" in text and "![every task](curves.png)" in text
     from PIL import Image
@@ -361,7 +375,7 @@ def test_a_sweep_extended_in_stages_equals_one_run_straight_through_and_survives
 
     staged, straight = tmp_path / "staged", tmp_path / "straight"
     spec = write_spec(tmp_path, steps=1024)
-    _sweep(spec, staged, "--until", "512")  # the first stage of the 1024-step spec
+    _sweep(spec, staged, "--until", "512", "--report", str(tmp_path / "report"))  # the 1024-step spec's 1st stage
     check_complete(staged, steps=512)
     archive = tmp_path / "stage-1.tar.gz"  # the first stage, carried to another machine
     res = subprocess.run([QNTRPO_BIN, "pack", str(staged), "--out", str(archive)], capture_output=True, text=True)
@@ -370,6 +384,19 @@ def test_a_sweep_extended_in_stages_equals_one_run_straight_through_and_survives
     res = subprocess.run([QNTRPO_BIN, "unpack", str(archive), "--out", str(carried)], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     assert not list(carried.rglob("logs")) and len(list(carried.rglob("*.pt"))) == 8  # final checkpoint + model
+    # The carried runs give the same report: the same numbers (the evaluations come from the packed
+    # eval.json, valid for the same model bytes) and the same text, but for the lines naming how it was made.
+    again = tmp_path / "report-again"
+    subprocess.run([QNTRPO_BIN, "report", str(carried), "--out", str(again)], check=True, capture_output=True)
+
+    def text(report):
+        lines = (report / "report.md").read_text().splitlines()
+        return [line for line in lines[1:] if "Produced by" not in line]  # the title names the directory
+
+    metrics = json.loads((tmp_path / "report" / "metrics.json").read_text())
+    assert json.loads((again / "metrics.json").read_text()) == metrics and metrics["CartPole-v1"]["trpo"]
+    assert text(again) == text(tmp_path / "report")
+    # The carried stage goes on where it stopped, to the run straight through.
     res = _sweep(spec, carried)
     assert sorted(line.split()[0] for line in res.stdout.splitlines() if "(attempts" in line) == ["done"] * 4
     _sweep(spec, straight)
@@ -377,38 +404,13 @@ def test_a_sweep_extended_in_stages_equals_one_run_straight_through_and_survives
         for seed in (0, 1):
             run = Path("CartPole-v1") / label / f"seed-{seed}"
             assert_same_run(straight / run, carried / run)
-
-
-@pytest.mark.slow
-def test_an_archive_round_trip_gives_the_same_report_and_a_damaged_archive_is_refused(tmp_path):
-    out = tmp_path / "sweep"
-    _sweep(write_spec(tmp_path, steps=512), out, "--report", str(tmp_path / "report"))
-    archive = tmp_path / "sweep.tar.gz"
-    assert subprocess.run([QNTRPO_BIN, "pack", str(out), "--out", str(archive)]).returncode == 0
-    subprocess.run([QNTRPO_BIN, "unpack", str(archive), "--out", str(tmp_path / "again")], check=True)
-    subprocess.run(
-        [QNTRPO_BIN, "report", str(tmp_path / "again"), "--out", str(tmp_path / "report-again")],
-        check=True,
-        capture_output=True,
-    )
-    # The same numbers (the evaluations come from the packed eval.json, valid for the same model bytes) and
-    # the same text, but for the line naming the command that made it.
-    import json
-
-    def text(report):
-        lines = (report / "report.md").read_text().splitlines()
-        return [line for line in lines[1:] if "Produced by" not in line]  # the title names the directory
-
-    assert json.loads((tmp_path / "report-again" / "metrics.json").read_text()) == json.loads(
-        (tmp_path / "report" / "metrics.json").read_text()
-    )
-    assert text(tmp_path / "report-again") == text(tmp_path / "report")
-    data = archive.read_bytes()
-    damaged = {"truncated.tar.gz": data[: len(data) // 2], "noise.tar.gz": b"not an archive at all"}
+    # A damaged archive is refused in one line, and nothing is unpacked.
     import gzip
     import io
     import tarfile
 
+    data = archive.read_bytes()
+    damaged = {"truncated.tar.gz": data[: len(data) // 2], "noise.tar.gz": b"not an archive at all"}
     raw = bytearray(gzip.decompress(data))  # a member's bytes changed, the gzip layer intact
     with tarfile.open(fileobj=io.BytesIO(bytes(raw))) as tar:
         member = next(m for m in tar.getmembers() if m.name.endswith("progress.csv"))

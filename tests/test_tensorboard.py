@@ -6,7 +6,7 @@ import subprocess
 import pandas as pd
 import pytest
 
-from test_cli import QNTRPO_BIN, qntrpo
+from test_cli import QNTRPO_BIN, in_process
 
 pytest.importorskip("tensorboard")
 
@@ -21,18 +21,20 @@ def _events(log_dir):
     return events
 
 
-def test_every_progress_column_is_a_scalar_at_its_env_step_and_a_resume_purges_what_it_redoes(tmp_path):
+def test_every_progress_column_is_a_scalar_at_its_env_step_and_a_resume_purges_what_it_redoes(tmp_path, capsys):
     out, board = tmp_path / "run", tmp_path / "tb"
-    res = qntrpo(*TRAIN, "--total-steps", 768, "--checkpoint-every", 2, "--out", out, "--tensorboard", board)
-    assert res.returncode == 0, res.stderr
+    code, err = in_process(
+        capsys, *TRAIN, "--total-steps", 768, "--checkpoint-every", 2, "--out", out, "--tensorboard", board
+    )
+    assert code == 0, err
     # A run killed after iteration 3 was logged but before its checkpoint landed: resume goes back to
     # iteration 2, and TensorBoard must not keep the first try of iteration 3 beside the second.
     (out / "model.pt").unlink()
     (out / "checkpoints" / "iter-000003.pt").unlink()
-    res = qntrpo(
-        *TRAIN, "--total-steps", 1024, "--checkpoint-every", 2, "--out", out, "--resume", "--tensorboard", board
+    code, err = in_process(
+        capsys, *TRAIN, "--total-steps", 1024, "--checkpoint-every", 2, "--out", out, "--resume", "--tensorboard", board
     )
-    assert res.returncode == 0, res.stderr
+    assert code == 0, err
 
     log_dir = board / "CartPole-v1" / "qntrpo" / "seed-0"
     assert len(list(log_dir.glob("events.out.tfevents.*"))) == 2
@@ -50,10 +52,10 @@ def test_every_progress_column_is_a_scalar_at_its_env_step_and_a_resume_purges_w
     assert hparams.plugin_name == "hparams" and b"max_radius" in hparams.content
 
 
-def test_an_unwritable_tensorboard_directory_is_refused_before_any_work(tmp_path):
-    res = qntrpo(*TRAIN, "--total-steps", 256, "--out", tmp_path / "run", "--tensorboard", "/proc/x")
-    assert res.returncode == 2
-    assert res.stderr.strip().count("\n") == 0 and "/proc/x" in res.stderr, res.stderr
+def test_an_unwritable_tensorboard_directory_is_refused_before_any_work(tmp_path, capsys):
+    code, err = in_process(capsys, *TRAIN, "--total-steps", 256, "--out", tmp_path / "run", "--tensorboard", "/proc/x")
+    assert code == 2
+    assert err.strip().count("\n") == 0 and "/proc/x" in err, err
     assert not (tmp_path / "run").exists()
 
 

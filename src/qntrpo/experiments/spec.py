@@ -230,8 +230,11 @@ def load_spec(path: str | Path) -> Spec:
             if algo in CONFIGS:
                 accepted = set(CONFIGS[algo].field_names())
                 given = {k: v for k, v in merged.items() if k in accepted}
-                params = resolve(preset, algo, env, given)
-                CONFIGS[algo].from_dict(params)
+                try:
+                    params = resolve(preset, algo, env, given)
+                    CONFIGS[algo].from_dict(params)
+                except ConfigError as exc:  # a spec names its settings by their keys, not by their flags
+                    raise ConfigError(f"spec {path}, {env}/{label}: {exc}") from None
             else:  # a peer keeps its own (rl-zoo) settings; only its label's own keys override them
                 own = {**algo_over, **pair_overrides.get(base, {})}
                 params = {k: v for k, v in own.items() if k in peer_keys}
