@@ -127,6 +127,9 @@ def test_local_sweep_is_resumable_and_reports(tmp_path):
     qn_row = next(line for line in steps if line.startswith("| qntrpo-kl |")).split(" | ")
     shares = [float(cell.split(" ± ")[0]) for cell in qn_row[3:6]]  # QN, dogleg, gradient steps
     assert sum(shares) == pytest.approx(1.0, abs=0.02)
+    frames = [pd.read_csv(out / "CartPole-v1" / "qntrpo-kl" / f"seed-{s}" / "progress.csv") for s in (0, 1)]
+    updated = [f["bfgs_updates"].sum() / f["inner_iterations"].sum() for f in frames]  # per seed, then the mean
+    assert float(qn_row[6].split(" ± ")[0]) == pytest.approx(sum(updated) / 2, abs=0.005)
     assert (tmp_path / "report" / "CartPole-v1.png").exists()
     # The paper's Table 2: seconds per iteration, each label against TRPO's, on the machine that timed them.
     from qntrpo.rl.agent import machine

@@ -14,8 +14,8 @@ For every (env, label) group of runs under ``DIR/<env>/<label>/seed-<s>/``:
 
 and, for qntrpo's own algorithms, what the policy steps did (means over iterations, then over seeds): the
 KL(π_old‖π_new) per iteration, the policy's entropy at the end, the share of QNTRM's inner steps that were
-quasi-Newton, dogleg and scaled-gradient steps, and the share of iterations whose step the final KL check
-shortened.
+quasi-Newton, dogleg and scaled-gradient steps, the share of its inner iterations whose (s, y) pair entered
+the BFGS model, and the share of iterations whose step the final KL check shortened.
 
 Then the paper's Table 2, seconds per iteration per label and env with each label's ratio to TRPO's and the
 machines the runs were timed on, and, for several envs, the paper's Figure 2: a panel per env, return
@@ -133,11 +133,13 @@ STEP_KINDS = ("steps_qn", "steps_dogleg", "steps_gd")
 
 
 def step_metrics(runs: list[RunDirectory]) -> dict[str, list[float]] | None:
-    """Per seed: mean KL per iteration, last entropy, shares of inner-step kinds and of shortened steps."""
+    """Per seed: mean KL per iteration, last entropy, shares of inner-step kinds, of inner iterations whose
+    pair entered the BFGS model, and of shortened steps."""
     progress = [r.read_progress() for r in runs]
     if not all({"kl", "entropy"} <= set(p.columns) for p in progress):
         return None  # a peer's progress.csv has no step details
-    out: dict[str, list[float]] = {"kl": [], "entropy_end": [], "qn": [], "dogleg": [], "gd": [], "shortened": []}
+    keys = ("kl", "entropy_end", "qn", "dogleg", "gd", "bfgs", "shortened")
+    out: dict[str, list[float]] = {key: [] for key in keys}
     for p in progress:
         out["kl"].append(float(p["kl"].mean()))
         out["entropy_end"].append(float(p["entropy"].dropna().iloc[-1]))
@@ -145,6 +147,7 @@ def step_metrics(runs: list[RunDirectory]) -> dict[str, list[float]] | None:
             kinds = p[list(STEP_KINDS)].sum()
             for key, kind in zip(("qn", "dogleg", "gd"), STEP_KINDS):
                 out[key].append(float(kinds[kind] / max(kinds.sum(), 1)))
+            out["bfgs"].append(float(p["bfgs_updates"].sum() / max(p["inner_iterations"].sum(), 1)))
             if "step_reason" in p:
                 reasons = p["step_reason"].fillna("").astype(str)
                 out["shortened"].append(float(reasons.str.contains("final KL check").mean()))
@@ -339,14 +342,14 @@ def build_report(
                 "What the policy steps did (per iteration, mean ± std over seeds; QNTRM's inner steps by kind):",
                 "",
                 "| algorithm | KL per iteration | entropy at the end | QN steps | dogleg steps | gradient steps "
-                "| steps shortened by the final KL check |",
-                "|---|---|---|---|---|---|---|",
+                "| inner iterations with a BFGS update | steps shortened by the final KL check |",
+                "|---|---|---|---|---|---|---|---|",
             ]
             for label, m in steps.items():
                 metrics[env][label]["policy_steps"] = m
                 lines.append(
                     f"| {label} | {_pm(m['kl'], 4)} | {_pm(m['entropy_end'], 2)} | {_pm(m['qn'], 2)} | "
-                    f"{_pm(m['dogleg'], 2)} | {_pm(m['gd'], 2)} | {_pm(m['shortened'], 2)} |"
+                    f"{_pm(m['dogleg'], 2)} | {_pm(m['gd'], 2)} | {_pm(m['bfgs'], 2)} | {_pm(m['shortened'], 2)} |"
                 )
             lines.append("")
         grids: dict[str, dict[str, dict[str, Any]]] = defaultdict(dict)
