@@ -86,6 +86,17 @@ def variants(check: float, radius: float) -> dict[str, Variant]:
             {"ratio_limit": 2.0, "inner_kl_limit": check},
         ),
     }
+    # The ratio-guard configuration (experiments/ratio-guard-1m.yaml) with each BFGS model of bfgs-1m.yaml.
+    ratio_guard: dict[str, Any] = {"inner_kl_limit": check, "guard_stop": True, "ratio_limit": 20.0}
+    models: dict[str, dict[str, Any]] = {
+        "": {},
+        ", cosine curvature test, scaled B₀": {"curvature_test": "cosine", "scale_initial_hessian": True},
+        ", Powell-damped BFGS, scaled B₀": {"curvature_test": "powell", "scale_initial_hessian": True},
+        ", B₀ = Fisher": {"initial_hessian": "fisher"},
+    }
+    for suffix, model in models.items():
+        name = f"QNTRPO, final KL check {c}, inner KL guard {c}, guard stop, ratio guard c = 20{suffix}"
+        table[name] = ("qntrpo", {**ratio_guard, **model})
     # Each QNTRPO row sets its own guards, whatever the agent runs with (--set).
     unguarded = {"inner_kl_limit": None, "ratio_limit": None, "guard_stop": False, "entropy_drop_limit": None}
     return {
