@@ -1,0 +1,37 @@
+# The sensitivity study the paper names as future work ("the stability of the proposed algorithm to the
+# size of trust region radius and batch size"; the fair-test issue's part 2), on the zoo engine: our best
+# QNTRPO (the ratio-guard configuration of experiments/ratio-guard-1m.yaml: the guard stop with
+# --ratio-limit 20, inner KL guard and final check 0.01, HalfCheetah-v5 0.04) over the inner radius δ̄ and
+# the batch size, and over the inner iterations K; our TRPO over its step size max_kl and the batch size.
+# A grid over one or two settings gets a heatmap of the final return and of the AUC per task in the report.
+# 16 points × 3 tasks × 2 seeds = 96 runs of 300k steps: about 100 minutes of a 2-core machine running two
+# at a time (from the seconds per 1M steps of ratio-guard-1m and parity). A screen, to choose what to
+# confirm at 1M steps with 5 seeds; it is not a finding.
+# Reproduce: qntrpo sweep experiments/sensitivity-screen.yaml --out runs/sensitivity --workers 2 --report docs/results/sensitivity-screen
+envs:
+  Hopper-v5: {}
+  Walker2d-v5: {}
+  HalfCheetah-v5:
+    qntrpo-rg: {final_kl_limit: 0.04, inner_kl_limit: 0.04}
+    qntrpo-rg-k: {final_kl_limit: 0.04, inner_kl_limit: 0.04}
+algos:
+  qntrpo-rg: &ratio
+    algo: qntrpo
+    preset: zoo
+    max_radius: 0.4
+    inner_iterations: 10
+    final_kl_limit: 0.01
+    inner_kl_limit: 0.01
+    guard_stop: true
+    ratio_limit: 20
+    grid: {max_radius: [0.2, 0.4, 0.8], batch_size: [2048, 5000]}
+  qntrpo-rg-k: {<<: *ratio, grid: {inner_iterations: [5, 20]}}
+  trpo-zoo:
+    algo: trpo
+    preset: zoo
+    grid: {max_kl: [0.005, 0.01, 0.02, 0.04], batch_size: [2048, 5000]}
+seeds: 2
+total_steps: 300000
+thresholds: {Hopper-v5: 1500, Walker2d-v5: 1500, HalfCheetah-v5: 1500}
+budgets: [100000, 200000, 300000]
+eval_episodes: 10
