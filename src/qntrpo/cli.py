@@ -170,8 +170,9 @@ def build_parser() -> Parser:
         "--until",
         default=None,
         metavar="STEPS",
-        help="one stage of a long sweep: train every run to at most STEPS env steps (a later sweep with a "
-        "larger --until, or none, extends them from their final checkpoints)",
+        help="one stage of a long sweep: train every run to STEPS env steps, or to its own total_steps if "
+        "fewer (whole iterations, as --total-steps); a later sweep with a larger --until, or none, extends "
+        "them from their final checkpoints",
     )
 
     report = sub.add_parser(
