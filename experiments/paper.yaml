@@ -7,12 +7,15 @@
 # a time (from the seconds per 1M steps in docs/results/1m), so in stages, each packed and committed before
 # the next (qntrpo pack runs/paper --out docs/results/paper/runs.tar.gz):
 #   qntrpo sweep experiments/paper.yaml --out runs/paper --workers 2 --until 1000000
+#   qntrpo sweep experiments/paper.yaml --out runs/paper --workers 2 --until 2000000
 #   qntrpo sweep experiments/paper.yaml --out runs/paper --workers 2 --until 3000000
 #   qntrpo sweep experiments/paper.yaml --out runs/paper --workers 2 --report docs/results/paper
 # (a new machine starts each stage with qntrpo unpack docs/results/paper/runs.tar.gz --out runs/paper).
 # Stage 1 (every run to 1M steps, 24M steps) ran on 2026-12-15 on a 2-core AMD EPYC in 87 minutes, two
-# runs at a time; its runs are the archive (4.7 MB, 195 kB per run), its report docs/results/paper/report.md
-# (qntrpo report runs/paper --out docs/results/paper --spec experiments/paper.yaml). Stages 2 and 3 follow.
+# runs at a time. Stage 2a (--until 2000000: every run to 2,010,000 steps, 134 iterations) ran on
+# 2026-12-15 on the same machine in 75 minutes. The archive holds the runs as the last stage left them
+# (4.9 MB, 205 kB per run), and docs/results/paper/report.md reports them (qntrpo report runs/paper
+# --out docs/results/paper --spec experiments/paper.yaml). Stage 2b (--until 3000000) and stage 3 follow.
 envs:
   Humanoid-v5: {total_steps: 5250000}
   HalfCheetah-v5: {}

@@ -168,7 +168,9 @@ def time_section(groups: dict[str, dict[str, list[RunDirectory]]]) -> list[str]:
                 seconds[env, label] = np.concatenate(timed)
     runs = [r for by_label in groups.values() for rs in by_label.values() for r in rs]
     configs = [r.read_config() for r in runs]
-    machines = sorted({m for c in configs for m in c.get("machines", ["not recorded"])})
+    machines = sorted({m for c in configs for m in c.get("machines", ["not recorded"])} - {"not recorded"})
+    if any("not recorded" in c.get("machines", ["not recorded"]) for c in configs):
+        machines.append("for iterations run before config.json recorded the machine, not recorded")
     trpo = sorted({c.get("label") or c["algo"] for c in configs if c["algo"] == "trpo"})
     lines = [
         "## Seconds per iteration",
