@@ -11,9 +11,9 @@
 # ratio-guard-1m and parity.yaml, and the -fisher cell's seeds 0-1 on Walker2d and HalfCheetah those of
 # ratio-screen-1m: sweeping into their directory reuses them. The cells run env by env in the order
 # listed, the -fisher seeds last within each task.
-# Ran on 2026-12-15 on a 2-core AMD EPYC, two runs at a time, for 74 minutes: every cell but Hopper-v5's
-# -powell seed 2 and -fisher seeds 0-2, which the next stage runs. The 19 new complete runs are packed in
-# docs/results/bfgs-1m/runs.tar.gz (4.8 MB); the report was made from the complete runs.
+# Ran on 2026-12-15 on a 2-core AMD EPYC, about 80 minutes: every cell but Hopper-v5's -fisher seeds 0-2,
+# which the next stage runs. The 20 new complete runs are packed in docs/results/bfgs-1m/runs.tar.gz
+# (5.0 MB); the report was made from the complete runs.
 # Reproduce: qntrpo sweep experiments/bfgs-1m.yaml --out runs/parity --workers 2 --report docs/results/bfgs-1m
 envs:
   Walker2d-v5: {}
