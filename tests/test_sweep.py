@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -95,18 +96,22 @@ def check_complete(root, steps=1024, batch=256):
             assert list(progress["env_steps"]) == list(range(batch, steps + 1, batch))
 
 
+@pytest.fixture(scope="module")
+def finished_sweep(tmp_path_factory):
+    """SPEC's 1024-step sweep run straight through once, for the tests that start from or compare with it
+    (each copies it before changing anything)."""
+    root = tmp_path_factory.mktemp("finished")
+    spec, out = write_spec(root), root / "sweep"
+    _sweep(spec, out)
+    check_complete(out)
+    return out
+
+
 @pytest.mark.slow
-def test_local_sweep_is_resumable_and_reports(tmp_path):
+def test_local_sweep_is_resumable_and_reports(tmp_path, finished_sweep):
     spec = write_spec(tmp_path)
     out = tmp_path / "sweep"
-    res = subprocess.run(
-        [QNTRPO_BIN, "sweep", str(spec), "--out", str(out), "--workers", "2"],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert res.returncode == 0, res.stderr + res.stdout
-    check_complete(out)
+    shutil.copytree(finished_sweep, out)
     # Half-finished run: remove the final model and the last checkpoint, as a kill would have left it.
     run = out / "CartPole-v1" / "trpo" / "seed-1"
     (run / "model.pt").unlink()
@@ -373,10 +378,12 @@ def test_a_report_over_several_tasks_draws_them_side_by_side_against_iterations(
 
 
 @pytest.mark.slow
-def test_a_sweep_extended_in_stages_equals_one_run_straight_through_and_survives_pack_and_unpack(tmp_path):
+def test_a_sweep_extended_in_stages_equals_one_run_straight_through_and_survives_pack_and_unpack(
+    tmp_path, finished_sweep
+):
     from test_reliability import assert_same_run
 
-    staged, straight = tmp_path / "staged", tmp_path / "straight"
+    staged, straight = tmp_path / "staged", finished_sweep
     spec = write_spec(tmp_path, steps=1024)
     _sweep(spec, staged, "--until", "512", "--report", str(tmp_path / "report"))  # the 1024-step spec's 1st stage
     check_complete(staged, steps=512)
@@ -402,7 +409,6 @@ def test_a_sweep_extended_in_stages_equals_one_run_straight_through_and_survives
     # The carried stage goes on where it stopped, to the run straight through.
     res = _sweep(spec, carried)
     assert sorted(line.split()[0] for line in res.stdout.splitlines() if "(attempts" in line) == ["done"] * 4
-    _sweep(spec, straight)
     for label in ("trpo", "qntrpo-kl"):
         for seed in (0, 1):
             run = Path("CartPole-v1") / label / f"seed-{seed}"
