@@ -20,6 +20,14 @@ from qntrpo.rl.steps import TRPOStepOptions, qntrpo_step, trpo_step
 DT = torch.float64
 
 
+def seeded(make, seed):
+    """``make()`` under torch's global generator at ``seed``, which is then restored: a network's
+    initialisation that does not depend on which tests ran before."""
+    with torch.random.fork_rng():
+        torch.manual_seed(seed)
+        return make()
+
+
 def perturbed(policy, scale=0.3, seed=0):
     gen = torch.Generator().manual_seed(seed)
     policy.to(DT)
@@ -31,7 +39,7 @@ def perturbed(policy, scale=0.3, seed=0):
 
 def gaussian_problem(n=300, obs_dim=5, act_dim=3, seed=0, **kw):
     gen = torch.Generator().manual_seed(seed)
-    policy = perturbed(GaussianPolicy(obs_dim, act_dim, (16, 16)), seed=seed)
+    policy = perturbed(seeded(lambda: GaussianPolicy(obs_dim, act_dim, (16, 16)), seed), seed=seed)
     obs = torch.randn(n, obs_dim, generator=gen, dtype=DT)
     with torch.no_grad():
         actions = DiagGaussian.sample(policy(obs), torch.randn(n, act_dim, generator=gen, dtype=DT))
@@ -40,7 +48,7 @@ def gaussian_problem(n=300, obs_dim=5, act_dim=3, seed=0, **kw):
 
 def categorical_problem(n=300, obs_dim=4, n_actions=3, seed=0, **kw):
     gen = torch.Generator().manual_seed(seed)
-    policy = perturbed(CategoricalPolicy(obs_dim, n_actions, (16, 16)), seed=seed)
+    policy = perturbed(seeded(lambda: CategoricalPolicy(obs_dim, n_actions, (16, 16)), seed), seed=seed)
     obs = torch.randn(n, obs_dim, generator=gen, dtype=DT)
     actions = torch.randint(0, n_actions, (n,), generator=gen).to(DT)
     return SurrogateProblem(policy, obs, actions, torch.randn(n, generator=gen, dtype=DT), **kw)
