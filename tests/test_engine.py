@@ -126,10 +126,12 @@ def test_presets_resolve_defaults_then_preset_then_explicit_values():
     q = QNTRPO("Hopper-v5", preset="zoo")
     assert q.config.value_fit == "adam" and not hasattr(q.config, "max_kl")  # TRPO-only values are left out
     assert (q.config.max_radius, q.config.ratio_limit, q.config.guard_stop) == (0.1, None, False)  # the paper's step
+    assert (q.config.curvature_test, q.config.scale_initial_hessian) == ("absolute", False)  # and BFGS model
     paper = QNTRPO("Hopper-v5", preset="paper")
     assert (paper.config.batch_size, paper.config.fisher_fraction, paper.config.final_kl_limit) == (15000, 1.0, None)
     assert (paper.config.n_envs, paper.config.value_fit, paper.config.kl_per_action_dim) == (8, "lbfgs", False)
     assert (paper.config.inner_kl_limit, paper.config.ratio_limit, paper.config.guard_stop) == (None, None, False)
+    assert (paper.config.curvature_test, paper.config.scale_initial_hessian) == ("absolute", False)
     best = QNTRPO("Hopper-v5").config  # the default preset is the config's defaults: the zoo engine, guarded
     assert (best.batch_size, best.value_fit, best.ratio_limit, best.guard_stop, best.inner_kl_limit) == (
         2048,
@@ -138,6 +140,7 @@ def test_presets_resolve_defaults_then_preset_then_explicit_values():
         True,
         0.01,
     )
+    assert (best.curvature_test, best.scale_initial_hessian) == ("powell", True)  # a BFGS model that learns
     assert resolve("default", "qntrpo", "Hopper-v5", {}) == {}
     with pytest.raises(ConfigError, match=r"unknown preset 'zo'.*default, paper, zoo"):
         QNTRPO("Hopper-v5", preset="zo")
@@ -155,7 +158,8 @@ def test_a_run_saved_before_a_setting_existed_reads_it_as_it_ran(tmp_path):
     agent.save(path)
     agent.close()
     state = load_checkpoint(path)
-    for key in ("guard_stop", "ratio_limit", "inner_kl_limit", "kl_per_action_dim"):  # settings added since
+    added_since = ("guard_stop", "ratio_limit", "inner_kl_limit", "kl_per_action_dim", "curvature_test")
+    for key in (*added_since, "scale_initial_hessian"):
         del state["config"][key]
     save_checkpoint(path, state)
     loaded = QNTRPO.load(path).config
@@ -165,6 +169,8 @@ def test_a_run_saved_before_a_setting_existed_reads_it_as_it_ran(tmp_path):
         None,
         False,
     )
+    assert (loaded.curvature_test, loaded.scale_initial_hessian) == ("absolute", False)  # not the new defaults'
+
     given = resolve("zoo", "qntrpo", "Pendulum-v1", {"batch_size": 64, "n_envs": 2, "inner_iterations": 2})
     assert changed_hyperparameters("qntrpo", given, state["config"]) == ["kl_per_action_dim"]
     assert changed_hyperparameters("qntrpo", {**given, "kl_per_action_dim": False}, state["config"]) == []

@@ -3,9 +3,11 @@
 The defaults are the best configuration measured at 1M steps on MuJoCo tasks (the fair test in the README):
 the engine of sb3-contrib's tuned TRPO (2 envs × 1024 steps, λ 0.95, observations clipped to ±10, reward
 normalisation, an Adam critic, CG 25, its line search, the KL per action dimension at 0.01) and, for
-QNTRPO, the paper's QNTRM (K 10, ν̄ 0.75, ν_ 0.1, ω_ 0.3, ω̄ 2, κ 1e-3) with δ̄ 0.4, the inner KL guard and
-the final KL check at 0.01, the ratio guard at 20 and the guard stop. The paper's settings (batch 15000,
-λ 0.97, δ̄ 0.1, no check or guard, and where the paper is silent the authors' released code: observations
+QNTRPO, the paper's QNTRM (K 10, ν̄ 0.75, ν_ 0.1, ω_ 0.3, ω̄ 2) with δ̄ 0.4, the inner KL guard and the
+final KL check at 0.01, the ratio guard at 20 and the guard stop, and a BFGS model that learns: Powell's
+damping, so that every pair enters, and B₀ = σI rescaled by the first pair. The paper's settings (batch
+15000, λ 0.97, δ̄ 0.1, no check or guard, the curvature test sᵀy ≥ κ = 1e-3 with B₀ = I, and where the
+paper is silent the authors' released code: observations
 clipped to ±5, a value function fitted by 25 L-BFGS iterations with L2 1e-3) are the ``paper`` preset
 (:mod:`qntrpo.rl.presets`).
 Field names are the Python keyword arguments; the CLI flag is the name with dashes (``batch_size`` →
@@ -332,9 +334,14 @@ class QNTRPOConfig(CommonConfig):
     expand_factor: float = field(
         default=2.0, metadata=_qntrm_meta("ω̄ > 1, radius factor on expansion", "expand_factor")
     )
-    min_curvature: float = field(default=1e-3, metadata=_qntrm_meta("κ, update BFGS only if sᵀy ≥ κ", "min_curvature"))
+    min_curvature: float = field(
+        default=1e-3,
+        metadata=_qntrm_meta(
+            "κ of the curvature test (absolute, cosine, model; powell takes every pair)", "min_curvature"
+        ),
+    )
     curvature_test: str = field(
-        default="absolute",
+        default="powell",
         metadata=_qntrm_meta(
             "when a BFGS pair enters: absolute (sᵀy ≥ κ, the paper), cosine (sᵀy ≥ κ‖s‖‖y‖), model "
             "(sᵀy ≥ κ·sᵀBs) or powell (every pair, Powell-damped to sᵀy ≥ 0.2·sᵀBs)",
@@ -343,7 +350,7 @@ class QNTRPOConfig(CommonConfig):
         ),
     )
     scale_initial_hessian: bool = field(
-        default=False,
+        default=True,
         metadata=_qntrm_meta(
             "rescale B₀ with the first BFGS pair (σI with σ = yᵀy/sᵀy; the Fisher by sᵀy/sᵀFs); false = the paper",
             "scale_initial_hessian",

@@ -8,17 +8,19 @@ name before the version (``HalfCheetah`` for ``HalfCheetah-v5``). ``qntrpo prese
 * ``default`` — the config's defaults, the best configuration measured at 1M steps (the fair-test study,
   README "Results"): the engine of sb3-contrib's tuned TRPO (the ``zoo`` preset's values without its
   HalfCheetah exception) and, for QNTRPO, δ̄ 0.4 and K 10 with the inner KL guard and the final KL check
-  at 0.01 per action dimension, the ratio guard at 20 and the guard stop.
+  at 0.01 per action dimension, the ratio guard at 20 and the guard stop, and a BFGS model that learns
+  (Powell's damping, B₀ = σI rescaled by the first pair).
 * ``paper`` — the paper's settings exactly: batch 15000, λ 0.97, the L-BFGS critic, the Fisher on the
-  whole batch, δ̄ 0.1, no final KL check and none of the guards. These were the defaults until the fair
-  test; a spec written for them names ``preset: paper`` with ``fisher_fraction: 0.2``.
+  whole batch, δ̄ 0.1, no final KL check and none of the guards, and BFGS's test sᵀy ≥ κ = 1e-3 with
+  B₀ = I. These were the defaults until the fair test; a spec written for them names ``preset: paper``
+  with ``fisher_fraction: 0.2``.
 * ``zoo`` — rl-baselines3-zoo's MuJoCo settings for sb3-contrib's TRPO (``hyperparams/trpo.yml``), with
   the parts of sb3-contrib's step that differ from ours (line search, initialisation; ``docs/design.md``,
   "Parity with sb3-contrib's TRPO"): 2 envs × 1024 steps, λ 0.95, observation (clip 10) and reward
   normalisation, an Adam critic (20 epochs of minibatch 128 at 1e-3), CG 25 with damping 0.1, the Fisher
   on the whole batch, target KL 0.01 (HalfCheetah 0.04) measured as sb3-contrib measures it for Box
   actions, per action dimension (``kl_per_action_dim``). rl-zoo has no QNTRPO, so for QNTRPO it is that
-  engine with the paper's QNTRM step.
+  engine with the paper's QNTRM step and BFGS model.
 
 A run saved before one of its settings existed ran without it; :func:`saved_hyperparameters` reads such a
 setting as the ``paper`` preset's value, the one it had then (every option was added off, and the
@@ -49,9 +51,11 @@ class Preset:
         return {k: v for k, v in merged.items() if k in names}
 
 
-# QNTRPO's step as the paper gives it: the guards off, δ̄ 0.1.
+# QNTRPO's step as the paper gives it: the guards off, δ̄ 0.1, the paper's BFGS model.
 _PAPER_QNTRPO_STEP: dict[str, Any] = {
     "max_radius": 0.1,
+    "curvature_test": "absolute",
+    "scale_initial_hessian": False,
     "final_kl_limit": None,
     "inner_kl_limit": None,
     "ratio_limit": None,
@@ -64,7 +68,7 @@ PRESETS: dict[str, Preset] = {
         Preset(
             "default",
             "the library defaults: the best measured configuration (the zoo engine; QNTRPO with its KL and ratio "
-            "guards and the guard stop)",
+            "guards, the guard stop and Powell-damped BFGS)",
             {},
         ),
         Preset(
