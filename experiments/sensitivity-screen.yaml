@@ -1,6 +1,7 @@
 # The sensitivity study the paper names as future work ("the stability of the proposed algorithm to the
 # size of trust region radius and batch size"; the fair-test issue's part 2), on the zoo engine: our best
-# QNTRPO (the ratio-guard configuration of experiments/ratio-guard-1m.yaml: the guard stop with
+# QNTRPO, the library's defaults (the ratio-guard configuration of experiments/ratio-guard-1m.yaml with
+# Powell-damped BFGS and B₀ = σI, the -powell line of experiments/bfgs-1m.yaml: the guard stop with
 # --ratio-limit 20, inner KL guard and final check 0.01, HalfCheetah-v5 0.04) over the inner radius δ̄ and
 # the batch size, and over the inner iterations K; our TRPO over its step size max_kl and the batch size.
 # A grid over one or two settings gets a heatmap of the final return and of the AUC per task in the report.
@@ -12,10 +13,10 @@ envs:
   Hopper-v5: {}
   Walker2d-v5: {}
   HalfCheetah-v5:
-    qntrpo-rg: {final_kl_limit: 0.04, inner_kl_limit: 0.04}
-    qntrpo-rg-k: {final_kl_limit: 0.04, inner_kl_limit: 0.04}
+    qntrpo: {final_kl_limit: 0.04, inner_kl_limit: 0.04}
+    qntrpo-k: {final_kl_limit: 0.04, inner_kl_limit: 0.04}
 algos:
-  qntrpo-rg: &ratio
+  qntrpo: &ratio
     algo: qntrpo
     preset: zoo
     max_radius: 0.4
@@ -24,8 +25,10 @@ algos:
     inner_kl_limit: 0.01
     guard_stop: true
     ratio_limit: 20
+    curvature_test: powell
+    scale_initial_hessian: true
     grid: {max_radius: [0.2, 0.4, 0.8], batch_size: [2048, 5000]}
-  qntrpo-rg-k: {<<: *ratio, grid: {inner_iterations: [5, 20]}}
+  qntrpo-k: {<<: *ratio, grid: {inner_iterations: [5, 20]}}
   trpo-zoo:
     algo: trpo
     preset: zoo
