@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from ..errors import ConfigError
 from ..io import atomic_write_json, atomic_write_text, remove_stale_temporaries
@@ -93,9 +94,13 @@ def _pm(values: list[float], digits: int = 0) -> str:
 
 
 def group_metrics(
-    runs: list[RunDirectory], budgets: list[int], threshold: float | None, episodes: int
+    runs: list[RunDirectory],
+    progress: list[pd.DataFrame],
+    budgets: list[int],
+    threshold: float | None,
+    episodes: int,
 ) -> dict[str, Any]:
-    progress = [r.read_progress() for r in runs]
+    """The table's numbers for one label's ``runs``, whose progress.csv frames are ``progress``."""
     finals = [evaluate_run(r, episodes)["mean_return"] for r in runs if r.is_complete()]
     curves = [p[["env_steps", "return_mean"]].dropna() for p in progress]
     end = min(c["env_steps"].max() for c in curves)
@@ -132,10 +137,9 @@ def group_metrics(
 STEP_KINDS = ("steps_qn", "steps_dogleg", "steps_gd")
 
 
-def step_metrics(runs: list[RunDirectory]) -> dict[str, list[float]] | None:
-    """Per seed: mean KL per iteration, last entropy, shares of inner-step kinds, of inner iterations whose
-    pair entered the BFGS model, and of shortened steps."""
-    progress = [r.read_progress() for r in runs]
+def step_metrics(progress: list[pd.DataFrame]) -> dict[str, list[float]] | None:
+    """Per seed (one progress.csv frame each): mean KL per iteration, last entropy, shares of inner-step
+    kinds, of inner iterations whose pair entered the BFGS model, and of shortened steps."""
     if not all({"kl", "entropy"} <= set(p.columns) for p in progress):
         return None  # a peer's progress.csv has no step details
     keys = ("kl", "entropy_end", "qn", "dogleg", "gd", "bfgs", "shortened")
@@ -154,7 +158,7 @@ def step_metrics(runs: list[RunDirectory]) -> dict[str, list[float]] | None:
     return out
 
 
-def time_section(groups: dict[str, dict[str, list[RunDirectory]]]) -> list[str]:
+def time_section(groups: dict[str, dict[str, list[RunDirectory]]], progress: dict[Path, pd.DataFrame]) -> list[str]:
     """The paper's Table 2: seconds per iteration, mean ± std over every iteration of every seed, per label
     and env; each label's ratio to TRPO's where one label of the report is TRPO; the machines named."""
     labels = sorted({label for by_label in groups.values() for label in by_label})
@@ -162,14 +166,15 @@ def time_section(groups: dict[str, dict[str, list[RunDirectory]]]) -> list[str]:
     seconds = {}
     for env, by_label in groups.items():
         for label, runs in by_label.items():
-            frames = [r.read_progress() for r in runs]
+            frames = [progress[r.path] for r in runs]
             timed = [f["time_total"].dropna().to_numpy() for f in frames if "time_total" in f]
             if timed:
                 seconds[env, label] = np.concatenate(timed)
     runs = [r for by_label in groups.values() for rs in by_label.values() for r in rs]
     configs = [r.read_config() for r in runs]
-    machines = sorted({m for c in configs for m in c.get("machines", ["not recorded"])} - {"not recorded"})
-    if any("not recorded" in c.get("machines", ["not recorded"]) for c in configs):
+    recorded = [c.get("machines", ["not recorded"]) for c in configs]
+    machines = sorted({m for names in recorded for m in names} - {"not recorded"})
+    if any("not recorded" in names for names in recorded):
         machines.append("for iterations run before config.json recorded the machine, not recorded")
     trpo = sorted({c.get("label") or c["algo"] for c in configs if c["algo"] == "trpo"})
     lines = [
@@ -282,9 +287,10 @@ def build_report(
         raise ConfigError(f"no runs under {root}: expected {root}/<env>/<label>/seed-<s>/config.json")
     budgets = budgets or [250_000, 500_000, 1_000_000]
     thresholds = thresholds or {}
+    progress = {run.path: run.read_progress() for run in runs}  # read once, for every table
     groups: dict[str, dict[str, list[RunDirectory]]] = defaultdict(lambda: defaultdict(list))
     for run in runs:
-        if run.read_progress().empty:
+        if progress[run.path].empty:
             continue
         groups[run.path.parent.parent.name][run.path.parent.name].append(run)
     out.mkdir(parents=True, exist_ok=True)
@@ -317,7 +323,8 @@ def build_report(
         lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
         metrics[env] = {}
         for label in sorted(groups[env]):
-            m = group_metrics(groups[env][label], budgets, thresholds.get(env), episodes)
+            runs_here = groups[env][label]
+            m = group_metrics(runs_here, [progress[r.path] for r in runs_here], budgets, thresholds.get(env), episodes)
             metrics[env][label] = m
             reached = (
                 f"{int(np.median(m['reached'])):,} ({len(m['reached'])}/{m['seeds']})"
@@ -337,7 +344,7 @@ def build_report(
             ]
             lines.append("| " + " | ".join(row) + " |")
         lines.append("")
-        found = {label: step_metrics(groups[env][label]) for label in sorted(groups[env])}
+        found = {label: step_metrics([progress[r.path] for r in groups[env][label]]) for label in sorted(groups[env])}
         steps = {label: m for label, m in found.items() if m is not None}
         if steps:
             lines += [
@@ -361,7 +368,7 @@ def build_report(
                 grids[base][label] = point
         for base, points in grids.items():
             lines += grid_section(env, base, points, metrics[env], out)
-    lines += time_section(groups)
+    lines += time_section(groups, progress)
     if len(groups) > 1:  # the paper's Figure 2: a panel per task, in two columns
         every = [r for labels in groups.values() for rs in labels.values() for r in rs]
         batches = {r.read_config().get("hyperparameters", {}).get("batch_size") for r in every}
