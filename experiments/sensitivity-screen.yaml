@@ -4,19 +4,26 @@
 # Powell-damped BFGS and B₀ = σI, the -powell line of experiments/bfgs-1m.yaml: the guard stop with
 # --ratio-limit 20, inner KL guard and final check 0.01, HalfCheetah-v5 0.04) over the inner radius δ̄ and
 # the batch size, and over the inner iterations K; our TRPO over its step size max_kl and the batch size.
+# On Hopper-v5 the δ̄ grid gave the same runs bit for bit at 0.2, 0.4 and 0.8, and K 20 the same as K 10:
+# the guards end the inner loop before the radius, doubling from δ₀ = 0.01, passes 0.048. So on Walker2d-v5
+# and HalfCheetah-v5 QNTRPO's grid is the batch alone (qntrpo-b), and on all three the radius that does
+# bind, δ₀ (qntrpo-r0; δ₀ 0.01 is the defaults' point of the other grids).
 # A grid over one or two settings gets a heatmap of the final return and of the AUC per task in the report.
 # 16 points × 3 tasks × 2 seeds = 96 runs of 300k steps: about 100 minutes of a 2-core machine running two
 # at a time (from the seconds per 1M steps of ratio-guard-1m and parity). A screen, to choose what to
 # confirm at 1M steps with 5 seeds; it is not a finding.
 # Reproduce: qntrpo sweep experiments/sensitivity-screen.yaml --out runs/sensitivity --workers 2 --report docs/results/sensitivity-screen
 envs:
-  Hopper-v5: {}
-  Walker2d-v5: {}
+  Hopper-v5:
+    skip: [qntrpo-b]
+  Walker2d-v5:
+    skip: [qntrpo, qntrpo-k]
   HalfCheetah-v5:
-    qntrpo: {final_kl_limit: 0.04, inner_kl_limit: 0.04}
-    qntrpo-k: {final_kl_limit: 0.04, inner_kl_limit: 0.04}
+    skip: [qntrpo, qntrpo-k]
+    qntrpo-b: {final_kl_limit: 0.04, inner_kl_limit: 0.04}
+    qntrpo-r0: {final_kl_limit: 0.04, inner_kl_limit: 0.04}
 algos:
-  qntrpo: &ratio
+  qntrpo: &defaults
     algo: qntrpo
     preset: zoo
     max_radius: 0.4
@@ -28,7 +35,9 @@ algos:
     curvature_test: powell
     scale_initial_hessian: true
     grid: {max_radius: [0.2, 0.4, 0.8], batch_size: [2048, 5000]}
-  qntrpo-k: {<<: *ratio, grid: {inner_iterations: [5, 20]}}
+  qntrpo-k: {<<: *defaults, grid: {inner_iterations: [5, 20]}}
+  qntrpo-b: {<<: *defaults, grid: {batch_size: [2048, 5000]}}
+  qntrpo-r0: {<<: *defaults, grid: {initial_radius: [0.0025, 0.005, 0.02, 0.04]}}
   trpo-zoo:
     algo: trpo
     preset: zoo
