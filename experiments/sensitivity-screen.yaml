@@ -9,8 +9,10 @@
 # and HalfCheetah-v5 QNTRPO's grid is the batch alone (qntrpo-b), and on all three the radius that does
 # bind, δ₀ (qntrpo-r0; δ₀ 0.01 is the defaults' point of the other grids).
 # A grid over one or two settings gets a heatmap of the final return and of the AUC per task in the report.
-# 16 points × 3 tasks × 2 seeds = 96 runs of 300k steps: about 100 minutes of a 2-core machine running two
-# at a time (from the seconds per 1M steps of ratio-guard-1m and parity). A screen, to choose what to
+# 96 runs of 300k steps (2 seeds). Ran on 2026-12-15 on a 2-core AMD EPYC, two at a time: 97 minutes,
+# 34 for Hopper-v5's first 32 runs with the δ̄ grid, 63 for the 64 others (two Walker2d-v5 runs of the δ̄
+# grid, made before it was dropped there, are not in the report). The runs are not packed (18.7 MB): the
+# report's metrics.json has their numbers, and the command regenerates them. A screen, to choose what to
 # confirm at 1M steps with 5 seeds; it is not a finding.
 # Reproduce: qntrpo sweep experiments/sensitivity-screen.yaml --out runs/sensitivity --workers 2 --report docs/results/sensitivity-screen
 envs:
