@@ -158,8 +158,8 @@ def test_a_run_saved_before_a_setting_existed_reads_it_as_it_ran(tmp_path):
     agent.save(path)
     agent.close()
     state = load_checkpoint(path)
-    added_since = ("guard_stop", "ratio_limit", "inner_kl_limit", "kl_per_action_dim", "curvature_test")
-    for key in (*added_since, "scale_initial_hessian"):
+    added_since = ("guard_stop", "ratio_limit", "inner_kl_limit", "kl_per_action_dim")
+    for key in (*added_since, "curvature_test", "scale_initial_hessian"):  # settings added since
         del state["config"][key]
     save_checkpoint(path, state)
     loaded = QNTRPO.load(path).config
@@ -170,7 +170,6 @@ def test_a_run_saved_before_a_setting_existed_reads_it_as_it_ran(tmp_path):
         False,
     )
     assert (loaded.curvature_test, loaded.scale_initial_hessian) == ("absolute", False)  # not the new defaults'
-
     given = resolve("zoo", "qntrpo", "Pendulum-v1", {"batch_size": 64, "n_envs": 2, "inner_iterations": 2})
     assert changed_hyperparameters("qntrpo", given, state["config"]) == ["kl_per_action_dim"]
     assert changed_hyperparameters("qntrpo", {**given, "kl_per_action_dim": False}, state["config"]) == []

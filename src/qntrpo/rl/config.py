@@ -7,9 +7,8 @@ QNTRPO, the paper's QNTRM (K 10, ν̄ 0.75, ν_ 0.1, ω_ 0.3, ω̄ 2) with δ̄ 
 final KL check at 0.01, the ratio guard at 20 and the guard stop, and a BFGS model that learns: Powell's
 damping, so that every pair enters, and B₀ = σI rescaled by the first pair. The paper's settings (batch
 15000, λ 0.97, δ̄ 0.1, no check or guard, the curvature test sᵀy ≥ κ = 1e-3 with B₀ = I, and where the
-paper is silent the authors' released code: observations
-clipped to ±5, a value function fitted by 25 L-BFGS iterations with L2 1e-3) are the ``paper`` preset
-(:mod:`qntrpo.rl.presets`).
+paper is silent the authors' released code: observations clipped to ±5, a value function fitted by 25
+L-BFGS iterations with L2 1e-3) are the ``paper`` preset (:mod:`qntrpo.rl.presets`).
 Field names are the Python keyword arguments; the CLI flag is the name with dashes (``batch_size`` →
 ``--batch-size``).
 
