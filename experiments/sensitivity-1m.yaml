@@ -6,7 +6,10 @@
 # names with the same settings: sweeping into the parity directory reuses them (experiments/headline.yaml
 # says where their runs are packed). HalfCheetah-v5's QNTRPO takes the zoo's KL of 0.04 there, as in the
 # headline; TRPO's max_kl 0.02 is the same on every task.
-# 30 new runs of 1M steps: about 2 hours of a 2-core machine running two at a time.
+# 30 new runs of 1M steps. They ran on 2026-12-15 on a 2-core Intel Xeon in 77 minutes, two at a time
+# (the headline's runs ran on a 2-core AMD EPYC, so the report's seconds per iteration do not compare
+# across those lines). The new runs are packed in docs/results/sensitivity-1m/runs.tar.gz (7.4 MB,
+# 247 kB per run); unpack them into the parity directory beside the headline's.
 # Reproduce: qntrpo sweep experiments/sensitivity-1m.yaml --out runs/parity --workers 2 --report docs/results/sensitivity-1m
 envs:
   Hopper-v5: {}
