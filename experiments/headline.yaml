@@ -10,6 +10,9 @@
 # qntrpo-zoo-innerkl is the second screen's best (docs/results/guard-screen), the same without the ratio
 # guard and the guard stop; qntrpo-zoo is the first screen's best (docs/results/fair-screen), without any
 # guard, its HalfCheetah cells left out when the guard superseded it.
+# trpo-zoo-kl0.02 is our TRPO at the sensitivity study's best step on Hopper-v5 (max_kl 0.02, twice the
+# zoo's; experiments/sensitivity-1m.yaml, whose runs it reuses, packed in
+# docs/results/sensitivity-1m/runs.tar.gz): on Hopper-v5 the best TRPO of ours, on the other tasks the zoo's.
 # The trpo-zoo and sb3-trpo cells are those of experiments/parity.yaml (the same settings): sweeping into
 # the parity directory reuses them (qntrpo unpack docs/results/parity/runs.tar.gz --out runs/parity; the
 # QNTRPO runs are docs/results/headline/qntrpo-ratio-runs.tar.gz, qntrpo-innerkl-runs.tar.gz,
@@ -45,6 +48,7 @@ algos:
     inner_kl_limit: 0.01
   qntrpo-zoo: {algo: qntrpo, preset: zoo, final_kl_limit: 0.01, max_radius: 0.4, inner_iterations: 10}
   trpo-zoo: {algo: trpo, preset: zoo}
+  trpo-zoo-kl0.02: {algo: trpo, preset: zoo, max_kl: 0.02}
   sb3-trpo: {}
 seeds: 5
 total_steps: 1000000
