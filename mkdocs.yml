@@ -14,7 +14,11 @@ nav:
       - Parity with sb3-contrib's TRPO: results/parity/report.md
       - Parity, joint KL control: results/parity-jointkl/report.md
       - The fair test, first screen: results/fair-screen/report.md
-      - Headline, first stage: results/headline/report.md
+      - "Headline: QNTRPO against both TRPOs": results/headline/report.md
+      - "Headline: a reading": results/headline/reading.md
+      - Sensitivity screen at 300k: results/sensitivity-screen/report.md
+      - Sensitivity at 1M, 5 seeds: results/sensitivity-1m/report.md
+      - "The paper's experiment, in stages": results/paper/report.md
       - The paper's experiment at 1M steps: results/1m/report.md
       - Batch-size ablation at 1M: results/ablation-batch-1m/report.md
       - Final KL check ablation: results/ablation-kl/report.md
