@@ -13,14 +13,16 @@
 # (a new machine starts each stage with qntrpo unpack docs/results/paper/runs.tar.gz --out runs/paper).
 # Stage 1 (every run to 1M steps, 24M steps) ran on 2026-12-15 on a 2-core AMD EPYC in 87 minutes, two
 # runs at a time. Stage 2a (--until 2000000: every run to 2,010,000 steps, 134 iterations) ran on
-# 2026-12-15 on the same machine in 75 minutes. The archive holds the runs as the last stage left them
-# (4.9 MB, 205 kB per run), and docs/results/paper/report.md reports them (qntrpo report runs/paper
-# --out docs/results/paper --spec experiments/paper.yaml). Stage 2b (--until 3000000) and stage 3 follow.
-envs:
-  Humanoid-v5: {total_steps: 5250000}
+# 2026-12-15 on the same machine in 75 minutes. Stage 2b (--until 3000000: Hopper-v5, Walker2d-v5 and
+# HalfCheetah-v5 finished at 3M, Humanoid-v5 at 3M of its 5.25M, 200 iterations) ran on 2026-12-15 on a
+# 2-core Intel Xeon in 60 minutes. The archive holds the runs as the last stage left them (5.2 MB,
+# 215 kB per run), and docs/results/paper/report.md reports them (qntrpo report runs/paper --out
+# docs/results/paper --spec experiments/paper.yaml). Stage 3, the last command above, takes Humanoid-v5 on to 5.25M.
+envs:  # in the order the sweep runs them: the 3M-step tasks first, so that a stage ends them first
   HalfCheetah-v5: {}
   Hopper-v5: {}
   Walker2d-v5: {}
+  Humanoid-v5: {total_steps: 5250000}
 algos: [qntrpo, trpo]
 preset: paper   # with the Fisher on a fifth of the batch: the speed setting the header names
 fisher_fraction: 0.2
