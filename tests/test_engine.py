@@ -158,8 +158,15 @@ def test_a_run_saved_before_a_setting_existed_reads_it_as_it_ran(tmp_path):
     agent.save(path)
     agent.close()
     state = load_checkpoint(path)
-    added_since = ("guard_stop", "ratio_limit", "inner_kl_limit", "kl_per_action_dim")
-    for key in (*added_since, "curvature_test", "scale_initial_hessian"):  # settings added since
+    added_since = (
+        "guard_stop",
+        "ratio_limit",
+        "inner_kl_limit",
+        "kl_per_action_dim",
+        "curvature_test",
+        "scale_initial_hessian",
+    )
+    for key in added_since:
         del state["config"][key]
     save_checkpoint(path, state)
     loaded = QNTRPO.load(path).config
