@@ -1,0 +1,33 @@
+# The paper's Humanoid-v5 run at its own length (experiments/paper.yaml) with the best QNTRPO configuration
+# of the fair test instead of the paper's: the library's defaults (the headline's
+# qntrpo-zoo-guardstop-ratio20-powell: the zoo engine at batch 2 × 1024, δ̄ 0.4, K 10, the inner KL guard
+# and the final check at 0.01 per action dimension, the ratio guard at 20 and the guard stop, Powell's
+# damping with B₀ = σI rescaled by the first pair), beside our TRPO on the same engine (the zoo preset,
+# max_kl 0.01: the library's TRPO defaults), so that the comparison is like with like. The same seeds as
+# paper.yaml (0-2) and its 5.25M steps (2563 iterations of 2048 steps). 6 runs, 31.5M steps, in stages,
+# each packed and committed before the next (qntrpo pack runs/paper-defaults --out
+# docs/results/paper-defaults/runs.tar.gz; a new machine starts each stage with qntrpo unpack
+# docs/results/paper-defaults/runs.tar.gz --out runs/paper-defaults):
+#   qntrpo sweep experiments/paper-defaults.yaml --out runs/paper-defaults --workers 2 --until 1000000
+#   qntrpo sweep experiments/paper-defaults.yaml --out runs/paper-defaults --workers 2 --until 3000000
+#   qntrpo sweep experiments/paper-defaults.yaml --out runs/paper-defaults --workers 2 --report docs/results/paper-defaults
+envs:
+  Humanoid-v5: {}
+algos:
+  qntrpo-defaults:
+    algo: qntrpo
+    preset: zoo
+    max_radius: 0.4
+    inner_iterations: 10
+    final_kl_limit: 0.01
+    inner_kl_limit: 0.01
+    guard_stop: true
+    ratio_limit: 20
+    curvature_test: powell
+    scale_initial_hessian: true
+  trpo-zoo: {algo: trpo, preset: zoo}
+seeds: 3
+total_steps: 5250000
+thresholds: {Humanoid-v5: 3000}
+budgets: [1000000, 3000000, 5250000]
+eval_episodes: 10
