@@ -15,9 +15,11 @@
 # runs at a time. Stage 2a (--until 2000000: every run to 2,010,000 steps, 134 iterations) ran on
 # 2026-12-15 on the same machine in 75 minutes. Stage 2b (--until 3000000: Hopper-v5, Walker2d-v5 and
 # HalfCheetah-v5 finished at 3M, Humanoid-v5 at 3M of its 5.25M, 200 iterations) ran on 2026-12-15 on a
-# 2-core Intel Xeon in 60 minutes. The archive holds the runs as the last stage left them (5.2 MB,
-# 215 kB per run), and docs/results/paper/report.md reports them (qntrpo report runs/paper --out
-# docs/results/paper --spec experiments/paper.yaml). Stage 3, the last command above, takes Humanoid-v5 on to 5.25M.
+# 2-core Intel Xeon in 60 minutes. Stage 3 (the last command: Humanoid-v5 from 3M to 5.25M, 150
+# iterations; the other runs are finished and skipped) ran on 2026-12-15 on the same Intel Xeon in 68
+# minutes. The archive holds every run at its end (5.3 MB, 220 kB per run), and
+# docs/results/paper/report.md reports them (qntrpo report runs/paper --out docs/results/paper --spec
+# experiments/paper.yaml; its reading is docs/results/paper/reading.md).
 envs:  # in the order the sweep runs them: the 3M-step tasks first, so that a stage ends them first
   HalfCheetah-v5: {}
   Hopper-v5: {}
