@@ -14,7 +14,7 @@
 #   qntrpo sweep experiments/paper-defaults.yaml --out runs/paper-defaults --workers 2 --report docs/results/paper-defaults
 # Stage 1 (every run to 1,001,472 steps, 489 iterations) ran on 2026-12-15 on a 2-core Intel Xeon in 44
 # minutes, two runs at a time; the archive holds the runs as the last stage left them (5.4 MB, 903 kB per
-# run: at batch 2048 a run has 7 times the iterations of the paper's), and
+# run, most of it the final checkpoint: Humanoid-v5's 348 inputs, and the Adam state of the critic), and
 # docs/results/paper-defaults/report.md reports them (qntrpo report runs/paper-defaults --out
 # docs/results/paper-defaults --spec experiments/paper-defaults.yaml).
 envs:
