@@ -20,6 +20,7 @@ nav:
       - Sensitivity at 1M, 5 seeds: results/sensitivity-1m/report.md
       - "The paper's experiment at its own length": results/paper/report.md
       - "The paper's experiment: a reading": results/paper/reading.md
+      - "The paper's Humanoid-v5 run with the defaults": results/paper-defaults/report.md
       - The paper's experiment at 1M steps: results/1m/report.md
       - Batch-size ablation at 1M: results/ablation-batch-1m/report.md
       - Final KL check ablation: results/ablation-kl/report.md
