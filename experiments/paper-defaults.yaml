@@ -11,12 +11,14 @@
 #   qntrpo sweep experiments/paper-defaults.yaml --out runs/paper-defaults --workers 2 --until 1000000
 #   qntrpo sweep experiments/paper-defaults.yaml --out runs/paper-defaults --workers 2 --until 2000000
 #   qntrpo sweep experiments/paper-defaults.yaml --out runs/paper-defaults --workers 2 --until 3500000
+#   qntrpo sweep experiments/paper-defaults.yaml --out runs/paper-defaults --workers 2 --until 4000000
 #   qntrpo sweep experiments/paper-defaults.yaml --out runs/paper-defaults --workers 2 --report docs/results/paper-defaults
 # Stage 1 (every run to 1,001,472 steps, 489 iterations) ran on 2026-12-15 on a 2-core Intel Xeon in 44
 # minutes, two runs at a time; stage 2 (to 2,000,896 steps, 977 iterations) on the same machine in 39
 # minutes; stage 3 (to 3,500,032 steps, 1709 iterations) on 2026-12-17 on a 2-core AMD EPYC in 110
-# minutes. The archive holds the runs as the last stage left them (6.5 MB, 1.1 MB per run, most of it the
-# final checkpoint: Humanoid-v5's 348 inputs, and the Adam state of the critic), and
+# minutes, and stage 4 (to 4,001,792 steps, 1954 iterations) on that machine in 46 minutes. The archive
+# holds the runs as the last stage left them (6.7 MB, 1.1 MB per run, most of it the final checkpoint:
+# Humanoid-v5's 348 inputs, and the Adam state of the critic), and
 # docs/results/paper-defaults/report.md reports them (qntrpo report runs/paper-defaults --out
 # docs/results/paper-defaults --spec experiments/paper-defaults.yaml).
 envs:
