@@ -10,6 +10,7 @@ naming the path.
 from __future__ import annotations
 
 import contextlib
+import errno
 import io
 import json
 import os
@@ -85,36 +86,21 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
 
 def check_writable_directory(path: str | Path, what: str = "output directory") -> None:
     """Refuse, as bad input, a directory that cannot be created or written: a file in the way, a parent
-    that cannot be made, a read-only or full place. The probe (creating the missing directories and a
-    file in the deepest) is undone, so nothing is left behind."""
+    that cannot be made, a read-only or full place. The probe is a file made and removed in the deepest
+    directory that exists already, where the missing ones would be made. It creates no directory, so the
+    runs of a sweep can check sibling paths at the same moment without undoing each other's parents."""
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise ConfigError(f"{what} {path} is a file, not a directory: choose another out", ("out",))
-    for attempt in range(10):
-        created = []
-        try:
-            for parent in reversed([path, *path.parents]):
-                if not parent.exists():
-                    try:
-                        parent.mkdir()
-                        created.append(parent)
-                    except FileExistsError:  # made meanwhile by another process (a sweep's runs start together)
-                        pass
-            fd, probe = tempfile.mkstemp(dir=path, prefix=".qntrpo-probe.")
-            os.close(fd)
-            os.unlink(probe)
-            return
-        except FileNotFoundError as exc:  # a parent removed meanwhile by another process's probe: again
-            if attempt == 9:
-                raise ConfigError(f"cannot write {what} {path}: {exc.strerror}; choose another out", ("out",)) from None
-        except OSError as exc:
-            raise ConfigError(
-                f"cannot write {what} {path}: {exc.strerror or exc}; choose another out", ("out",)
-            ) from None
-        finally:
-            for directory in reversed(created):
-                with contextlib.suppress(OSError):  # not empty: another process is using it now
-                    directory.rmdir()
+    existing = next(parent for parent in [path, *path.parents] if parent.exists())
+    try:
+        if not existing.is_dir():
+            raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR))
+        fd, probe = tempfile.mkstemp(dir=existing, prefix=".qntrpo-probe.")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ConfigError(f"cannot write {what} {path}: {exc.strerror or exc}; choose another out", ("out",)) from None
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:
