@@ -16,8 +16,9 @@
 # Stage 1 (every run to 1,001,472 steps, 489 iterations) ran on 2026-12-15 on a 2-core Intel Xeon in 44
 # minutes, two runs at a time; stage 2 (to 2,000,896 steps, 977 iterations) on the same machine in 39
 # minutes; stage 3 (to 3,500,032 steps, 1709 iterations) on 2026-12-17 on a 2-core AMD EPYC in 110
-# minutes, and stage 4 (to 4,001,792 steps, 1954 iterations) on that machine in 46 minutes. The archive
-# holds the runs as the last stage left them (6.7 MB, 1.1 MB per run, most of it the final checkpoint:
+# minutes, stage 4 (to 4,001,792 steps, 1954 iterations) on that machine in 46 minutes, and stage 5 (to the
+# end, 5,251,072 steps, 2564 iterations) later that day on a 2-core AMD EPYC in 100 minutes. The archive
+# holds the finished runs (7.2 MB, 1.2 MB per run, most of it the final checkpoint:
 # Humanoid-v5's 348 inputs, and the Adam state of the critic), and
 # docs/results/paper-defaults/report.md reports them (qntrpo report runs/paper-defaults --out
 # docs/results/paper-defaults --spec experiments/paper-defaults.yaml).
