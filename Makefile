@@ -36,8 +36,8 @@ run: $(VENV)/.installed-run
 	$(BIN)/qntrpo train --env Hopper-v5 --algo qntrpo --total-steps $(RUN_STEPS) --seed 0 \
 		--out $(RUN_DIR) --overwrite
 	$(BIN)/qntrpo evaluate $(RUN_DIR) --episodes 5
-	$(BIN)/qntrpo plot $(RUN_DIR) --out $(RUN_DIR)/learning-curve.png
-	@echo "learning curve: $(RUN_DIR)/learning-curve.png"
+	$(BIN)/qntrpo plot $(RUN_DIR) --out $(RUN_DIR)-learning-curve.png
+	@echo "learning curve: $(RUN_DIR)-learning-curve.png"
 
 # `make test` is the suite CI runs; `make test-release` the long torture tests kept out of it (dozens of
 # SIGKILLs of a sweep and of a run, a real full tmpfs), run before a release.

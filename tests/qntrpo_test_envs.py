@@ -90,7 +90,14 @@ def _nan_obs(total, obs, reward):
     return obs, reward
 
 
+def _nan_second_batch(total, obs, reward):
+    # Every reward of each env's second batch of 128 steps (batch 512 over 4 envs) is NaN: every episode of
+    # that batch is dropped, and the batches around it are clean.
+    return obs, (float("nan") if 128 < total <= 256 else reward)
+
+
 for _name, _kwargs in {
+    "NaNSecondBatch-v0": {"fault": _nan_second_batch},
     "RaisingLate-v0": {"fault": _raise_late},
     "NaNReward-v0": {"fault": _nan_reward},
     "NaNObservation-v0": {"fault": _nan_obs},

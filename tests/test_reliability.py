@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 import torch
 
-from qntrpo import QNTRPO
+from qntrpo import QNTRPO, TRPO
 
 QNTRPO_BIN = str(Path(sys.executable).parent / "qntrpo")
 TIME_COLUMNS = {"time_total", "time_sampling", "time_advantages", "time_value", "time_policy", "time_env"}
@@ -152,6 +152,42 @@ def test_non_finite_rewards_or_observations_drop_the_episode_and_training_goes_o
     state = torch.load(tmp_path / "run" / "model.pt", weights_only=True)
     assert all(torch.isfinite(v).all() for v in state["policy"].values())
     assert all(np.isfinite(np.asarray(v)).all() for v in state["normalizer"].values())
+
+
+@pytest.mark.parametrize("algo", ["trpo", "qntrpo"])
+def test_a_batch_whose_every_episode_is_dropped_is_skipped_and_poisons_nothing(algo):
+    """Every episode of the second batch has a NaN reward: that iteration learns nothing (normalisers, critic
+    and policy as they were, logged as skipped), and the clean batches after it train as before."""
+    agent = QNTRPO if algo == "qntrpo" else TRPO
+    model = agent("qntrpo_test_envs:NaNSecondBatch-v0", seed=0, batch_size=512, n_envs=4, n_workers=1)
+    states, rows = [], []
+
+    def snapshot(row):
+        rows.append(row)
+        states.append(
+            (
+                [v.clone() for v in model.policy.state_dict().values()],
+                [v.clone() for v in model.value.state_dict().values()],
+                model.normalizer.state_dict(),
+            )
+        )
+
+    model.learn(4 * 512, callback=snapshot)
+    model.close()
+    assert [row["episodes"] for row in rows][1] == 0 and rows[1]["dropped_episodes"] > 0
+    assert rows[1]["step_reason"].startswith("skipped: 0 usable samples of 512")
+    assert "non-finite reward" in rows[1]["step_reason"] and not rows[1]["step_accepted"]
+    for before, after in zip(states[0], states[1]):
+        if isinstance(before, dict):
+            assert all(np.array_equal(before[k], after[k]) for k in before)
+        else:
+            assert all(torch.equal(a, b) for a, b in zip(before, after))
+    for row in rows[2:]:
+        assert row["episodes"] > 0 and np.isfinite(row["surrogate_after"]) and np.isfinite(row["kl"])
+        assert not row["step_reason"].startswith("skipped") and "non-finite" not in row["step_reason"]
+    assert any(row["step_accepted"] for row in rows[2:])
+    assert all(np.isfinite(np.asarray(v)).all() for v in model.normalizer.state_dict().values())
+    assert rows[-1]["env_steps"] == 4 * 512
 
 
 def test_a_zero_gradient_leaves_the_policy_unchanged():

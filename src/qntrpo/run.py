@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -30,6 +29,14 @@ from .rl.config import CONFIGS, check_total_steps
 from .rl.presets import saved_hyperparameters
 
 CHECKPOINT_RE = re.compile(r"iter-(\d+)\.pt$")
+# The files a run writes: what --overwrite may delete (RunDirectory.foreign_entries). ``.NAME.XXXX.tmp`` are
+# the atomic writer's temporaries of a killed process.
+_TEMPORARY = r"|\..+\.tmp"
+_RUN_FILE = re.compile(
+    r"config\.json|progress\.csv|model\.pt|model\.zip|model-vecnormalize\.pkl|eval\.json"
+    r"|\.lock|\.untrusted" + _TEMPORARY
+)
+_RUN_CHECKPOINT = re.compile(r"iter-\d+\.pt|latest\.zip|latest-vecnormalize\.pkl" + _TEMPORARY)
 
 
 class RunDirectory:
@@ -37,37 +44,70 @@ class RunDirectory:
         self.path = Path(path)
         self._lock_fd: int | None = None
 
-    def lock(self, timeout: float = 60.0) -> None:
-        """Hold an exclusive lock on the directory for this process's lifetime (released when it exits).
+    def lock(self, timeout: float = 5.0) -> None:
+        """Hold an exclusive lock on the directory (its ``.lock`` file) until :meth:`unlock` or the process ends.
 
-        A second trainer of the same directory — e.g. a sweep retry racing a dying process — waits for
-        it up to ``timeout`` seconds, then is refused.
+        The lock is a POSIX record lock (``lockf``): the kernel releases it when the process exits, however
+        it dies, and the sampling processes a run forks do not inherit it. A second process that wants the
+        directory waits up to ``timeout`` seconds (a sweep's retry may start while the killed attempt is
+        still being reaped), then is refused. Taking it again in the process that holds it does nothing.
         """
         import fcntl
         import os
         import time
 
+        if self._lock_fd is not None:
+            return
         self.path.mkdir(parents=True, exist_ok=True)
-        fd = os.open(self.path / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fd = os.open(self.path / ".lock", os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+        except OSError as exc:
+            raise ConfigError(f"cannot lock {self.path}: {exc.strerror or exc}; choose another out", ("out",)) from None
         deadline = time.monotonic() + timeout
         while True:
             try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                fcntl.lockf(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
                 break
-            except BlockingIOError:
+            except OSError:
                 if time.monotonic() > deadline:
+                    holder = os.pread(fd, 32, 0).decode(errors="replace").strip()
                     os.close(fd)
-                    raise ConfigError(
-                        f"{self.path} is being trained by another process: wait for it or stop it"
-                    ) from None
-                time.sleep(0.2)
+                    raise self._in_use(f"process {holder}" if holder.isdigit() else "another process") from None
+                time.sleep(0.1)
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)  # who holds it, for the refusal above
         self._lock_fd = fd
+
+    def _in_use(self, by: str) -> ConfigError:
+        return ConfigError(
+            f"{self.path} is in use by {by}, which is training it: wait for it to finish or stop it, "
+            "or choose another out",
+            ("out",),
+        )
+
+    def holder(self) -> str | None:
+        """Who holds the lock, if another process does ("process PID"), else None. Only for a process that
+        does not hold it itself (closing the probe would release a POSIX lock of this process)."""
+        import fcntl
+        import os
+
+        if self._lock_fd is not None or not (self.path / ".lock").is_file() or (self.path / ".lock").is_symlink():
+            return None
+        fd = os.open(self.path / ".lock", os.O_RDONLY | os.O_NOFOLLOW)
+        try:
+            fcntl.lockf(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.pread(fd, 32, 0).decode(errors="replace").strip()
+            return f"process {holder}" if holder.isdigit() else "another process"
+        finally:
+            os.close(fd)
+        return None
 
     def unlock(self) -> None:
         import os
 
         if self._lock_fd is not None:
-            os.close(self._lock_fd)  # closing the descriptor releases the flock
+            os.close(self._lock_fd)  # closing the descriptor releases the lock
             self._lock_fd = None
 
     config_path = property(lambda self: self.path / "config.json")
@@ -75,6 +115,31 @@ class RunDirectory:
     checkpoint_dir = property(lambda self: self.path / "checkpoints")
     model_path = property(lambda self: self.path / "model.pt")
     peer_model_path = property(lambda self: self.path / "model.zip")  # a finished sb3-trpo peer run
+
+    untrusted_path = property(lambda self: self.path / ".untrusted")
+
+    def mark_untrusted(self, names: list[str]) -> None:
+        """Record that the files ``names`` (relative to the run, e.g. ``checkpoints/iter-000010.pt``) came
+        from elsewhere (``qntrpo unpack``): their pickled env states are never unpickled on resume."""
+        atomic_write_json(self.untrusted_path, sorted({*self.untrusted(), *names}))
+
+    def untrusted(self) -> set[str]:
+        """The files of the run (relative names) that came from elsewhere (:meth:`mark_untrusted`). A marker
+        that cannot be read marks every file as untrusted."""
+        if not self.untrusted_path.exists():
+            return set()
+        try:
+            names = json.loads(self.untrusted_path.read_text())
+        except (OSError, ValueError):
+            names = None
+        if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+            return {"*"}
+        return set(names)
+
+    def is_trusted(self, path: Path) -> bool:
+        """Whether ``path`` inside the run was written on this machine, not unpacked from an archive."""
+        marked = self.untrusted()
+        return "*" not in marked and path.relative_to(self.path).as_posix() not in marked
 
     def exists(self) -> bool:
         return self.config_path.exists()
@@ -84,12 +149,58 @@ class RunDirectory:
 
     def read_config(self) -> dict[str, Any]:
         try:
-            return json.loads(self.config_path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
+            config = json.loads(self.config_path.read_text())
+        except (OSError, ValueError) as exc:
             raise ConfigError(
                 f"{self.config_path} is missing or unreadable ({type(exc).__name__}): "
                 f"is {self.path} a qntrpo run directory?"
             ) from None
+        if not isinstance(config, dict):
+            raise ConfigError(
+                f"{self.config_path} holds a JSON {type(config).__name__}, not the object a qntrpo run writes: "
+                f"is {self.path} a qntrpo run directory?"
+            )
+        return config
+
+    def foreign_entries(self) -> list[str]:
+        """What in the directory a qntrpo run did not write: every entry but a run's own files (config.json,
+        progress.csv, model.pt, a peer's model.zip and its statistics, eval.json, the lock, the archive
+        marker, the atomic writer's temporaries) and ``checkpoints/`` holding checkpoints only. A symbolic
+        link is always foreign, and so is everything in a directory whose config.json is not a run's."""
+        entries = sorted(self.path.iterdir()) if self.path.is_dir() else []
+        if any(p.name != ".lock" for p in entries):
+            try:
+                config = self.read_config()
+            except ConfigError:
+                config = {}
+            if not {"algo", "env_id", "seed"} <= set(config):
+                return [p.name for p in entries if p.name != ".lock" or p.is_symlink()]
+        foreign = []
+        for entry in entries:
+            if entry.is_symlink():
+                foreign.append(entry.name)
+            elif entry.name == "checkpoints" and entry.is_dir():
+                foreign += [
+                    f"checkpoints/{p.name}"
+                    for p in sorted(entry.iterdir())
+                    if p.is_symlink() or not p.is_file() or not _RUN_CHECKPOINT.fullmatch(p.name)
+                ]
+            elif not (entry.is_file() and _RUN_FILE.fullmatch(entry.name)):
+                foreign.append(entry.name)
+        return foreign
+
+    def clear(self) -> None:
+        """Delete the run's files (:meth:`foreign_entries` must be empty), keeping the directory and its lock:
+        the process that holds the lock keeps it while it starts the run anew."""
+        for entry in sorted(self.path.iterdir()):
+            if entry.name == ".lock":
+                continue
+            if entry.name == "checkpoints" and not entry.is_symlink():
+                for checkpoint in entry.iterdir():
+                    checkpoint.unlink()
+                entry.rmdir()
+            else:
+                entry.unlink()
 
     def read_progress(self) -> pd.DataFrame:
         if not self.progress_path.exists() or self.progress_path.stat().st_size == 0:
@@ -151,22 +262,23 @@ def prepare_run(
     check_writable_directory(run.path)
     if resume and run.path.exists():
         run.lock()
-        if run.exists():
-            try:
+        try:
+            if run.exists():
                 return _resume(run, algo, env_id, seed, total_steps, hyperparameters)
-            except BaseException:
-                run.unlock()
-                raise
-    if run.path.exists() and any(p.name != ".lock" for p in run.path.iterdir()) and not overwrite:
-        raise ConfigError(
-            f"output directory {run.path} already exists and is not empty: "
-            f"pass overwrite to replace it, resume to continue it, or choose another out",
-            ("overwrite", "resume", "out"),
-        )
+        except BaseException:
+            run.unlock()
+            raise
+    else:
+        check_replaceable(run, overwrite)  # refused before anything is built; checked again under the lock
     agent = ALGORITHMS[algo](env_id, seed=seed, **hyperparameters)  # validates config, env id and spaces
-    if run.path.exists():
-        shutil.rmtree(run.path)
-    run.lock()
+    try:
+        run.lock()  # before the directory is checked, emptied or written: one writer for its whole life
+        check_replaceable(run, overwrite)
+        run.clear()
+    except BaseException:
+        agent.close()
+        run.unlock()
+        raise
     atomic_write_json(
         run.config_path,
         {
@@ -183,6 +295,42 @@ def prepare_run(
         },
     )
     return agent, run, []
+
+
+def check_replaceable(run: RunDirectory, overwrite: bool) -> None:
+    """Refuse to start a run in ``run.path`` unless it is new, empty, or (with ``overwrite``) a run directory
+    of this library and nothing else: never a symbolic link, the working directory or one above it, or a
+    directory holding anything a run does not write."""
+    path = run.path
+    if path.is_symlink():
+        raise ConfigError(
+            f"output directory {path} is a symbolic link: give the directory itself ({path.resolve()})", ("out",)
+        )
+    holder = run.holder()
+    if holder is not None:
+        raise run._in_use(holder)
+    if not path.exists() or not [p for p in path.iterdir() if p.name != ".lock" or p.is_symlink()]:
+        return
+    if not overwrite:
+        raise ConfigError(
+            f"output directory {path} already exists and is not empty: "
+            f"pass overwrite to replace it, resume to continue it, or choose another out",
+            ("overwrite", "resume", "out"),
+        )
+    here = Path.cwd().resolve()
+    if here == path.resolve() or path.resolve() in here.parents:
+        raise ConfigError(
+            f"overwrite would replace {path}, which holds the working directory: choose another out",
+            ("overwrite", "out"),
+        )
+    foreign = run.foreign_entries()
+    if foreign:
+        shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
+        raise ConfigError(
+            f"overwrite replaces only a qntrpo run directory, and {path} holds what a run does not write "
+            f"({shown}): nothing was touched; choose another out, or move those files away yourself",
+            ("overwrite", "out"),
+        )
 
 
 def changed_hyperparameters(algo: str, given: dict[str, Any], saved: dict[str, Any]) -> list[str]:
@@ -211,7 +359,18 @@ def _resume(
             "env_backend=gymnasium to be able to resume",
             ("env_backend", "overwrite"),
         )
-    changed = changed_hyperparameters(algo, hyperparameters, saved.get("hyperparameters") or {})
+    stored = saved.get("hyperparameters") or {}
+    try:
+        if not isinstance(stored, dict):
+            raise ConfigError(f"hyperparameters must be a JSON object, got {type(stored).__name__}")
+        CONFIGS[algo].from_dict(saved_hyperparameters(algo, stored))
+    except ConfigError as exc:  # the file's fault, not the command line's: named by its keys, not as flags
+        raise ConfigError(
+            f"cannot resume {run.path}: its config.json holds settings this qntrpo cannot use ({exc}); "
+            "it was edited or written by another version: start the run again with overwrite, or into another out",
+            ("overwrite", "out"),
+        ) from None
+    changed = changed_hyperparameters(algo, hyperparameters, stored)
     if changed:
         raise ConfigError(
             f"cannot resume {run.path} with different hyperparameters ({', '.join(changed)}): "
@@ -222,7 +381,9 @@ def _resume(
     agent: PolicyOptimizer | None = None
     for path in reversed(run.checkpoints()):  # newest loadable checkpoint; a damaged newest one is skipped
         try:
-            agent = ALGORITHMS[algo].load(path, trusted=True)  # one's own run directory
+            # A checkpoint this machine wrote continues its episodes exactly; one unpacked from an archive
+            # is data from elsewhere, whose pickled env states are never unpickled (fresh episodes).
+            agent = ALGORITHMS[algo].load(path, trusted=run.is_trusted(path))
             break
         except CheckpointError:
             continue

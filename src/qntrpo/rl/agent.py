@@ -44,7 +44,7 @@ from .presets import resolve, saved_hyperparameters
 from .progress import column_names
 from .ray_sampler import RaySampler, connect
 from .sampler import BehaviourPolicy, ParallelSampler, Sampler
-from .steps import PolicyStep, qntrpo_step, trpo_step
+from .steps import PolicyStep, QNTRMDetails, TRPODetails, qntrpo_step, trpo_step
 
 Callback = Callable[[dict[str, Any]], None]
 
@@ -166,6 +166,7 @@ class PolicyOptimizer:
 
     algo: ClassVar[str]
     config_class: ClassVar[type[CommonConfig]]
+    details_class: ClassVar[type[TRPODetails] | type[QNTRMDetails]]
 
     def __init__(self, env: str, seed: int = 0, preset: str | None = None, **hyperparameters: Any):
         check_seed(seed)
@@ -287,6 +288,9 @@ class PolicyOptimizer:
             BehaviourPolicy.from_module(self.policy), self.normalizer, math.ceil(cfg.batch_size / cfg.n_envs)
         )
         sampled = time.perf_counter()
+        usable = batch.size if batch.valid is None else int(batch.valid.sum())
+        if usable < 2:  # every episode dropped: nothing to learn from, and nothing may learn from it
+            return self._skipped(batch, started, sampled, usable)
 
         # 2. Advantages, with V before this iteration's fit. Steps of dropped episodes (non-finite rewards
         # or observations) leave the batch from here on (Batch.flat).
@@ -348,6 +352,36 @@ class PolicyOptimizer:
             entropy=problem.entropy(step.theta),
             fun_evaluations=fun_evaluations,
             fisher_products=fisher_products,
+        )
+
+    def _skipped(self, batch: Batch, started: float, sampled: float, usable: int) -> Iteration:
+        """The iteration of a batch with fewer than two usable samples (its episodes dropped for non-finite
+        rewards or observations): the normalisers, the critic and the policy stay as they were, the steps
+        count, and ``step_reason`` says why nothing was learnt."""
+        self.iteration += 1
+        self.env_steps += batch.size
+        reason = "; ".join(batch.dropped_reasons) or "no episode"
+        step = PolicyStep(
+            FlatParameters.flatten(self.policy),
+            math.nan,
+            math.nan,
+            0.0,
+            False,
+            f"skipped: {usable} usable samples of {batch.size} ({batch.dropped_episodes} episodes dropped: {reason})",
+            0,
+            self.details_class.skipped(),
+        )
+        timings = Timings(sampling=sampled - started, advantages=0.0, value=0.0, policy=0.0, env=batch.env_seconds)
+        return Iteration(
+            self.iteration,
+            self.env_steps,
+            batch,
+            timings,
+            ValueFit(math.nan, math.nan),
+            step,
+            entropy=math.nan,
+            fun_evaluations=0,
+            fisher_products=0,
         )
 
     def policy_step(self, problem: SurrogateProblem) -> PolicyStep:
@@ -499,6 +533,7 @@ class TRPO(PolicyOptimizer):
 
     algo = "trpo"
     config_class = TRPOConfig
+    details_class = TRPODetails
     config: TRPOConfig
 
     def policy_step(self, problem: SurrogateProblem) -> PolicyStep:
@@ -510,6 +545,7 @@ class QNTRPO(PolicyOptimizer):
 
     algo = "qntrpo"
     config_class = QNTRPOConfig
+    details_class = QNTRMDetails
     config: QNTRPOConfig
 
     def policy_step(self, problem: SurrogateProblem) -> PolicyStep:

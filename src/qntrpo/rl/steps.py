@@ -138,6 +138,11 @@ class TRPODetails:
     line_search_steps: int
     step_fraction: float
 
+    @classmethod
+    def skipped(cls) -> TRPODetails:
+        """The details of an iteration whose batch had nothing to step on: no line search."""
+        return cls(0, 0.0)
+
 
 @dataclass(frozen=True)
 class QNTRMDetails:
@@ -157,6 +162,11 @@ class QNTRMDetails:
     steps_dogleg: int
     final_radius: float
     solver_status: str
+
+    @classmethod
+    def skipped(cls) -> QNTRMDetails:
+        """The details of an iteration whose batch had nothing to step on: no inner iteration."""
+        return cls(0, 0, 0, 0, 0, 0, 0, 0, 0, math.nan, "skipped")
 
 
 def _finite(*values: float) -> bool:
