@@ -39,7 +39,7 @@ COLUMNS: tuple[Column, ...] = (
     Column("surrogate_after", "surrogate L after the step"),
     Column("kl", "actual mean KL(π_old ‖ π_new) over the batch (per action dimension with kl_per_action_dim)"),
     Column("step_accepted", "whether the parameters moved"),
-    Column("step_reason", "why a step was rejected or shortened (empty if neither)"),
+    Column("step_reason", "why a step was rejected, shortened or skipped (no usable sample); empty if none"),
     Column("cg_iterations", "conjugate-gradient iterations of the step"),
     Column("line_search_steps", "line-search fractions tried", ("trpo",)),
     Column("step_fraction", "fraction of the full step taken (0 if none)", ("trpo",)),
