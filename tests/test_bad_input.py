@@ -13,7 +13,7 @@ from qntrpo import QNTRPO, TRPO
 from qntrpo.cli import main
 from qntrpo.errors import CheckpointError, ConfigError, flag
 from qntrpo.experiments.spec import load_spec
-from qntrpo.rl.config import CommonConfig, QNTRPOConfig, TRPOConfig
+from qntrpo.rl.config import CommonConfig, QNTRPOConfig, TRPOConfig, parse_int
 from qntrpo_test_envs import UNSUPPORTED
 
 HYPER = {f.name: (f, cls) for cls in (TRPOConfig, QNTRPOConfig) for f in fields(cls)}
@@ -34,11 +34,13 @@ def bad_values(f):
         return TEXT.filter(lambda t: t not in meta["choices"])
     if isinstance(default, int):
         low = meta.get("min", 1)
+        above = [st.integers(meta["max"] + 1, 10**15).map(str)] if "max" in meta else []
         return st.one_of(
             TEXT,
             NON_FINITE,
             st.integers(-(10**6), low - 1).map(str),
             st.floats(0.1, 100).filter(lambda x: not x.is_integer()).map(repr),
+            *above,
         )
     options = [TEXT, NON_FINITE]
     if meta.get("unit"):
@@ -235,3 +237,159 @@ def test_library_errors_name_keyword_arguments_and_the_cli_names_flags(capsys, t
     )
     err = capsys.readouterr().err
     assert code == 2 and "--initial-radius" in err and "initial_radius" not in err and not out.exists()
+
+
+def refusal(capsys, argv):
+    """The one line of stderr with which ``qntrpo ARGV`` is refused, exit status 2 and no traceback."""
+    code = main(argv)
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert code == 2, (argv, err)
+    assert len(lines) == 1 and "Traceback" not in err and lines[0].startswith("qntrpo: error: "), err
+    return lines[0]
+
+
+def train_argv(out, *extra):
+    return ["train", "--env", "CartPole-v1", "--algo", "trpo", "--total-steps", "2048", "--out", str(out), *extra]
+
+
+def test_seeds_beyond_64_bits_are_refused(tmp_path, capsys):
+    """torch's generators take a seed of at most 2**64 - 1; a larger one is refused before any work, from the
+    command line and from Python, and the largest one is read exactly (not through a float) and trains."""
+    out = tmp_path / "run"
+    for seed in (str(2**70), str(2**64), "1e30"):
+        line = refusal(capsys, train_argv(out, "--seed", seed))
+        assert "--seed must be ≤ 18446744073709551615" in line and "64-bit" in line, line
+        assert not out.exists()
+    with pytest.raises(ConfigError, match=r"seed must be ≤ 18446744073709551615 \(2\*\*64 - 1"):
+        QNTRPO("CartPole-v1", seed=2**70)
+    assert parse_int("seed", "18446744073709551615", 0) == 2**64 - 1
+    agent = TRPO("CartPole-v1", seed=2**64 - 1, batch_size=64, n_envs=2, n_workers=1)
+    agent.learn(64)
+    assert agent.env_steps == 64
+    agent.close()
+
+
+@pytest.mark.parametrize(
+    "flags, needle",
+    [
+        (["--batch-size", "100000000000"], "--batch-size must be ≤ 10000000 (a batch is held in memory"),
+        (["--batch-size", "1e11", "--n-envs", "1e11"], "--batch-size must be ≤ 10000000"),
+        (["--n-envs", "100000", "--batch-size", "100000"], "--n-envs must be ≤ 10000 (every env is built"),
+        (["--hidden-sizes", "100000,100000"], "--hidden-sizes must have at most 10000 units in all"),
+        (["--hidden-sizes", "10000000000"], "--hidden-sizes must have at most 10000 units in all"),
+        (["--torch-threads", "2147483648"], "--torch-threads must be ≤ 1024"),
+    ],
+)
+def test_sizes_that_could_not_be_allocated_are_refused(tmp_path, capsys, flags, needle):
+    """A size that would fail allocating mid-run (the batch's arrays, every env, the networks' weights, torch's
+    threads) is refused up front with its documented maximum."""
+    out = tmp_path / "run"
+    assert needle in refusal(capsys, train_argv(out, *flags))
+    assert not out.exists()
+
+
+def test_sizes_that_could_not_be_allocated_are_refused_from_python():
+    with pytest.raises(ConfigError, match="batch_size must be ≤ 10000000"):
+        QNTRPO("CartPole-v1", batch_size=10**11)
+    with pytest.raises(ConfigError, match="hidden_sizes must have at most 10000 units in all"):
+        TRPO("CartPole-v1", hidden_sizes=(100_000, 100_000))
+
+
+@pytest.mark.parametrize(
+    "env_id, needle",
+    [
+        (":", "has no module before the ':'"),
+        (":Foo-v0", "name the module that registers Foo-v0 (module:Foo-v0)"),
+        ("mod:", "has no environment after the ':'"),
+        ("os:", "has no environment after the ':'"),
+        ("a:b:c", "has more than one ':'"),
+        (".rel:X-v0", "'.rel', which is not a module name"),
+    ],
+)
+def test_malformed_module_env_ids_are_refused(tmp_path, capsys, env_id, needle):
+    out = tmp_path / "run"
+    line = refusal(capsys, train_argv(out, f"--env={env_id}"))
+    assert f"environment id {env_id!r}" in line and needle in line, line
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "source, needle",
+    [
+        ("raise RuntimeError('needs a GPU\\nand a display')", "raised RuntimeError: needs a GPU and a display;"),
+        ("import sys\nsys.exit(3)", "raised SystemExit: 3;"),
+        ("1 / 0", "raised ZeroDivisionError: division by zero;"),
+    ],
+)
+def test_env_modules_that_fail_while_importing_are_refused(tmp_path, capsys, monkeypatch, source, needle):
+    """``module:EnvId`` imports the module first; its own error (not an ImportError) is named on one line."""
+    modules = tmp_path / "modules"
+    modules.mkdir()
+    (modules / "qntrpo_failing_envs.py").write_text(source + "\n")
+    monkeypatch.syspath_prepend(str(modules))
+    out = tmp_path / "run"
+    line = refusal(capsys, train_argv(out, "--env", "qntrpo_failing_envs:Failing-v0"))
+    assert "importing module 'qntrpo_failing_envs' for environment 'qntrpo_failing_envs:Failing-v0'" in line, line
+    assert needle in line, line
+    assert not out.exists()
+
+
+@pytest.fixture
+def finished_run(tmp_path, capsys):
+    """A finished run of 64 steps inside a sweep directory: SWEEP/CartPole-v1/trpo/seed-0."""
+    run = tmp_path / "sweep" / "CartPole-v1" / "trpo" / "seed-0"
+    argv = ["train", "--env", "CartPole-v1", "--algo", "trpo", "--total-steps", "64", "--batch-size", "64"]
+    assert main([*argv, "--n-envs", "2", "--out", str(run), "--no-progress"]) == 0
+    capsys.readouterr()
+    return run
+
+
+def test_a_plot_into_a_directory_and_a_report_into_a_file_are_refused(tmp_path, capsys, finished_run):
+    figures = tmp_path / "figures"
+    figures.mkdir()
+    line = refusal(capsys, ["plot", str(finished_run), "--out", str(figures)])
+    assert f"--out {figures} is a directory: give a .png file path" in line, line
+    assert not any(figures.iterdir()) and not list(tmp_path.glob(".figures*"))  # no figure, no temporary
+    blocker = tmp_path / "report.md"
+    blocker.write_text("mine\n")
+    sweep = finished_run.parents[2]
+    line = refusal(capsys, ["report", str(sweep), "--out", str(blocker)])
+    assert f"report directory {blocker} is a file, not a directory: choose another --out" in line, line
+    assert blocker.read_text() == "mine\n" and not (finished_run / "eval.json").exists()  # nothing evaluated
+    spec = tmp_path / "spec.yaml"
+    spec.write_text("envs: [CartPole-v1]\nalgos: [trpo]\nseeds: [0]\ntotal_steps: 64\nbatch_size: 64\n")
+    other = tmp_path / "other-sweep"
+    line = refusal(capsys, ["sweep", str(spec), "--out", str(other), "--report", str(blocker)])
+    assert f"--report {blocker} is a file, not a directory" in line, line
+    assert not other.exists()  # refused before the first run, not after the last
+
+
+class _WritesAFile:
+    """A pickle payload: unpickling it calls open(path, "w"), which creates the file."""
+
+    def __init__(self, path):
+        self.path = str(path)
+
+    def __reduce__(self):
+        return (open, (self.path, "w"))
+
+
+def test_checkpoints_holding_python_objects_are_refused_unlike_truncated_ones(tmp_path, capsys):
+    """A model.pt whose pickle would run code is refused as not qntrpo's, and nothing in it runs; a
+    truncated one is still called corrupt or truncated."""
+    touched = tmp_path / "touched"
+    hostile = tmp_path / "hostile.pt"
+    torch.save({"format": "qntrpo-checkpoint", "format_version": 1, "policy": _WritesAFile(touched)}, hostile)
+    line = refusal(capsys, ["evaluate", str(hostile)])
+    assert "holds Python objects other than tensors and numbers" in line, line
+    assert "qntrpo does not unpickle" in line and "not written by qntrpo" in line, line
+    assert "corrupt" not in line and not touched.exists()
+    agent = TRPO("CartPole-v1", seed=0, batch_size=64, n_envs=2)
+    agent.save(tmp_path / "model.pt")
+    agent.close()
+    data = (tmp_path / "model.pt").read_bytes()
+    truncated = tmp_path / "truncated.pt"
+    truncated.write_bytes(data[: len(data) // 2])
+    line = refusal(capsys, ["evaluate", str(truncated)])
+    assert f"checkpoint {truncated} is corrupt or truncated" in line and "Python objects" not in line, line

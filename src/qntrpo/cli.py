@@ -16,12 +16,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
 from .errors import CheckpointError, ConfigError, SamplerError, WriteError, flag
-from .rl.config import CONFIGS, CommonConfig, QNTRPOConfig, TRPOConfig, parse_int
+from .rl.config import CONFIGS, CommonConfig, QNTRPOConfig, TRPOConfig, check_seed, parse_int
 
 if TYPE_CHECKING:
     from rich.progress import Progress
 
 
+MAX_TORCH_THREADS = 1024  # torch takes more, then OpenMP fails to start them (out of memory at 10⁵) or overflows
 MODEL_HELP = "a run directory (model.pt, else its newest checkpoint), a folder of qntrpo export, or a .pt file"
 
 
@@ -86,7 +87,7 @@ def build_parser() -> Parser:
     train.add_argument(
         "--torch-threads",
         default="1",
-        help="intra-op threads for torch (default 1: the networks are "
+        help="intra-op threads for torch, at most 1024 (default 1: the networks are "
         "small, and more threads than free cores slows every small operation)",
     )
     groups = {
@@ -234,8 +235,11 @@ def _train(args: argparse.Namespace) -> int:
     from .tensorboard import TensorBoardLogger, check_tensorboard, run_log_dir
 
     total_steps = parse_int("total_steps", args.total_steps, 1)
-    seed = parse_int("seed", args.seed, 0)
-    torch.set_num_threads(parse_int("torch_threads", args.torch_threads, 1))
+    seed = check_seed(parse_int("seed", args.seed, 0))  # at most 64 bits, before any work
+    threads = parse_int(
+        "torch_threads", args.torch_threads, 1, MAX_TORCH_THREADS, "more threads than cores only slow torch down"
+    )
+    torch.set_num_threads(threads)
     given = {k[3:]: v for k, v in vars(args).items() if k.startswith("hp_") and v is not None}
     config_class = CONFIGS[args.algo]
     for name in given:
@@ -426,6 +430,8 @@ def _sweep(args: argparse.Namespace) -> int:
     workers = parse_int("workers", args.workers, 1) if args.workers is not None else (os.cpu_count() or 1)
     retries = parse_int("retries", args.retries, 0)
     root = Path(args.out).resolve()
+    if args.report and Path(args.report).exists() and not Path(args.report).is_dir():  # not after the sweep
+        raise ConfigError(f"report {args.report} is a file, not a directory: choose another report", ("report",))
     check_existing(spec.cells, root)
     check_writable_directory(root, "sweep directory")
     root.mkdir(parents=True, exist_ok=True)

@@ -30,11 +30,12 @@ class ConfigError(ValueError):
         self.names = names
 
     def for_cli(self) -> str:
-        """The message with every named setting as its flag (``name=value`` as ``--name value``)."""
+        """The message with every named setting as its flag (``name=value`` as ``--name value``); a name
+        that is part of a path (``/tmp/out/run``, ``out.png``) stays as it is."""
         text = str(self)
         for name in sorted(self.names, key=len, reverse=True):  # longest first: max_kl before kl
-            text = re.sub(rf"(?<![\w-]){re.escape(name)}=(\S+)", rf"{flag(name)} \1", text)
-            text = re.sub(rf"(?<![\w-]){re.escape(name)}(?![\w=])", flag(name), text)
+            text = re.sub(rf"(?<![\w\-/.]){re.escape(name)}=(\S+)", rf"{flag(name)} \1", text)
+            text = re.sub(rf"(?<![\w\-/.]){re.escape(name)}(?![\w=/]|\.\w)", flag(name), text)
         return text
 
 

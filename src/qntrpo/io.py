@@ -138,13 +138,43 @@ def save_checkpoint(path: str | Path, state: dict) -> None:
 
 
 def load_checkpoint(path: str | Path) -> dict:
-    """Load and check a checkpoint; raise CheckpointError with the cause and what to do."""
+    """Load and check a checkpoint; raise CheckpointError with the cause and what to do.
+
+    Nothing is unpickled beyond tensors, numbers and containers (``torch.load(weights_only=True)``): a
+    file whose pickle would build other Python objects, as one made to run code does, is refused as not
+    written by qntrpo, before anything in it is called."""
+    import pickle
+    import re
+    import warnings
+
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"no checkpoint at {path}: give the path of a model.pt or a run directory")
     try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
+        path.open("rb").close()  # what the system refuses (no permission) is no fault of the file
+    except OSError as exc:
+        raise CheckpointError(f"cannot read checkpoint {path}: {exc.strerror or exc}") from None
+    try:
+        with warnings.catch_warnings():  # torch warns of a pickle protocol qntrpo never writes: refused below
+            warnings.filterwarnings("ignore", message="Detected pickle protocol")
+            state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:
+        text = str(exc)
+        if isinstance(exc, pickle.UnpicklingError) and "Weights only load failed" in text:
+            # torch's weights-only unpickler refused the pickle before calling anything in it
+            objects = re.search(r"GLOBAL (\S+)|call reduce for|create new object|Can only build", text)
+            if objects:
+                named = f" ({objects.group(1)})" if objects.group(1) else ""
+                what = f"holds Python objects other than tensors and numbers{named}, which qntrpo does not unpickle"
+            else:  # an instruction the loader does not take (a pickle protocol torch.save never writes)
+                reason = re.search(r"WeightsUnpickler error:\s*([^\n]+)", text)
+                what = "holds a pickle that torch's safe loader cannot read" + (
+                    f" ({reason.group(1).strip()})" if reason else ""
+                )
+            raise CheckpointError(
+                f"checkpoint {path} {what}: it was not written by qntrpo, or it has been tampered with; "
+                f"use a checkpoint qntrpo wrote"
+            ) from None
         raise CheckpointError(
             f"checkpoint {path} is corrupt or truncated ({type(exc).__name__}); "
             f"use an earlier checkpoint from the run's checkpoints/ directory"

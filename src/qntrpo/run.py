@@ -160,6 +160,13 @@ class RunDirectory:
                 f"{self.config_path} holds a JSON {type(config).__name__}, not the object a qntrpo run writes: "
                 f"is {self.path} a qntrpo run directory?"
             )
+        missing = [key for key in ("algo", "env_id", "seed") if key not in config]
+        hyperparameters = config.get("hyperparameters", {})
+        if missing or not isinstance(hyperparameters, dict):
+            problem = f"has no {', '.join(missing)}" if missing else "has hyperparameters that are not an object"
+            raise ConfigError(
+                f"{self.config_path} {problem}, as every qntrpo run's has: is {self.path} a qntrpo run directory?"
+            )
         return config
 
     def foreign_entries(self) -> list[str]:
@@ -170,10 +177,8 @@ class RunDirectory:
         entries = sorted(self.path.iterdir()) if self.path.is_dir() else []
         if any(p.name != ".lock" for p in entries):
             try:
-                config = self.read_config()
+                self.read_config()
             except ConfigError:
-                config = {}
-            if not {"algo", "env_id", "seed"} <= set(config):
                 return [p.name for p in entries if p.name != ".lock" or p.is_symlink()]
         foreign = []
         for entry in entries:
@@ -361,8 +366,6 @@ def _resume(
         )
     stored = saved.get("hyperparameters") or {}
     try:
-        if not isinstance(stored, dict):
-            raise ConfigError(f"hyperparameters must be a JSON object, got {type(stored).__name__}")
         CONFIGS[algo].from_dict(saved_hyperparameters(algo, stored))
     except ConfigError as exc:  # the file's fault, not the command line's: named by its keys, not as flags
         raise ConfigError(

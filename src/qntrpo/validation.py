@@ -1,9 +1,11 @@
 """Range rules of numeric settings, declared once as dataclass field metadata and checked by one function.
 
-A rule is a metadata key: ``min`` (an integer ≥ min), ``positive`` (> 0), ``nonneg`` (≥ 0), ``unit``
-([0, 1]), ``open_unit`` ((0, 1)), ``fraction`` ((0, 1]) or ``above`` (> the value). The solver's options
-(:class:`qntrpo.optim.QNTRMOptions`, :class:`qntrpo.rl.steps.TRPOStepOptions`) declare the rules of their
-fields; the training configs borrow them for the fields that feed a solver, so each rule lives in one place.
+A rule is a metadata key: ``min`` (an integer ≥ min, and ≤ ``max`` where one is given, a size beyond
+which a run could not allocate its arrays, with ``max_reason`` saying so), ``positive`` (> 0), ``nonneg``
+(≥ 0), ``unit`` ([0, 1]), ``open_unit`` ((0, 1)), ``fraction`` ((0, 1]) or ``above`` (> the value). The
+solver's options (:class:`qntrpo.optim.QNTRMOptions`, :class:`qntrpo.rl.steps.TRPOStepOptions`) declare the
+rules of their fields; the training configs borrow them for the fields that feed a solver, so each rule
+lives in one place.
 """
 
 from __future__ import annotations
@@ -25,7 +27,12 @@ def range_problem(name: str, value: Any, meta: Mapping[str, Any]) -> str | None:
     if "min" in meta:
         if isinstance(value, bool) or not isinstance(value, int):
             return f"{name} must be an integer, got {value!r}"
-        return None if value >= meta["min"] else f"{name} must be ≥ {meta['min']}, got {value}"
+        if value < meta["min"]:
+            return f"{name} must be ≥ {meta['min']}, got {value}"
+        if value > meta.get("max", value):
+            reason = f" ({meta['max_reason']})" if "max_reason" in meta else ""
+            return f"{name} must be ≤ {meta['max']}{reason}, got {value}"
+        return None
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return f"{name} must be a number, got {value!r}"
     if not math.isfinite(value):

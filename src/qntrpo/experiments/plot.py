@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import ConfigError
+from ..io import check_writable_directory
 from ..run import RunDirectory
 
 COLORS = {"qntrpo": "tab:red", "trpo": "tab:blue", "sb3-trpo": "tab:green", "sb3-qntrpo": "tab:orange"}
@@ -27,6 +28,14 @@ def load_curves(run_dirs: Sequence[str | Path]) -> dict[str, dict[str, list[pd.D
         label = config.get("label") or config["algo"]
         curves[config["env_id"]][label].append(progress[["iteration", "env_steps", "return_mean"]].dropna())
     return curves
+
+
+def check_plot_path(out: str | Path) -> None:
+    """Refuse, as bad input, a figure path that is a directory or whose directory cannot be written."""
+    out = Path(out)
+    if out.is_dir():
+        raise ConfigError(f"out {out} is a directory: give a .png file path, e.g. {out / 'curves.png'}", ("out",))
+    check_writable_directory(out.parent, "plot directory")
 
 
 def mean_std_curve(
@@ -49,6 +58,7 @@ def plot_runs(
 ) -> Path:
     """One panel per env, return against ``x`` (``"env_steps"`` or ``"iteration"``), ``columns`` panels a row
     (default: all in one row)."""
+    check_plot_path(out)
     import matplotlib
 
     matplotlib.use("Agg")

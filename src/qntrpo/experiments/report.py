@@ -35,7 +35,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import ConfigError
-from ..io import atomic_write_json, atomic_write_text, remove_stale_temporaries
+from ..io import atomic_write_json, atomic_write_text, check_writable_directory, remove_stale_temporaries
 from ..run import RunDirectory
 from .peer import PEERS
 from .spec import parse_grid_label
@@ -279,6 +279,7 @@ def build_report(
     from .plot import plot_runs
 
     root, out = Path(root), Path(out)
+    check_writable_directory(out, "report directory")  # a file in the way is refused before any evaluation
     runs = find_runs(root)
     if cells is not None:
         wanted = set(cells)

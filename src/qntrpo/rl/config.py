@@ -20,6 +20,7 @@ once. TRPO's options carry the config's names; QNTRM, a general-purpose solver, 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import re
@@ -70,6 +71,20 @@ QNTRPO_STEP_SETTINGS = (
 
 RAY_ADDRESS = re.compile(r"auto|[\w.\-]+:\d{1,5}")  # what ray_address takes: auto or host:port
 
+# The largest seed: torch's generators take 64 bits (NumPy's take any size).
+MAX_SEED = 2**64 - 1
+# Sizes beyond which a run cannot allocate what it holds, refused before any work rather than failing
+# mid-run. A batch is held whole: about 3.4 kB a step for CartPole-v1's 4 observations with the default
+# networks (measured), more for larger observations, so 10⁷ steps already take some 34 GB.
+MAX_BATCH_SIZE = 10**7
+MAX_ENVS = 10**4
+MAX_HIDDEN_UNITS = 10**4  # in all layers together: the weights between them grow with the square
+
+
+def _sci(n: int) -> str:
+    """A power of ten as the CLI takes it: 10**7 → ``1e7``."""
+    return f"{n:.0e}".replace("e+0", "e").replace("e+", "e")
+
 
 def _meta(help: str, **kw: Any) -> dict[str, Any]:
     return {"help": help, **kw}
@@ -93,9 +108,24 @@ def _qntrm_meta(help: str, name: str, **kw: Any) -> dict[str, Any]:
 class CommonConfig:
     """Settings shared by TRPO and QNTRPO (only the policy step differs)."""
 
-    batch_size: int = field(default=2048, metadata=_meta("environment steps collected per iteration (N)", min=1))
+    batch_size: int = field(
+        default=2048,
+        metadata=_meta(
+            f"environment steps collected per iteration (N), at most {_sci(MAX_BATCH_SIZE)}",
+            min=1,
+            max=MAX_BATCH_SIZE,
+            max_reason="a batch is held in memory whole, about 3.4 kB a step for CartPole-v1 and more "
+            "for larger observations",
+        ),
+    )
     n_envs: int = field(
-        default=2, metadata=_meta("environments stepped side by side; batch_size/n_envs steps each", min=1)
+        default=2,
+        metadata=_meta(
+            f"environments stepped side by side; batch_size/n_envs steps each; at most {_sci(MAX_ENVS)}",
+            min=1,
+            max=MAX_ENVS,
+            max_reason="every env is built and held in memory",
+        ),
     )
     n_workers: int | None = field(
         default=None,
@@ -130,7 +160,11 @@ class CommonConfig:
     gamma: float = field(default=0.99, metadata=_meta("discount factor γ ∈ [0, 1]", unit=True))
     gae_lambda: float = field(default=0.95, metadata=_meta("GAE parameter λ ∈ [0, 1]", unit=True))
     hidden_sizes: tuple[int, ...] = field(
-        default=(64, 64), metadata=_meta("hidden layer widths of policy and value MLPs, e.g. 64,64")
+        default=(64, 64),
+        metadata=_meta(
+            f"hidden layer widths of policy and value MLPs, e.g. 64,64; at most {_sci(MAX_HIDDEN_UNITS)} units in all",
+            max_units=MAX_HIDDEN_UNITS,
+        ),
     )
     normalize_obs: bool = field(default=True, metadata=_meta("running mean/std observation normalisation"))
     obs_clip: float = field(default=10.0, metadata=_meta("clip normalised observations to ±obs_clip", positive=True))
@@ -561,15 +595,18 @@ def coerce(f: dataclasses.Field[Any], raw: Any) -> Any:
     return raw
 
 
-def parse_int(name: str, raw: Any, minimum: int) -> int:
-    """``raw`` (an int, or a string such as ``"1e6"`` or ``"100_000"``) as an integer ≥ ``minimum``, or
-    ConfigError naming ``name``: the one integer rule of the package (hyperparameters, seeds, step counts)."""
+def parse_int(name: str, raw: Any, minimum: int, maximum: int | None = None, why: str = "") -> int:
+    """``raw`` (an int, or a string such as ``"1e6"`` or ``"100_000"``) as an integer ≥ ``minimum`` (and
+    ≤ ``maximum``, ``why`` saying why), or ConfigError naming ``name``: the one integer rule of the package
+    (hyperparameters, seeds, step counts)."""
     try:
         value = _to_int(raw)
     except (TypeError, ValueError, OverflowError):
         raise ConfigError(f"{name} must be an integer, got {raw!r}", (name,)) from None
     if value < minimum:
         raise ConfigError(f"{name} must be ≥ {minimum}, got {value}", (name,))
+    if maximum is not None and value > maximum:
+        raise ConfigError(f"{name} must be ≤ {maximum}{f' ({why})' if why else ''}, got {value}", (name,))
     return value
 
 
@@ -583,9 +620,14 @@ def check_total_steps(total_steps: Any) -> int:
 
 
 def check_seed(seed: Any) -> int:
-    """A non-negative integer seed, or ConfigError."""
+    """A non-negative integer seed that torch takes (at most :data:`MAX_SEED`, 64 bits), or ConfigError."""
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError(f"seed must be a non-negative integer, got {seed!r}: e.g. seed=0", ("seed",))
+    if seed > MAX_SEED:
+        raise ConfigError(
+            f"seed must be ≤ {MAX_SEED} (2**64 - 1: torch takes 64-bit seeds), got {seed}: e.g. seed=0",
+            ("seed",),
+        )
     return seed
 
 
@@ -599,6 +641,8 @@ def _to_int(raw: Any) -> int:
             return int(raw)
         raise ValueError
     text = str(raw).strip().replace("_", "")
+    with contextlib.suppress(ValueError):  # digits exactly, however many: a seed of 20 digits is no float
+        return int(text)
     value = float(text)
     if not value.is_integer() or not math.isfinite(value):
         raise ValueError
@@ -646,6 +690,12 @@ def _check_field(f: dataclasses.Field[Any], value: Any) -> None:
         if value not in meta["choices"]:
             raise ConfigError(f"{name} must be one of {', '.join(meta['choices'])}, got {value!r}: {fix}", (name,))
         return
+    if "max_units" in meta and isinstance(value, tuple) and sum(value) > meta["max_units"]:
+        raise ConfigError(
+            f"{name} must have at most {meta['max_units']} units in all (the networks' weights grow with "
+            f"the square of their widths), got {','.join(map(str, value))}: {fix}",
+            (name,),
+        )
     if isinstance(f.default, (bool, tuple)):
         return
     problem = range_problem(name, value, meta)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import difflib
 import os
+import re
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -23,18 +24,22 @@ class EnvInfo:
     max_episode_steps: int | None
 
 
+MODULE_NAME = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*")  # an absolute, dotted module name
+
+
 def check_env_id(env_id: str) -> None:
-    """Raise ConfigError for an id Gymnasium does not know, suggesting close names."""
+    """Raise ConfigError for an id Gymnasium does not know, suggesting close names.
+
+    An id ``module:EnvId`` (Gymnasium's form) imports ``module`` first, as :func:`gymnasium.make` does,
+    so that it registers ``EnvId``; a malformed id, or a module that cannot be imported or fails while
+    importing, is refused naming the id and what went wrong.
+    """
     if not isinstance(env_id, str) or not env_id:
         raise ConfigError("env must be a Gymnasium environment id such as Hopper-v5")
+    given = env_id
     if ":" in env_id:  # Gymnasium's "module:EnvId" form: importing the module registers the env
         module, env_id = env_id.split(":", 1)
-        try:
-            import importlib
-
-            importlib.import_module(module)
-        except ImportError as exc:
-            raise ConfigError(f"cannot import module {module!r} for environment {env_id!r}: {exc}") from None
+        _import_env_module(given, module, env_id)
     if env_id in gym.envs.registry:
         return
     close = difflib.get_close_matches(env_id, list(gym.envs.registry), n=3, cutoff=0.6)
@@ -44,6 +49,40 @@ def check_env_id(env_id: str) -> None:
         else "; `python -c 'import gymnasium; gymnasium.pprint_registry()'` lists them"
     )
     raise ConfigError(f"unknown environment id {env_id!r}{hint}")
+
+
+def _import_env_module(given: str, module: str, env_id: str) -> None:
+    """Import ``module`` of the id ``given`` (``module:env_id``), which should register ``env_id``."""
+    form = "give module:EnvId, e.g. my_package.envs:MyEnv-v0, or a registered id such as Hopper-v5"
+    if not module and env_id:
+        raise ConfigError(
+            f"environment id {given!r} has no module before the ':': name the module that registers {env_id} "
+            f"(module:{env_id}), or drop the ':' if it is registered already"
+        )
+    if not module:
+        raise ConfigError(f"environment id {given!r} has no module before the ':': {form}")
+    if not env_id:
+        raise ConfigError(f"environment id {given!r} has no environment after the ':': {form}")
+    if ":" in env_id:
+        raise ConfigError(f"environment id {given!r} has more than one ':': {form}")
+    if not MODULE_NAME.fullmatch(module):
+        raise ConfigError(f"environment id {given!r} names {module!r}, which is not a module name: {form}")
+    import importlib
+
+    try:
+        importlib.import_module(module)
+    except ImportError as exc:
+        raise ConfigError(f"cannot import module {module!r} for environment {env_id!r}: {_one_line(exc)}") from None
+    except (Exception, SystemExit) as exc:  # the module's own code failed: a bug or a missing resource there
+        raise ConfigError(
+            f"importing module {module!r} for environment {given!r} raised {type(exc).__name__}: "
+            f"{_one_line(exc)}; fix the module, or what it needs, and try again"
+        ) from None
+
+
+def _one_line(exc: BaseException) -> str:
+    """An exception's message on one line (a module's error may span several)."""
+    return " ".join(str(exc).split()) or "(no message)"
 
 
 def make_env(env_id: str, render_mode: str | None = None) -> gym.Env:
