@@ -381,7 +381,7 @@ def test_a_report_over_several_tasks_draws_them_side_by_side_against_iterations(
 def test_a_sweep_extended_in_stages_equals_one_run_straight_through_and_survives_pack_and_unpack(
     tmp_path, finished_sweep
 ):
-    from test_reliability import assert_same_run
+    from test_reliability import assert_same_run, comparable
 
     staged, straight = tmp_path / "staged", finished_sweep
     spec = write_spec(tmp_path, steps=1024)
@@ -406,13 +406,22 @@ def test_a_sweep_extended_in_stages_equals_one_run_straight_through_and_survives
     metrics = json.loads((tmp_path / "report" / "metrics.json").read_text())
     assert json.loads((again / "metrics.json").read_text()) == metrics and metrics["CartPole-v1"]["trpo"]
     assert text(again) == text(tmp_path / "report")
-    # The carried stage goes on where it stopped, to the run straight through.
-    res = _sweep(spec, carried)
-    assert sorted(line.split()[0] for line in res.stdout.splitlines() if "(attempts" in line) == ["done"] * 4
+    # The stage goes on where it stopped. Resumed from its own checkpoints, it ends as the run straight
+    # through. Carried, its checkpoints are data from elsewhere (qntrpo unpack marks them): their pickled
+    # CartPole states are never unpickled, so the carried runs go on with the same networks, normalisers
+    # and random state but fresh episodes — the run straight through up to the stage, their own after it.
+    for directory in (staged, carried):
+        res = _sweep(spec, directory)
+        assert sorted(line.split()[0] for line in res.stdout.splitlines() if "(attempts" in line) == ["done"] * 4
     for label in ("trpo", "qntrpo-kl"):
         for seed in (0, 1):
             run = Path("CartPole-v1") / label / f"seed-{seed}"
-            assert_same_run(straight / run, carried / run)
+            assert_same_run(straight / run, staged / run)
+            ours, theirs = comparable(straight / run), comparable(carried / run)
+            assert list(theirs["env_steps"]) == list(ours["env_steps"])
+            stage = ours["env_steps"] <= 512
+            pd.testing.assert_frame_equal(theirs[stage], ours[stage], check_exact=True)
+            assert not theirs[~stage].equals(ours[~stage])  # the episodes in the carried env states were not used
     # A damaged archive is refused in one line, and nothing is unpacked.
     import gzip
     import io

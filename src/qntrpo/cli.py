@@ -229,6 +229,7 @@ def build_parser() -> Parser:
 def _train(args: argparse.Namespace) -> int:
     import torch
 
+    from .experiments.spec import check_name
     from .rl.envs import check_env_id
     from .rl.presets import resolve
     from .run import execute_run, prepare_run
@@ -236,6 +237,8 @@ def _train(args: argparse.Namespace) -> int:
 
     total_steps = parse_int("total_steps", args.total_steps, 1)
     seed = check_seed(parse_int("seed", args.seed, 0))  # at most 64 bits, before any work
+    if args.label is not None:  # a name in reports and in TensorBoard's log path, never a path
+        check_name(args.label, "--label")
     threads = parse_int(
         "torch_threads", args.torch_threads, 1, MAX_TORCH_THREADS, "more threads than cores only slow torch down"
     )
@@ -480,7 +483,7 @@ def _report(args: argparse.Namespace) -> int:
     spec_path = Path(args.spec) if args.spec else Path(args.sweep_dir) / "spec.yaml"
     cells, title = None, None
     if spec_path.exists():
-        spec = load_spec(spec_path)
+        spec = load_spec(spec_path, import_envs=False)  # read, never run: its env modules are not imported
         budgets, thresholds, episodes = spec.budgets, spec.thresholds, spec.eval_episodes
         if args.spec:  # the spec's runs only: the directory may hold those of other specs
             cells, title = spec.run_keys(), spec_path.stem

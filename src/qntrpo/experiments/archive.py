@@ -7,28 +7,87 @@ normalisation statistics (the latest checkpoint while unfinished). Intermediate 
 left out, and the sweep's ``spec.yaml`` is kept. ``qntrpo unpack FILE --out DIR`` rebuilds a directory
 tree that ``qntrpo report`` reads and ``qntrpo sweep`` resumes or extends.
 
-``MANIFEST.json`` inside the archive lists every member with its size and SHA-256; unpacking checks each,
-writes only the members it lists (relative paths inside the tree, nothing else), and refuses a damaged or
-foreign archive with one line before anything is written.
+An archive may come from anyone, so unpacking reads it as data and trusts nothing in it:
+
+* ``MANIFEST.json`` must be its first member (at most :data:`MANIFEST_LIMIT` bytes), and is checked whole
+  before any other member is read: its format and version, its runs (each path ``<env>/<label>/seed-<s>``
+  listed once, env and label safe names as in a spec, :func:`~qntrpo.experiments.spec.name_problem`), its
+  files (each with its size and SHA-256; at most :data:`ARCHIVE_LIMIT` bytes together). Only the names a
+  pack writes are accepted: ``spec.yaml`` and, inside a listed run, ``config.json``, ``progress.csv``,
+  ``eval.json``, ``checkpoints/iter-NNNNNN.pt``, ``model.zip`` and ``model-vecnormalize.pkl``. Every run
+  has its ``config.json``, and a finished one its final state.
+* The archive is read as one stream, never further than its manifest accounts for (a tar's own headers
+  included): each member must be a regular file its manifest lists, of the size it lists (compared with
+  the member's header before its bytes are read), and is copied in chunks, hashed as it goes, into a
+  staging directory next to ``DIR``, never held whole in memory.
+* Only a complete, checked tree is moved into place, in one rename; any refusal removes the staging
+  directory, so a refused archive leaves nothing behind. Every refusal is one line.
+* The model and checkpoint files of every unpacked run are marked as from elsewhere
+  (:meth:`~qntrpo.run.RunDirectory.mark_untrusted`): qntrpo never unpickles what they carry. A qntrpo
+  checkpoint's pickled env states are left out when it is resumed (its episodes start afresh); a peer's
+  ``model.zip`` and VecNormalize statistics, pickles through and through, are not loaded at all (its
+  report uses the packed ``eval.json``).
 """
 
 from __future__ import annotations
 
+import contextlib
+import gzip
 import hashlib
 import io
 import json
+import os
+import re
+import shutil
 import tarfile
-from pathlib import Path, PurePosixPath
-from typing import Any
+import tempfile
+import zlib
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any, BinaryIO, NoReturn, cast
 
 from ..errors import ConfigError
-from ..io import atomic_write_bytes
+from ..io import DIRECTORY_MODE, atomic_write_bytes, check_writable_directory
 from ..run import RunDirectory
-from .peer import PEERS
+from .peer import CHECKPOINT_FILES, PEERS
+from .spec import name_problem
 
 FORMAT, VERSION = "qntrpo-sweep-archive", 1
 PEER_FILES = ("model.zip", "model-vecnormalize.pkl")
-PEER_CHECKPOINTS = ("checkpoints/latest.zip", "checkpoints/latest-vecnormalize.pkl")
+PEER_CHECKPOINTS = CHECKPOINT_FILES  # a peer's latest checkpoint, which pack stores as its PEER_FILES
+RUN_FILES = ("config.json", "progress.csv", "eval.json", *PEER_FILES)  # and checkpoints/iter-NNNNNN.pt
+REPORT_FILES = ("config.json", "progress.csv", "eval.json")  # plain data; a run's other files are its state
+CHECKPOINT_MEMBER = re.compile(r"checkpoints/iter-\d{6,9}\.pt")
+MANIFEST_LIMIT = 4 * 2**20  # bytes of MANIFEST.json (a pack of a thousand runs writes some 300 kB)
+ARCHIVE_LIMIT = 4 * 2**30  # bytes of all the files an archive lists, together
+_CHUNK = 2**20  # bytes copied at a time
+_HEADER_ALLOWANCE = 4096  # bytes of tar headers per member: its own, and a PAX header for a long name
+_SLACK = 2**16  # the end-of-archive blocks and the tar stream's read-ahead
+_SHA256 = re.compile(r"[0-9a-f]{64}")
+_SEED = re.compile(r"seed-(0|[1-9]\d{0,9})")
+_MANIFEST_KEYS = ("format", "version", "runs", "files")
+
+
+def run_path_problem(path: str) -> str | None:
+    """What is wrong with ``path`` as the path of a run inside a sweep directory (a phrase such as ``has the
+    label '..', not a safe name (...)``), or None: it must be ``<env>/<label>/seed-<s>``, env and label safe
+    names as in a spec (:func:`~qntrpo.experiments.spec.name_problem`), ``s`` a non-negative integer."""
+    parts = path.split("/")
+    if len(parts) != 3:
+        return "is not of the form <env>/<label>/seed-<s>"
+    for what, name in zip(("env", "label"), parts[:2]):
+        if (problem := name_problem(name)) is not None:
+            return f"has the {what} {_shown(name)}, not a safe name ({problem})"
+    if not _SEED.fullmatch(parts[2]):
+        return f"ends in {_shown(parts[2])}, not seed-<s> with s a non-negative integer"
+    return None
+
+
+def _shown(name: object) -> str:
+    """A name from an archive as a message shows it: quoted and escaped (one line), cut short."""
+    text = repr(name)
+    return text if len(text) <= 80 else text[:76] + "...'"
 
 
 def _run_members(run: RunDirectory) -> dict[str, Path]:
@@ -55,9 +114,17 @@ def pack(sweep_dir: str | Path, out: str | Path) -> dict[str, Any]:
     entries = []
     for run in runs:
         prefix = run.path.relative_to(root).as_posix()
+        if (problem := run_path_problem(prefix)) is not None:  # unpack would refuse the archive
+            raise ConfigError(f"cannot pack {run.path}: its path {prefix!r} {problem}; rename it or move it away")
         for name, path in _run_members(run).items():
             files[f"{prefix}/{name}"] = path.read_bytes()
         entries.append({"path": prefix, "complete": run.is_complete()})
+    total = sum(len(data) for data in files.values())
+    if total > ARCHIVE_LIMIT:
+        raise ConfigError(
+            f"the runs of {root} hold {total / 2**30:.1f} GiB, more than an archive may "
+            f"(ARCHIVE_LIMIT, {ARCHIVE_LIMIT / 2**30:.0f} GiB): pack fewer runs at a time"
+        )
     manifest = {
         "format": FORMAT,
         "version": VERSION,
@@ -77,61 +144,284 @@ def pack(sweep_dir: str | Path, out: str | Path) -> dict[str, Any]:
     return {"runs": len(runs), "bytes": size, "bytes_per_run": size / len(runs)}
 
 
-def _read(archive: Path) -> tuple[dict[str, Any], dict[str, bytes]]:
-    damaged = f"archive {archive} is damaged or not a qntrpo sweep archive"
+class _Refuse:
+    """The refusal of one archive as damaged or foreign, in one line naming the problem."""
+
+    def __init__(self, archive: Path):
+        self.archive = archive
+
+    def __call__(self, problem: str) -> NoReturn:
+        raise ConfigError(
+            f"archive {self.archive} is damaged or not a qntrpo sweep archive ({problem}): "
+            "make it again with qntrpo pack"
+        )
+
+
+@dataclass
+class _Run:
+    """A run its manifest lists: whether it finished, and its files (names relative to the run)."""
+
+    complete: bool
+    files: set[str] = field(default_factory=set)
+
+    def checkpoints(self) -> list[str]:
+        return [name for name in self.files if CHECKPOINT_MEMBER.fullmatch(name)]
+
+    def peer_files(self) -> list[str]:
+        return [name for name in PEER_FILES if name in self.files]
+
+
+def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """A JSON object's keys, each once (``json.loads`` would keep the last of a key given twice)."""
+    keys = [key for key, _ in pairs]
+    if len(set(keys)) != len(keys):
+        raise ValueError(f"the key {_shown(next(k for k in keys if keys.count(k) > 1))} is given twice")
+    return dict(pairs)
+
+
+def _check_manifest(manifest: Any, refuse: _Refuse) -> tuple[dict[str, dict[str, Any]], dict[str, _Run]]:
+    """Check a manifest whole, before anything is written; return its files (name → size and sha256) and
+    its runs (path → :class:`_Run`). What it promises the members themselves are is checked as they come."""
+    if not isinstance(manifest, dict):
+        refuse(f"its MANIFEST.json holds a JSON {type(manifest).__name__}, not an object")
+    if manifest.get("format") != FORMAT:
+        refuse(f"its MANIFEST.json names the format {_shown(manifest.get('format'))}, not {FORMAT!r}")
+    version = manifest.get("version")
+    if isinstance(version, bool) or not isinstance(version, int) or version < 1:
+        refuse(f"its MANIFEST.json gives the version {_shown(version)}, not a positive integer")
+    if version > VERSION:
+        raise ConfigError(
+            f"archive {refuse.archive} has format version {version}, newer than this qntrpo reads ({VERSION}): "
+            "upgrade qntrpo"
+        )
+    if missing := [key for key in _MANIFEST_KEYS if key not in manifest]:
+        refuse(f"its MANIFEST.json has no {missing[0]!r}")
+    if unknown := sorted(set(manifest) - set(_MANIFEST_KEYS)):
+        refuse(f"its MANIFEST.json has the unknown key {_shown(unknown[0])}")
+    if not isinstance(manifest["runs"], list) or not manifest["runs"]:
+        refuse("its MANIFEST.json's runs is not a non-empty list")
+    runs: dict[str, _Run] = {}
+    for entry in manifest["runs"]:
+        if not isinstance(entry, dict) or sorted(entry) != ["complete", "path"]:
+            refuse(f"its MANIFEST.json lists the run {_shown(entry)}, not an object of path and complete")
+        path, complete = entry["path"], entry["complete"]
+        if not isinstance(path, str) or not isinstance(complete, bool):
+            refuse(f"its MANIFEST.json lists a run with path {_shown(path)} and complete {_shown(complete)}")
+        if (problem := run_path_problem(path)) is not None:
+            refuse(f"its run path {_shown(path)} {problem}")
+        if path in runs:
+            refuse(f"its MANIFEST.json lists the run {path!r} twice")
+        runs[path] = _Run(complete)
+    files = manifest["files"]
+    if not isinstance(files, dict):
+        refuse("its MANIFEST.json's files is not an object of file name → size and sha256")
+    for name, entry in files.items():
+        if not isinstance(entry, dict) or sorted(entry) != ["sha256", "size"]:
+            refuse(f"its MANIFEST.json lists {_shown(name)} as {_shown(entry)}, not an object of size and sha256")
+        size, digest = entry["size"], entry["sha256"]
+        if isinstance(size, bool) or not isinstance(size, int) or size < 0:
+            refuse(f"its MANIFEST.json gives {_shown(name)} the size {_shown(size)}, not a non-negative integer")
+        if not isinstance(digest, str) or not _SHA256.fullmatch(digest):
+            refuse(f"its MANIFEST.json gives {_shown(name)} the sha256 {_shown(digest)}, not 64 hexadecimal digits")
+        if name == "spec.yaml":
+            continue
+        *parts, rest = name.split("/", 3)
+        run = runs.get("/".join(parts)) if len(parts) == 3 else None
+        if run is None:
+            refuse(f"its member {_shown(name)} is neither spec.yaml nor inside a run its MANIFEST.json lists")
+        if rest not in RUN_FILES and not CHECKPOINT_MEMBER.fullmatch(rest):
+            refuse(
+                f"its member {_shown(name)} is not a file qntrpo pack writes (a run's config.json, progress.csv, "
+                "eval.json, checkpoints/iter-NNNNNN.pt, model.zip or model-vecnormalize.pkl)"
+            )
+        run.files.add(rest)
+    total = sum(entry["size"] for entry in files.values())
+    if total > ARCHIVE_LIMIT:
+        raise ConfigError(
+            f"archive {refuse.archive} lists {total / 2**30:.1f} GiB of files, more than qntrpo unpacks "
+            f"(ARCHIVE_LIMIT, {ARCHIVE_LIMIT / 2**30:.0f} GiB): pack the sweep in parts"
+        )
+    for path, run in runs.items():
+        if "config.json" not in run.files:
+            refuse(f"its run {path!r} has no config.json")
+        if len(run.peer_files()) == 1:
+            refuse(f"its run {path!r} has {run.peer_files()[0]} without the other of {' and '.join(PEER_FILES)}")
+        if run.peer_files() and run.checkpoints():
+            refuse(f"its run {path!r} holds both a peer's model.zip and qntrpo checkpoints")
+        if run.complete and not run.peer_files() and not run.checkpoints():
+            refuse(
+                f"its run {path!r} is listed as complete but holds no final state (a checkpoint, or "
+                f"{' and '.join(PEER_FILES)})"
+            )
+    return files, runs
+
+
+class _Bounded:
+    """A binary stream that refuses to give more than ``limit`` bytes in all: the decompressed archive,
+    which the tar reader then never reads further than its manifest accounts for (tarfile reads a PAX or GNU
+    long-name header whole, whatever size it claims)."""
+
+    def __init__(self, raw: BinaryIO, limit: int, refuse: _Refuse):
+        self.raw, self.limit, self.given, self.refuse = raw, limit, 0, refuse
+
+    def read(self, size: int = -1) -> bytes:
+        left = self.limit - self.given + 1  # one byte more than allowed shows there is more
+        data = self.raw.read(left if size < 0 else min(size, left))
+        self.given += len(data)
+        if self.given > self.limit:
+            self.refuse("it holds more data than its MANIFEST.json lists")
+        return data
+
+
+@contextlib.contextmanager
+def _reading(archive: Path, refuse: _Refuse) -> Iterator[tuple[tarfile.TarFile, _Bounded]]:
+    """The archive as a tar stream over its bounded, decompressed bytes; a failure to read it is refused
+    in one line (a damaged one as damaged)."""
     try:
-        with tarfile.open(archive, mode="r:gz") as tar:
-            contents = {}
-            for member in tar.getmembers():
-                if not member.isfile():
-                    raise ConfigError(
-                        f"{damaged} (member {member.name!r} is not a file): make it again with qntrpo pack"
-                    )
-                handle = tar.extractfile(member)
-                assert handle is not None
-                contents[member.name] = handle.read()
+        with open(archive, "rb") as raw, gzip.GzipFile(fileobj=raw, mode="rb") as unzipped:
+            bounded = _Bounded(cast(BinaryIO, unzipped), MANIFEST_LIMIT + _SLACK, refuse)
+            with tarfile.open(fileobj=cast(BinaryIO, bounded), mode="r|") as tar:
+                yield tar, bounded
+    except (tarfile.TarError, EOFError, zlib.error, gzip.BadGzipFile) as exc:
+        refuse(f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'no detail'}")
     except OSError as exc:
         raise ConfigError(f"cannot read archive {archive}: {exc.strerror or exc}") from None
-    except (tarfile.TarError, EOFError) as exc:
-        raise ConfigError(f"{damaged} ({type(exc).__name__}: {exc}): make it again with qntrpo pack") from None
+
+
+@contextlib.contextmanager
+def _writing(path: Path) -> Iterator[None]:
+    """Refuse in one line a write that fails (nothing stays behind: the caller removes what it made)."""
     try:
-        manifest = json.loads(contents.pop("MANIFEST.json"))
-        listed = manifest["files"]
-        if manifest.get("format") != FORMAT:
-            raise ValueError("not a sweep archive")
-    except (KeyError, ValueError, TypeError) as exc:
-        raise ConfigError(f"{damaged} (no valid MANIFEST.json: {exc})") from None
-    if not isinstance(manifest.get("version"), int) or manifest["version"] > VERSION:
+        yield
+    except OSError as exc:
         raise ConfigError(
-            f"archive {archive} has format version {manifest.get('version')!r}, newer than this "
-            f"qntrpo reads ({VERSION}): upgrade qntrpo"
-        )
-    if set(listed) != set(contents):
-        raise ConfigError(f"{damaged} (its members are not those its manifest lists): make it again with qntrpo pack")
-    for name, data in contents.items():
-        parts = PurePosixPath(name).parts
-        if PurePosixPath(name).is_absolute() or ".." in parts or not parts:
-            raise ConfigError(f"{damaged} (member {name!r} would land outside the directory)")
-        if hashlib.sha256(data).hexdigest() != listed[name]["sha256"]:
-            raise ConfigError(f"{damaged} ({name} does not match its checksum): make it again with qntrpo pack")
-    return manifest, contents
+            f"cannot write {path}: {exc.strerror or exc}; nothing was unpacked: free some space or choose another out",
+            ("out",),
+        ) from None
+
+
+def _read_manifest(tar: tarfile.TarFile, refuse: _Refuse) -> Any:
+    first = tar.next()
+    if first is None or first.name != "MANIFEST.json":
+        refuse(f"its first member is {_shown(first and first.name)}, not MANIFEST.json")
+    if first.type not in (tarfile.REGTYPE, tarfile.AREGTYPE):
+        refuse("its MANIFEST.json is not a regular file")
+    if first.size > MANIFEST_LIMIT:
+        refuse(f"its MANIFEST.json is {first.size} bytes, more than a manifest may be ({MANIFEST_LIMIT})")
+    handle = tar.extractfile(first)
+    assert handle is not None
+    try:
+        return json.loads(handle.read(), object_pairs_hook=_no_duplicates)
+    except ValueError as exc:  # a JSONDecodeError, a UnicodeDecodeError, a key given twice
+        refuse(f"its MANIFEST.json is not valid JSON: {str(exc).splitlines()[0]}")
+
+
+def _copy_members(tar: tarfile.TarFile, files: dict[str, dict[str, Any]], staging: Path, refuse: _Refuse) -> None:
+    """Copy every member after the manifest into ``staging``, each checked against the manifest."""
+    seen: set[str] = set()
+    while (member := tar.next()) is not None:
+        name = member.name
+        if name not in files:
+            refuse(f"its member {_shown(name)} is not one its MANIFEST.json lists")
+        if name in seen:
+            refuse(f"its member {name!r} appears twice")
+        seen.add(name)
+        if member.type not in (tarfile.REGTYPE, tarfile.AREGTYPE) or member.sparse is not None:
+            refuse(f"its member {name!r} is not a regular file")  # a link, a directory, a device, a sparse file
+        if member.size != files[name]["size"]:  # from the header, before a byte of it is read
+            refuse(f"its member {name!r} holds {member.size} bytes, its MANIFEST.json lists {files[name]['size']}")
+        handle = tar.extractfile(member)
+        assert handle is not None
+        if _copy(handle, staging / name) != files[name]["sha256"]:
+            refuse(f"{name} does not match its checksum")
+    if missing := sorted(set(files) - seen):
+        refuse(f"{len(missing)} of the files its MANIFEST.json lists are missing, {missing[0]!r} among them")
+
+
+def _copy(source: IO[bytes], target: Path) -> str:
+    """Copy ``source`` to the new file ``target`` in chunks; return the SHA-256 of what was copied. Only the
+    writes are refused as writes: a read that fails is the archive's failure (:func:`_reading`)."""
+    digest = hashlib.sha256()
+    with _writing(target):
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(target, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # as open() makes files
+    with os.fdopen(fd, "wb") as out:
+        while chunk := source.read(_CHUNK):
+            digest.update(chunk)
+            with _writing(target):
+                out.write(chunk)
+        with _writing(target):
+            out.flush()
+            os.fsync(out.fileno())
+    return digest.hexdigest()
+
+
+def _finish(staging: Path, runs: dict[str, _Run], refuse: _Refuse) -> None:
+    """Make every unpacked run in ``staging`` what a report reads and a sweep resumes, and mark its state
+    files as from elsewhere."""
+    for path, listed in runs.items():
+        run = RunDirectory(staging / path)
+        try:
+            config = json.loads(run.config_path.read_bytes())
+        except ValueError:
+            refuse(f"{path}/config.json is not valid JSON")
+        algo = config.get("algo") if isinstance(config, dict) else None
+        if not isinstance(algo, str):
+            refuse(f"{path}/config.json names no algorithm")
+        peer = algo in PEERS
+        if listed.checkpoints() if peer else listed.peer_files():
+            refuse(f"its run {path!r} is an {_shown(algo)} run but holds the final state of another kind of run")
+        with _writing(run.path):
+            if peer and listed.peer_files():
+                run.checkpoint_dir.mkdir(exist_ok=True)
+                for name, checkpoint in zip(PEER_FILES, PEER_CHECKPOINTS):
+                    if listed.complete:  # a finished peer run is extended from its final state
+                        shutil.copyfile(run.path / name, run.path / checkpoint)
+                    else:  # an unfinished one was packed from its latest checkpoint: back where it was
+                        os.rename(run.path / name, run.path / checkpoint)
+            elif not peer and listed.complete:  # a finished qntrpo run: model.pt is its newest checkpoint
+                shutil.copyfile(run.checkpoints()[-1], run.model_path)
+        state = [p.relative_to(run.path).as_posix() for p in run.path.rglob("*") if p.is_file()]
+        run.mark_untrusted([name for name in state if name not in REPORT_FILES])
 
 
 def unpack(archive: str | Path, out: str | Path) -> dict[str, Any]:
-    """Rebuild the sweep directory tree of ``archive`` in ``out`` (new or empty); return what it held."""
-    archive, out = Path(archive), Path(out)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        raise ConfigError(f"{out} exists and is not an empty directory: unpack into a new directory", ("out",))
-    manifest, contents = _read(archive)
-    for name, data in contents.items():
-        atomic_write_bytes(out / name, data)
-    for run in manifest["runs"]:
-        path = out / run["path"]
-        if not run["complete"]:
-            continue
-        if (path / "model.zip").exists():  # a finished sb3-trpo run resumes (is extended) from its final state
-            for name, source in zip(PEER_CHECKPOINTS, PEER_FILES):
-                atomic_write_bytes(path / name, (path / source).read_bytes())
-        else:  # a finished qntrpo run: model.pt is its newest checkpoint
-            atomic_write_bytes(path / "model.pt", RunDirectory(path).checkpoints()[-1].read_bytes())
-    return {"runs": len(manifest["runs"]), "bytes": archive.stat().st_size}
+    """Rebuild the sweep directory tree of ``archive`` in ``out`` (new or empty); return what it held.
+
+    Every check of the module docstring runs before the tree appears at ``out``; a refusal (a
+    ``ConfigError`` of one line) leaves nothing behind, neither ``out`` nor a staging directory.
+    """
+    archive, given = Path(archive), Path(out)
+    out = Path(os.path.abspath(given))  # its parent is where the staging directory goes
+    if given.is_symlink():
+        raise ConfigError(f"{given} is a symbolic link: unpack into a new directory", ("out",))
+    if given.exists() and (not given.is_dir() or any(given.iterdir())):
+        raise ConfigError(f"{given} exists and is not an empty directory: unpack into a new directory", ("out",))
+    check_writable_directory(out, "unpack directory")
+    refuse = _Refuse(archive)
+    parents: list[Path] = []  # the parents of out this call made, removed again if it fails
+    staging: Path | None = None
+    try:
+        with _reading(archive, refuse) as (tar, bounded):
+            files, runs = _check_manifest(_read_manifest(tar, refuse), refuse)
+            blocks = sum(-(-entry["size"] // tarfile.BLOCKSIZE) * tarfile.BLOCKSIZE for entry in files.values())
+            bounded.limit = bounded.given + blocks + _HEADER_ALLOWANCE * len(files) + _SLACK
+            with _writing(out.parent):
+                for parent in reversed(out.parents):
+                    if not parent.exists():
+                        parent.mkdir()
+                        parents.append(parent)
+                staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".unpacking"))
+            _copy_members(tar, files, staging, refuse)
+        _finish(staging, runs, refuse)
+        with _writing(out):
+            staging.chmod(DIRECTORY_MODE)  # as a directory made by hand would be, not mkdtemp's 0700
+            os.replace(staging, out)  # over an empty directory too, atomically
+    except BaseException:
+        if staging is not None:
+            shutil.rmtree(staging, ignore_errors=True)  # ours, made by mkdtemp: nobody else writes there
+        for parent in reversed(parents):
+            with contextlib.suppress(OSError):  # not empty: another process put something there meanwhile
+                parent.rmdir()
+        raise
+    return {"runs": len(runs), "bytes": archive.stat().st_size}

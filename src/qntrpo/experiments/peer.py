@@ -8,8 +8,14 @@ default 0.01. For envs the zoo does not tune, the same values apply.
 
 The run directory has the same layout as a qntrpo run: ``config.json``, ``progress.csv`` (one row per
 rollout: env steps, batch-mean training return, wall time, and every ``eval_every`` iterations a
-deterministic evaluation), ``checkpoints/`` and, when finished, ``model.zip`` + ``vecnormalize.pkl``.
+deterministic evaluation), ``checkpoints/`` and, when finished, ``model.zip`` + ``model-vecnormalize.pkl``.
 ``--resume`` continues from the newest checkpoint. Run as ``python -m qntrpo.experiments.peer``.
+
+SB3's ``model.zip`` holds cloudpickled objects and the VecNormalize statistics are a pickle: loading either
+runs whatever code its maker put in. So they are loaded only from runs made on this machine; a run unpacked
+from an archive (``qntrpo unpack`` marks its files, :meth:`~qntrpo.run.RunDirectory.is_trusted`) is
+neither evaluated nor resumed, and is refused in one line (:func:`check_loadable`). Its report reads the
+packed ``eval.json``.
 """
 
 from __future__ import annotations
@@ -45,6 +51,7 @@ ZOO_OVERRIDES = {"HalfCheetah": {"target_kl": 0.04}}
 
 
 PEERS = ("sb3-trpo", "sb3-qntrpo")
+CHECKPOINT_FILES = ("checkpoints/latest.zip", "checkpoints/latest-vecnormalize.pkl")  # what --resume loads
 
 
 def peer_class(algo: str) -> Any:
@@ -96,11 +103,28 @@ def _save_state(model, vecnorm, directory: Path, stem: str) -> None:
     atomic_write_bytes(directory / f"{stem}-vecnormalize.pkl", pickle.dumps(vecnorm))
 
 
+def check_loadable(run_dir: str | Path, names: tuple[str, ...], doing: str) -> None:
+    """Refuse, in one line, to load the files ``names`` of a peer run (pickles) if any came from elsewhere
+    (:meth:`~qntrpo.run.RunDirectory.is_trusted`); ``doing`` says what was asked (``evaluate``)."""
+    from ..run import RunDirectory
+
+    run = RunDirectory(run_dir)
+    if all(run.is_trusted(run.path / name) for name in names):
+        return
+    raise ConfigError(
+        f"cannot {doing} {run.path}: it came from an archive, and its {names[0]} and VecNormalize statistics are "
+        "pickles, which qntrpo does not load from elsewhere; a report reads its packed eval.json instead when "
+        f"that holds as many episodes (the spec's eval_episodes), or rerun it here: remove {run.path} and sweep again"
+    )
+
+
 def evaluate_peer(run_dir: str | Path, episodes: int, seed: int = 1_000_003) -> list[float]:
-    """Deterministic returns of a finished peer run, with its normalisation statistics frozen."""
+    """Deterministic returns of a finished peer run, with its normalisation statistics frozen. A run
+    unpacked from an archive is refused (:func:`check_loadable`): its files are never unpickled."""
     import pickle
 
     run_dir = Path(run_dir)
+    check_loadable(run_dir, ("model.zip", "model-vecnormalize.pkl"), "evaluate")
     config = json.loads((run_dir / "config.json").read_text())
     env_id, algorithm = config["env_id"], peer_class(config["algo"])
     vecnorm = pickle.loads((run_dir / "model-vecnormalize.pkl").read_bytes())
@@ -155,14 +179,20 @@ def main(argv: list[str] | None = None) -> int:
         parser.add_argument("--" + key.replace("_", "-"), default=None, help="sb3-qntrpo's policy step")
     args = parser.parse_args(argv)
     step = {key: getattr(args, key) for key in step_settings if getattr(args, key) is not None}
+    from ..run import RunDirectory
+
+    run = RunDirectory(args.out)
     try:
         _require_sb3()
+        if args.resume:  # before anything is built: a run from elsewhere is not unpickled
+            check_loadable(args.out, CHECKPOINT_FILES, "resume")
         if step and args.algo != "sb3-qntrpo":
             raise ConfigError(f"{', '.join(map(flag, step))}: settings of --algo sb3-qntrpo, not of {args.algo}")
         if step:  # checked and converted as the class checks them, from its (the paper's) defaults, before any work
             paper = PRESETS["paper"].resolve("qntrpo", args.env)
             config = QNTRPOConfig.from_dict({**{k: v for k, v in paper.items() if k in QNTRPO_STEP_SETTINGS}, **step})
             step = {key: getattr(config, key) for key in step}
+        run.lock()  # one writer per run directory, as qntrpo train: held until this process ends
     except ConfigError as exc:
         print(f"error: {exc.for_cli()}", file=sys.stderr)
         return 2
@@ -171,13 +201,11 @@ def main(argv: list[str] | None = None) -> int:
     from stable_baselines3.common.vec_env import VecNormalize
 
     from ..rl.agent import machine, versions
-    from ..run import RunDirectory
 
     torch.set_num_threads(1)
     params = zoo_hyperparameters(args.env)
     params.update({k: v for k, v in vars(args).items() if k in ZOO_MUJOCO and v is not None})
     params.update(step)
-    run = RunDirectory(args.out)
     checkpoints = run.checkpoint_dir
     rows: list[dict[str, Any]] = []
     n_envs = params.pop("n_envs")

@@ -41,10 +41,17 @@ and, for ``sb3-qntrpo``, its policy step's settings (``max_radius``, ``final_kl_
 
 Report settings: ``budgets`` (env steps at which to read the return, default 250k/500k/1M),
 ``thresholds`` (env → return, for steps-to-threshold) and ``eval_episodes`` (default 10).
+
+A spec may come from elsewhere (``qntrpo unpack`` carries one), so it is read as data: env ids and labels
+(grid labels included) are the names of directories and must be safe names (:func:`name_problem`: no
+``/``, no ``..``, nothing that could climb out of the sweep directory or read as a flag), and a key given
+twice in one mapping is refused rather than silently won by the last one. YAML merge keys
+(``<<: *anchor``) work as YAML defines them: a key given next to a merge overrides the merged one.
 """
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -52,13 +59,95 @@ from typing import Any
 import yaml
 
 from ..errors import ConfigError
-from ..rl.config import CONFIGS
+from ..rl.config import CONFIGS, MAX_SEED
 from ..rl.presets import resolve
 
 PEER_ALGOS = ("sb3-trpo", "sb3-qntrpo")
 REPORT_KEYS = {"budgets", "thresholds", "eval_episodes"}
 CELL_KEYS = {"total_steps", "preset"}
 SWEEP_KEYS = {"tensorboard"}
+
+# Characters of an env id or a label: a sweep's log file name holds both (logs/<env>-<label>-seed-<s>.log),
+# within the 255 bytes a file system allows a name.
+NAME_LIMIT = 100
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._=+,:\[\] -]*")
+NAME_RULE = (
+    f"letters, digits and . _ - = + , : [ ] or a space, starting with a letter or digit, at most {NAME_LIMIT} "
+    "characters, no '..'"
+)
+
+
+def name_problem(name: object) -> str | None:
+    """Why ``name`` cannot be an env id or a label, or None if it can.
+
+    Both name a directory of a sweep (``DIR/<env>/<label>/seed-<s>``), in specs and archives that may come
+    from elsewhere, so a name is one plain path component: no ``/`` or ``\\`` (no namespaced Gymnasium ids
+    such as ``ALE/Pong-v5``, which would nest a level deeper than a sweep's layout), no NUL or other
+    control character, not ``.``, ``..`` or anything holding ``..``, not hidden (a leading ``.``), not
+    read as a flag (a leading ``-``), at most :data:`NAME_LIMIT` characters; the characters grid labels
+    use (``qntrpo--max_radius=0.1--hidden_sizes=[64, 64]``) are allowed. The answer is a phrase such as
+    ``it holds '/'``, for a message that also names the rule (:data:`NAME_RULE`).
+    """
+    if not isinstance(name, str):
+        return f"it is a {type(name).__name__}, not a string"
+    if not name:
+        return "it is empty"
+    if len(name) > NAME_LIMIT:
+        return f"it is {len(name)} characters long"
+    for character in ("/", "\\", "\0"):
+        if character in name:
+            return f"it holds {character!r}"
+    if ".." in name:
+        return "it holds '..'"
+    allowed = _NAME.match(name)
+    if allowed is None:
+        return f"it starts with {name[0]!r}"
+    if allowed.end() < len(name):
+        return f"it holds {name[allowed.end()]!r}"
+    if name.endswith(" "):
+        return "it ends with a space"
+    return None
+
+
+def check_name(name: object, what: str) -> None:
+    """Raise ConfigError, in one line naming ``what`` (e.g. ``label under algos``) and the rule, if ``name``
+    is not a safe env id or label (:func:`name_problem`)."""
+    problem = name_problem(name)
+    if problem is not None:
+        raise ConfigError(f"{what} {name!r} is not a safe name ({problem}): it names a directory, so use {NAME_RULE}")
+
+
+class _DuplicateKey(yaml.YAMLError):
+    def __init__(self, key: Any, first: int, again: int):
+        super().__init__(f"key {key!r} given twice")
+        self.key, self.first, self.again = key, first, again
+
+
+class SpecLoader(yaml.SafeLoader):
+    """YAML's safe loader, refusing a key given twice in one mapping (PyYAML would keep the last silently).
+
+    Keys merged in with ``<<: *anchor`` do not count: a key written next to the merge overrides the merged
+    one, as YAML defines. The check runs when a mapping is first flattened (PyYAML's merge step, which
+    rewrites the mapping's node in place), so it sees each mapping's own keys as written.
+    """
+
+    def __init__(self, stream: str):
+        super().__init__(stream)
+        self._checked: set[int] = set()  # the mapping nodes seen (alive, so their ids stay theirs, while loading)
+
+    def flatten_mapping(self, node: yaml.MappingNode) -> None:
+        if id(node) not in self._checked:
+            self._checked.add(id(node))
+            lines: dict[Any, int] = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge" or not isinstance(key_node, yaml.ScalarNode):
+                    continue
+                key = self.construct_object(key_node)
+                line = key_node.start_mark.line + 1
+                if key in lines:
+                    raise _DuplicateKey(key, lines[key], line)
+                lines[key] = line
+        super().flatten_mapping(node)
 
 
 @dataclass(frozen=True)
@@ -159,15 +248,22 @@ def _expand_grids(algos: dict[str, dict[str, Any]], hyper: set[str]) -> dict[str
     return out
 
 
-def load_spec(path: str | Path) -> Spec:
-    """Parse and validate a spec file; every cell's configuration is checked before anything runs."""
+def load_spec(path: str | Path, import_envs: bool = True) -> Spec:
+    """Parse and validate a spec file; every cell's configuration is checked before anything runs.
+
+    ``import_envs=False`` checks env ids as names only, without importing the module a ``module:EnvId`` id
+    names: for a spec that is only read (a report's, which may have come in an archive), never run."""
     from ..rl.envs import check_env_id
 
     path = Path(path)
     try:
-        raw = yaml.safe_load(path.read_text())
+        raw = yaml.load(path.read_text(), Loader=SpecLoader)
     except OSError as exc:
         raise ConfigError(f"cannot read spec {path}: {exc.strerror}") from None
+    except _DuplicateKey as exc:
+        raise ConfigError(
+            f"spec {path} gives the key {exc.key!r} twice in one mapping (lines {exc.first} and {exc.again}): keep one"
+        ) from None
     except yaml.YAMLError as exc:
         raise ConfigError(f"spec {path} is not valid YAML: {str(exc).splitlines()[0]}") from None
     if not isinstance(raw, dict):
@@ -185,15 +281,24 @@ def load_spec(path: str | Path) -> Spec:
         or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds)
     ):
         raise ConfigError("spec key seeds must be a count or a non-empty list of non-negative integers")
+    if max(seeds) > MAX_SEED:
+        raise ConfigError(f"spec key seeds holds {max(seeds)}, above the largest seed torch takes, {MAX_SEED}")
     top = {k: v for k, v in raw.items() if k in hyper or k in CELL_KEYS}
     tensorboard = raw.get("tensorboard")
     if tensorboard is not None and not isinstance(tensorboard, str):
         raise ConfigError(f"spec key tensorboard must be a directory path, got {tensorboard!r}")
     board = None if tensorboard is None else str(Path(tensorboard).resolve())
+    for label in algos:
+        check_name(label, f"spec {path}: the label under algos")
     points = _expand_grids(algos, hyper)
+    for label, (base, _) in points.items():
+        check_name(label, f"spec {path}: the grid label of algos.{base}")
     cells = []
+    for env in envs:
+        check_name(env, f"spec {path}: the env id under envs")
     for env, env_over in envs.items():
-        check_env_id(env)
+        if import_envs:
+            check_env_id(env)
         _check_keys(env_over, f"envs.{env}", hyper | CELL_KEYS | set(algos) | {"skip"})
         skip = env_over.pop("skip", [])
         if not isinstance(skip, list) or any(label not in algos for label in skip):

@@ -7,6 +7,11 @@ cell's input (exit status 2) is not retried. Before any cell starts, every run d
 must have been started with the cell's algorithm, seed and hyperparameters (``check_existing``): a spec
 edited between two invocations would otherwise mix two settings under one label. Process output goes to
 ``DIR/logs/<env>-<label>-seed-<s>.log``.
+
+A cell's process runs with the sweep directory as its working directory, and that directory may hold what
+an archive or anyone else put there, so its Python starts with ``-P``: the working directory is not put on
+``sys.path``, and a ``qntrpo/`` package (or any module) planted there is never imported in place of the
+installed one. ``PYTHONPATH`` is honoured as set.
 """
 
 from __future__ import annotations
@@ -27,6 +32,8 @@ from ..run import RunDirectory, changed_hyperparameters
 from .spec import Cell, Spec
 
 USAGE_ERROR = 2
+# How a cell's process starts a module: -P keeps its working directory (the sweep's) off sys.path.
+PYTHON = (sys.executable, "-P", "-m")
 
 
 @dataclass
@@ -48,13 +55,13 @@ def train_command(cell: Cell, root: Path, n_workers: int | None = None) -> list[
     if cell.tensorboard is not None:
         common += ["--tensorboard", cell.tensorboard]
     if cell.algo in CONFIGS:
-        cmd = [sys.executable, "-m", "qntrpo.cli", "train", "--algo", cell.algo, *common, "--no-progress"]
+        cmd = [*PYTHON, "qntrpo.cli", "train", "--algo", cell.algo, *common, "--no-progress"]
         if cell.preset is not None:  # recorded in config.json; the resolved values follow as flags
             cmd += ["--preset", cell.preset]
         if n_workers is not None and "n_workers" not in cell.hyperparameters:
             cmd += ["--n-workers", str(n_workers)]
     else:
-        cmd = [sys.executable, "-m", "qntrpo.experiments.peer", "--algo", cell.algo, *common]
+        cmd = [*PYTHON, "qntrpo.experiments.peer", "--algo", cell.algo, *common]
     for key, value in sorted(cell.hyperparameters.items()):
         text = "none" if value is None else ",".join(map(str, value)) if isinstance(value, list | tuple) else str(value)
         cmd += [flag(key), text]
