@@ -536,3 +536,32 @@ def test_a_key_merged_from_an_anchor_and_overridden_next_to_it_is_no_duplicate(t
     )
     sizes = {c.label: (c.hyperparameters["batch_size"], c.hyperparameters.get("max_kl")) for c in spec.cells}
     assert sizes["trpo"] == (128, 0.01) and sizes["trpo-big"] == (256, 0.01)
+
+
+def test_a_report_never_imports_the_env_module_a_sweep_directorys_spec_names(packed, tmp_path, capsys, monkeypatch):
+    """The spec.yaml of an unpacked sweep is someone else's: ``qntrpo report`` reads its budgets, and never
+    imports the module a ``module:EnvId`` id names (training on such an id would, by Gymnasium's rule)."""
+    out = tmp_path / "out"
+    assert main(["unpack", str(craft(tmp_path / "a.tar.gz", packed.manifest, packed.members)), "--out", str(out)]) == 0
+    modules, marker = tmp_path / "modules", tmp_path / "module-was-imported"
+    modules.mkdir()
+    (modules / "planted_envs.py").write_text(f"open({str(marker)!r}, 'w').close()\n")
+    monkeypatch.syspath_prepend(str(modules))
+    (out / "spec.yaml").write_text(SPEC.replace("envs: [CartPole-v1]", "envs: ['planted_envs:CartPole-v1']"))
+    assert main(["report", str(out), "--out", str(tmp_path / "report")]) == 0
+    assert (tmp_path / "report" / "report.md").exists() and not marker.exists()
+    # The control: a sweep of that spec (the user's own act) does import it, before any run starts.
+    spec = tmp_path / "spec.yaml"
+    spec.write_text((out / "spec.yaml").read_text())
+    main(["sweep", str(spec), "--out", str(tmp_path / "swept"), "--until", "1"])
+    assert marker.exists()
+
+
+@pytest.mark.parametrize("label", ["../evil", "/tmp/evil", ".hidden", "a/b"])
+def test_a_train_label_that_is_a_path_is_refused_before_any_work(tmp_path, capsys, label):
+    out = tmp_path / "run"
+    args = ["train", "--env", "CartPole-v1", "--algo", "trpo", "--total-steps", "64", "--out", str(out)]
+    assert main([*args, "--label", label, "--tensorboard", str(tmp_path / "board")]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "--label" in lines[0] and "not a safe name" in lines[0], lines
+    assert not out.exists() and not (tmp_path / "board").exists() and not (tmp_path / "evil").exists()
