@@ -55,7 +55,7 @@ check: $(VENV)/.installed-check
 # The documentation site (mkdocs.yml) into site/, every warning an error: a broken link or a docstring
 # mkdocstrings cannot read fails the build.
 docs: $(VENV)/.installed-docs
-	$(BIN)/mkdocs build --strict --quiet
+	$(BIN)/mkdocs build --strict
 
 bench: $(VENV)/.installed-test
 	$(BIN)/python -m bench --name local

@@ -1,6 +1,6 @@
 """Hyperparameters of TRPO and QNTRPO, with validation that names the offending field and the fix.
 
-The defaults are the best configuration measured at 1M steps on MuJoCo tasks (the fair test in the README):
+The defaults are the best configuration measured at 1M steps on MuJoCo tasks (the fair test, docs/results/index.md):
 the engine of sb3-contrib's tuned TRPO (2 envs × 1024 steps, λ 0.95, observations clipped to ±10, reward
 normalisation, an Adam critic, CG 25, its line search, the KL per action dimension at 0.01) and, for
 QNTRPO, the paper's QNTRM (K 10, ν̄ 0.75, ν_ 0.1, ω_ 0.3, ω̄ 2) with δ̄ 0.4, the inner KL guard and the

@@ -6,7 +6,7 @@ not have (``max_kl`` for QNTRPO) is left out. A preset may make exceptions per t
 name before the version (``HalfCheetah`` for ``HalfCheetah-v5``). ``qntrpo presets`` prints them.
 
 * ``default`` — the config's defaults, the best configuration measured at 1M steps (the fair-test study,
-  README "Results"): the engine of sb3-contrib's tuned TRPO (the ``zoo`` preset's values without its
+  docs/results/index.md): the engine of sb3-contrib's tuned TRPO (the ``zoo`` preset's values without its
   HalfCheetah exception) and, for QNTRPO, δ̄ 0.4 and K 10 with the inner KL guard and the final KL check
   at 0.01 per action dimension, the ratio guard at 20 and the guard stop, and a BFGS model that learns
   (Powell's damping, B₀ = σI rescaled by the first pair).
