@@ -74,7 +74,7 @@ def solvers(env_id: str, iterations: int) -> dict:
         """QNTRPO whose policy step also times TRPO's step on the same problem (the same Fisher sub-sample)."""
 
         def policy_step(self, problem):
-            twin = problem.twin(problem.clip, problem.entropy_coef)
+            twin = problem.twin(problem.entropy_coef)
             started = time.perf_counter()
             trpo = trpo_step(twin, trpo_options)
             time_trpo = time.perf_counter() - started

@@ -117,7 +117,9 @@ def test_resume_continues_without_counting_an_iteration_twice(tmp_path, capsys):
     assert in_process(capsys, "train", "--total-steps", 512, *common)[0] == 0
     # As a run started before a setting existed: it resumes with the setting at its default.
     config = json.loads((out / "config.json").read_text())
-    del config["hyperparameters"]["surrogate_clip"]
+    del config["hyperparameters"]["entropy_coef"]
+    # and as one that carries a setting since retired, at the value at which it changed nothing
+    config["hyperparameters"]["surrogate_clip"] = None
     (out / "config.json").write_text(json.dumps(config))
     code, err = in_process(capsys, "train", "--total-steps", 1024, "--resume", *common)
     assert code == 0, err
@@ -180,12 +182,8 @@ BAD_TRAIN = [
     (["--batch-size", "ten"], "--batch-size"),
     (["--gamma", "1.5"], "--gamma"),
     (["--gae-lambda", "-0.1"], "--gae-lambda"),
-    (["--trust-region", "box"], "--trust-region"),
     (["--max-kl", "0.01"], "--max-kl applies to --algo trpo"),
-    (["--entropy-drop-limit", "0.01"], "CartPole-v1 has discrete actions: remove --entropy-drop-limit"),
     (["--inner-kl-limit", "none", "--ratio-limit", "none"], "no guard is set: set --inner-kl-limit"),
-    (["--log-std-step", "trpo", "--inner-kl-limit", "none"], "--inner-kl-limit, and it is not set"),
-    (["--log-std-step", "trpo", "--inner-kl-limit", "0.01"], "CartPole-v1 has discrete actions"),
     (["--total-steps", "-5"], "--total-steps"),
     (["--seed", "x"], "--seed"),
     (["--frobnicate", "1"], "unrecognized arguments"),

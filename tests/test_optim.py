@@ -437,8 +437,8 @@ def test_the_design_notes_name_table_is_the_config_to_solver_mapping():
     text = (Path(__file__).parents[1] / "docs" / "design.md").read_text()
     for name, solver in QNTRM_NAMES.items():
         assert f"| `{name}` (`--{name.replace('_', '-')}`) | `{solver}` |" in text
-    options = QNTRPOConfig(inner_iterations=3, trust_region="kl", initial_hessian="fisher").qntrm_options()
-    assert (options.max_iter, options.constraint, options.initial_hessian) == (3, "kl", "metric")
+    options = QNTRPOConfig(inner_iterations=3, initial_hessian="fisher").qntrm_options()
+    assert (options.max_iter, options.constraint, options.initial_hessian) == (3, "norm", "metric")
 
 
 def test_scale_free_curvature_tests_take_the_pairs_of_short_steps_that_the_absolute_test_skips():

@@ -8,7 +8,7 @@ import torch
 
 from qntrpo import QNTRPO, TRPO
 from qntrpo.errors import SamplerError
-from qntrpo.optim import QNTRMOptions, minimize_qntrm
+from qntrpo.optim import QNTRMOptions
 from qntrpo.rl.advantages import compute_gae
 from qntrpo.rl.distributions import Categorical, DiagGaussian
 from qntrpo.rl.normalizers import RunningMeanStd
@@ -125,8 +125,6 @@ def test_kl_and_ratios_after_an_evaluation_are_those_of_a_fresh_forward_pass():
     assert problem.kl(b) == fresh.kl(b) and problem.entropy(b) == fresh.entropy(b)
     a.add_(0.1)  # a caller's tensor changed in place is a new point
     assert problem.kl(a) == fresh.kl(a) and problem.kl(a) != problem.kl(b)
-    rows = torch.arange(0, 300, 3)
-    assert problem.restricted(rows).kl(a) == fresh.restricted(rows).kl(a)  # not the whole batch's
 
 
 def test_surrogate_gradient_is_fresh_at_each_point():
@@ -144,45 +142,16 @@ def test_surrogate_gradient_is_fresh_at_each_point():
     assert problem.kl(problem.theta_old) == pytest.approx(0.0, abs=1e-14)
 
 
-def test_clipped_surrogate_agrees_near_theta_old_and_is_the_pessimistic_closed_form_far_away():
-    plain = gaussian_problem()
-    clipped = SurrogateProblem(plain.policy, plain.obs, plain.actions, plain.advantages, clip=0.2)
-    f0, g0 = plain.loss_and_grad(plain.theta_old)
-    f1, g1 = clipped.loss_and_grad(clipped.theta_old)  # every ratio is 1: nothing is clipped
-    assert f1 == pytest.approx(f0, abs=1e-15) and torch.allclose(g1, g0, rtol=0, atol=1e-15)
-    theta = plain.theta_old + 0.3 * torch.randn(
-        plain.theta_old.shape, generator=torch.Generator().manual_seed(1), dtype=DT
-    )
-    with torch.no_grad():
-        r = torch.exp(plain.dist.log_prob(plain._dist_params(theta, plain.obs), plain.actions) - plain.old_log_prob)
-    adv = plain.advantages.numpy()
-    r = r.numpy()
-    assert np.mean(np.abs(r - 1) > 0.2) > 0.3  # the point is far enough for the clip to matter
-    expected = -np.mean(np.minimum(r * adv, np.clip(r, 0.8, 1.2) * adv))
-    assert clipped.loss(theta) == pytest.approx(expected, rel=1e-12)
-    assert clipped.loss(theta) >= plain.loss(theta)  # pessimistic: never credits more than mean(rÂ)
-    # A sample whose ratio is already past the clip in its advantage's favour contributes no gradient.
-    favoured = ((r > 1.2) & (adv > 0)) | ((r < 0.8) & (adv < 0))
-    assert favoured.any()
-    _, g_all = clipped.loss_and_grad(theta)
-    rows = torch.as_tensor(~favoured)
-    rest = SurrogateProblem(
-        clipped.policy, clipped.obs[rows], clipped.actions[rows], clipped.advantages[rows], clip=0.2
-    )
-    _, g_rest = rest.loss_and_grad(theta)
-    torch.testing.assert_close(g_all, g_rest * rows.sum() / len(rows))
-
-
 def test_a_twin_is_the_same_problem_with_its_own_options_and_counters():
     problem = gaussian_problem(fisher_fraction=0.25, generator=torch.Generator().manual_seed(3))
     problem.loss(problem.theta_old)
-    twin = problem.twin(clip=0.2)
+    twin = problem.twin(entropy_coef=0.1)
     assert twin.fisher_obs is problem.fisher_obs and twin.n_fun == twin.n_fvp == 0
-    assert twin.clip == 0.2 and problem.clip is None
+    assert twin.entropy_coef == 0.1 and problem.entropy_coef == 0.0
     v = torch.randn(problem.theta_old.shape, generator=torch.Generator().manual_seed(4), dtype=DT)
     torch.testing.assert_close(twin.fisher_at(twin.theta_old)(v), problem.fisher_at(problem.theta_old)(v))
     theta = problem.theta_old + 0.3
-    reference = SurrogateProblem(problem.policy, problem.obs, problem.actions, problem.advantages, clip=0.2)
+    reference = SurrogateProblem(problem.policy, problem.obs, problem.actions, problem.advantages, entropy_coef=0.1)
     assert twin.loss(theta) == reference.loss(theta) != problem.loss(theta)
 
 
@@ -393,43 +362,6 @@ def test_the_guard_stop_ends_the_inner_loop_on_the_kl_boundary_at_the_first_refu
     assert problem.loss(stopped.theta) < problem.loss(problem.theta_old)
 
 
-def test_with_the_log_std_step_of_trpo_qntrm_moves_the_mean_and_the_log_std_moves_as_trpos():
-    problem = gaussian_problem(n=500, seed=2)
-    opts = QNTRMOptions(initial_radius=0.05, max_radius=0.4)
-    rows, theta_old = problem.log_std_rows, problem.theta_old
-    trpo = trpo_step(problem, TRPOStepOptions(max_kl=0.01, cg_damping=opts.damping, cg_iterations=opts.cg_max_iter))
-    assert trpo.details.step_fraction == 1.0  # TRPO's full step: its log-std part is the one QNTRPO takes
-    own = qntrpo_step(problem, opts, inner_kl_limit=0.01)
-    split = qntrpo_step(problem, opts, inner_kl_limit=0.01, log_std_step="trpo")
-    torch.testing.assert_close(split.theta[rows], trpo.theta[rows])
-    assert not torch.allclose(own.theta[rows], trpo.theta[rows], atol=1e-3)  # QNTRM's own σ step differs
-    mean = torch.ones_like(theta_old, dtype=torch.bool)
-    mean[rows] = False
-    assert not torch.allclose(split.theta[mean], trpo.theta[mean])  # the mean is QNTRM's, not TRPO's
-    assert split.kl <= 0.01 and problem.loss(split.theta) < problem.loss(trpo.theta)
-
-
-def test_the_entropy_bound_scales_back_the_log_std_step_only():
-    """On noise advantages QNTRM's step narrows σ (the surrogate gains by concentrating on a few samples);
-    the bound cuts the mean log-std's fall to its limit and leaves the mean's parameters as QNTRM moved them."""
-    problem = gaussian_problem(n=500)
-    opts = QNTRMOptions(initial_radius=0.05, max_radius=0.4)
-    rows, theta_old = problem.log_std_rows, problem.theta_old
-    assert rows.tolist() == [0, 1, 2]  # GaussianPolicy registers log_std first
-    free = qntrpo_step(problem, opts)
-    assert float((free.theta[rows] - theta_old[rows]).mean()) < -0.05
-
-    bounded = qntrpo_step(problem, opts, entropy_drop_limit=0.01)
-    assert float((bounded.theta[rows] - theta_old[rows]).mean()) == pytest.approx(-0.01, abs=1e-12)
-    others = torch.ones_like(theta_old, dtype=torch.bool)
-    others[rows] = False
-    assert torch.equal(bounded.theta[others], free.theta[others])
-    assert bounded.kl < free.kl and problem.loss(bounded.theta) < problem.loss(theta_old)
-    assert "entropy bound" in bounded.reason
-    loose = qntrpo_step(problem, opts, entropy_drop_limit=10.0)
-    assert torch.equal(loose.theta, free.theta) and "entropy bound" not in loose.reason
-
-
 def test_predict_save_load_round_trip(tmp_path):
     agent = QNTRPO("Pendulum-v1", seed=3, batch_size=64, n_envs=2, inner_iterations=2)
     agent.learn(64)
@@ -461,36 +393,3 @@ def test_float32_fisher_products_change_a_policy_step_by_less_than_1e_4(seed):
     ):
         a, b = step(p64).theta, step(p32).theta
         assert (a - b).norm() <= 1e-4 * (a - theta_old).norm()
-
-
-def test_a_held_out_part_stops_qntrm_and_the_step_is_the_best_held_out_iterate():
-    problem = gaussian_problem(n=600)
-    opts = QNTRMOptions(initial_radius=0.05, max_radius=0.1, max_iter=10)
-    gen = torch.Generator().manual_seed(5)
-    step = qntrpo_step(problem, opts, holdout_fraction=0.3, generator=gen)
-    # The same split, replayed: QNTRM's iterates on the fitted 70%, scored on the held-out 30%.
-    order = torch.randperm(600, generator=torch.Generator().manual_seed(5))
-    fit, held = problem.restricted(order[180:]), problem.restricted(order[:180])
-    iterates = []
-    minimize_qntrm(
-        fit.loss_and_grad,
-        problem.theta_old,
-        fit.fisher_at,
-        opts,
-        callback=lambda x, r: iterates.append((x.clone(), r.accepted)) or False,
-    )
-    scores = [held.loss(problem.theta_old)]
-    best = problem.theta_old
-    for x, accepted in iterates:
-        if not accepted:
-            continue
-        score = held.loss(x)
-        if score >= min(scores):
-            break
-        scores.append(score)
-        best = x
-    torch.testing.assert_close(step.theta, best)
-    assert step.surrogate_before == pytest.approx(-problem.loss(problem.theta_old))
-    assert step.surrogate_after == pytest.approx(-problem.loss(step.theta))
-    assert held.loss(step.theta) <= held.loss(problem.theta_old)
-    assert problem.n_fun > 0 and problem.n_fvp > 0  # the sub-problems' work is counted in the batch's

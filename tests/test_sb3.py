@@ -1,7 +1,5 @@
 """qntrpo.sb3.QNTRPO: sb3-contrib's TRPO with QNTRM as its policy step, in Stable-Baselines3's own tools."""
 
-import inspect
-
 import numpy as np
 import pytest
 import torch
@@ -33,9 +31,10 @@ def test_learns_inverted_pendulum_with_vecnormalize_and_logs_its_solver():
 
 @pytest.mark.slow
 def test_learns_cartpole_with_discrete_actions():
+    # The paper's step with the final KL check, three inner iterations: CartPole within 20k steps.
     model = QNTRPO(
-        "MlpPolicy", "CartPole-v1", n_steps=512, gae_lambda=0.98, seed=0, device="cpu", final_kl_limit=0.01,
-        inner_iterations=3,
+        "MlpPolicy", "CartPole-v1", n_steps=512, gae_lambda=0.98, seed=0, device="cpu", preset="paper",
+        final_kl_limit=0.01, inner_iterations=3,
     )  # fmt: skip
     model.learn(20_000)
     mean, _ = evaluate_policy(model, gym.make("CartPole-v1"), n_eval_episodes=10, deterministic=True)
@@ -57,14 +56,19 @@ def test_save_load_gives_the_same_actions_and_a_seed_repeats(tmp_path):
     assert loaded.qntrm_settings["inner_iterations"] == 3
 
 
-def test_its_step_defaults_are_the_papers():
-    """As sb3-contrib's TRPO keeps the paper's defaults, QNTRPO's step settings default to the paper preset's,
-    not to the library's guarded defaults (rl-zoo's hyperparams/qntrpo.yml holds the tuned ones)."""
-    paper = QNTRPOConfig.from_dict(PRESETS["paper"].resolve("qntrpo", "Hopper-v5"))
-    signature = inspect.signature(QNTRPO.__init__).parameters
-    assert {name: signature[name].default for name in QNTRPO_STEP_SETTINGS} == {
-        name: getattr(paper, name) for name in QNTRPO_STEP_SETTINGS
+def test_its_step_defaults_are_the_librarys_and_the_paper_preset_gives_the_papers():
+    """One default everywhere: QNTRPO("MlpPolicy", env) takes QNTRPOConfig()'s step, as qntrpo train and
+    qntrpo.QNTRPO do; preset="paper" the paper's, with the arguments given on top."""
+    library = QNTRPOConfig()
+    model = QNTRPO("MlpPolicy", "Pendulum-v1", device="cpu")
+    assert model.qntrm_settings == {name: getattr(library, name) for name in QNTRPO_STEP_SETTINGS}
+    paper = QNTRPOConfig.from_dict(PRESETS["paper"].resolve("qntrpo", "Pendulum-v1"))
+    model = QNTRPO("MlpPolicy", "Pendulum-v1", device="cpu", preset="paper", inner_iterations=4)
+    assert model.qntrm_settings == {
+        **{name: getattr(paper, name) for name in QNTRPO_STEP_SETTINGS},
+        "inner_iterations": 4,
     }
+    assert model.qntrm_settings != {name: getattr(library, name) for name in QNTRPO_STEP_SETTINGS}
 
 
 @pytest.mark.parametrize(
@@ -72,27 +76,11 @@ def test_its_step_defaults_are_the_papers():
     [
         ({"max_radius": -1.0}, "max_radius"),
         ({"initial_radius": 0.5}, "initial_radius"),
-        ({"trust_region": "box"}, "trust_region"),
         ({"cg_damping": -0.1}, "cg_damping"),
-        ({"entropy_drop_limit": 0.01}, "Box actions.*remove entropy_drop_limit"),
-        ({"log_std_step": "trpo", "inner_kl_limit": 0.01}, "Box actions.*remove log_std_step"),
+        ({"preset": "fast"}, "unknown preset 'fast'"),
     ],
 )
 def test_bad_arguments_are_refused_naming_the_argument(kwargs, name):
     with pytest.raises(ConfigError, match=name) as raised:
         QNTRPO("MlpPolicy", "CartPole-v1", device="cpu", **kwargs)
     assert "--" not in str(raised.value)
-
-
-def test_the_entropy_bound_holds_each_policy_step_to_its_limit():
-    """Four policy steps on Pendulum: unbounded, QNTRM narrows σ fast; bounded, the mean log-std falls by at
-    most the limit per step (it starts at 0)."""
-    log_std = {}
-    for limit in (None, 1e-3):
-        model = QNTRPO(
-            "MlpPolicy", "Pendulum-v1", n_steps=256, seed=0, device="cpu", max_radius=0.4, entropy_drop_limit=limit
-        )
-        model.learn(1024)
-        log_std[limit] = float(model.policy.log_std.mean())
-    assert log_std[None] < -0.05
-    assert log_std[1e-3] >= -4e-3 - 1e-9

@@ -21,7 +21,7 @@ SPEC = """
 envs: [CartPole-v1]
 algos:
   trpo: {}
-  qntrpo-kl: {algo: qntrpo, trust_region: kl, max_radius: 0.02}
+  qntrpo-kl: {algo: qntrpo, inner_kl_limit: 0.02, max_radius: 0.02}
 seeds: [0, 1]
 total_steps: STEPS
 batch_size: 256
@@ -43,9 +43,9 @@ def test_spec_builds_the_grid_with_overrides(tmp_path):
     spec = load_spec(write_spec(tmp_path))
     assert len(spec.cells) == 4
     kl = [c for c in spec.cells if c.label == "qntrpo-kl"]
-    assert {c.algo for c in kl} == {"qntrpo"} and kl[0].hyperparameters["trust_region"] == "kl"
+    assert {c.algo for c in kl} == {"qntrpo"} and kl[0].hyperparameters["inner_kl_limit"] == 0.02
     trpo = next(c for c in spec.cells if c.label == "trpo")
-    assert "trust_region" not in trpo.hyperparameters and trpo.hyperparameters["batch_size"] == 256
+    assert "inner_kl_limit" not in trpo.hyperparameters and trpo.hyperparameters["batch_size"] == 256
     assert spec.thresholds == {"CartPole-v1": 30.0} and spec.budgets == [512]
 
 

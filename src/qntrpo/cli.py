@@ -483,7 +483,7 @@ def _report(args: argparse.Namespace) -> int:
     spec_path = Path(args.spec) if args.spec else Path(args.sweep_dir) / "spec.yaml"
     cells, title = None, None
     if spec_path.exists():
-        spec = load_spec(spec_path, import_envs=False)  # read, never run: its env modules are not imported
+        spec = load_spec(spec_path, to_run=False)  # read, never run: its env modules are not imported
         budgets, thresholds, episodes = spec.budgets, spec.thresholds, spec.eval_episodes
         if args.spec:  # the spec's runs only: the directory may hold those of other specs
             cells, title = spec.run_keys(), spec_path.stem

@@ -8,17 +8,14 @@ Install with ``pip install 'qntrpo[sb3]'``::
 
     from qntrpo.sb3 import QNTRPO
 
-    model = QNTRPO("MlpPolicy", "Hopper-v5", max_radius=0.1, verbose=1)
+    model = QNTRPO("MlpPolicy", "Hopper-v5", verbose=1)  # preset="paper" for the paper's step
     model.learn(1_000_000)
 
-Every QNTRM setting is a keyword argument named as in :class:`qntrpo.QNTRPOConfig` (``inner_iterations``,
-``max_radius``, ``initial_radius``, ``accept_ratio``, ``expand_ratio``, ``shrink_factor``, ``expand_factor``,
-``min_curvature``, ``curvature_test``, ``scale_initial_hessian``, ``trust_region``, ``initial_hessian``,
-``bfgs_cg_iterations``, ``final_kl_limit``, ``holdout_fraction``, ``inner_kl_limit``, ``ratio_limit``,
-``guard_stop``, ``log_std_step``, ``entropy_drop_limit``), with the paper's value as its default, as
-sb3-contrib's TRPO keeps the paper's defaults and rl-zoo's files hold the tuned ones
-(``hyperparams/qntrpo.yml``); the damping of the metric is TRPO's ``cg_damping`` and its CG iterations TRPO's
-``cg_max_steps``. The KL is measured as sb3-contrib measures it (per action dimension for Box actions). The
+Every QNTRM setting is a keyword argument named as in :class:`qntrpo.QNTRPOConfig`, with the library's
+default (the measured best step, the same as ``qntrpo train`` and ``qntrpo.QNTRPO`` take), or the paper's
+with ``preset="paper"``; ``hyperparams/qntrpo.yml`` holds rl-zoo's tuned engine settings. The damping of
+the metric is TRPO's ``cg_damping`` and its CG iterations TRPO's ``cg_max_steps``. The KL is measured as
+sb3-contrib measures it (per action dimension for Box actions), as the library's defaults measure it. The
 solver's diagnostics are logged under ``train/`` (``inner_accepted``, ``bfgs_updates``, ``steps_qn``,
 ``steps_dogleg``, ``steps_gd``, ``final_radius``, ``kl_divergence``).
 """
@@ -42,6 +39,7 @@ from torch.nn import functional as F
 from .errors import ConfigError
 from .rl.config import QNTRPO_STEP_SETTINGS, QNTRPOConfig
 from .rl.objective import Surrogate
+from .rl.presets import resolve
 from .rl.steps import QNTRMDetails, qntrpo_step
 
 
@@ -75,10 +73,6 @@ class _RolloutProblem(Surrogate):
         self.shapes = [params[n].shape for n in names]
         self.dtype = params[names[0]].dtype
         self.theta_old = torch.cat([params[n].detach().reshape(-1) for n in names]).to(torch.float64)
-        self.log_std_rows = torch.zeros(0, dtype=torch.long)
-        if "log_std" in names:
-            start = sum(params[n].numel() for n in names[: names.index("log_std")])
-            self.log_std_rows = torch.arange(start, start + params["log_std"].numel())
         self.obs, self.actions, self.old_log_prob, self.advantages = obs, actions, old_log_prob, advantages
         with torch.no_grad():
             self.old = self._distribution(self.theta_old, obs)
@@ -121,63 +115,32 @@ class _RolloutProblem(Surrogate):
 
         return product
 
-    def restricted(self, rows: torch.Tensor) -> _RolloutProblem:
-        other = object.__new__(_RolloutProblem)
-        other.__dict__.update(self.__dict__)
-        other.obs, other.actions = self.obs[rows], self.actions[rows]
-        other.old_log_prob, other.advantages = self.old_log_prob[rows], self.advantages[rows]
-        with torch.no_grad():
-            other.old = self._distribution(self.theta_old, other.obs)
-        other.n_fun = other.n_fvp = 0
-        return other
-
 
 class QNTRPO(TRPO):
-    """sb3-contrib's TRPO with QNTRM as its policy step (see the module docstring for the arguments)."""
+    """sb3-contrib's TRPO with QNTRM as its policy step.
 
-    def __init__(
-        self,
-        policy: Any,
-        env: Any,
-        *,
-        inner_iterations: int = 10,
-        max_radius: float = 0.1,
-        initial_radius: float = 0.01,
-        accept_ratio: float = 0.1,
-        expand_ratio: float = 0.75,
-        shrink_factor: float = 0.3,
-        expand_factor: float = 2.0,
-        min_curvature: float = 1e-3,
-        curvature_test: str = "absolute",
-        scale_initial_hessian: bool = False,
-        trust_region: str = "norm",
-        initial_hessian: str = "identity",
-        bfgs_cg_iterations: int = 50,
-        final_kl_limit: float | None = None,
-        holdout_fraction: float = 0.0,
-        inner_kl_limit: float | None = None,
-        ratio_limit: float | None = None,
-        guard_stop: bool = False,
-        log_std_step: str = "qntrm",
-        entropy_drop_limit: float | None = None,
-        **trpo_kwargs: Any,
-    ):
-        qntrm = {name: value for name, value in locals().items() if name in QNTRPO_STEP_SETTINGS}
-        self.qntrm_settings = qntrm
-        self._config(trpo_kwargs.get("cg_damping", 0.1), trpo_kwargs.get("cg_max_steps", 15))  # refuse bad input first
-        super().__init__(policy, env, **trpo_kwargs)
+    Args:
+        policy: as sb3-contrib's TRPO (``"MlpPolicy"``, ...).
+        env: as sb3-contrib's TRPO.
+        preset: where the QNTRM settings not given start: None (the library's defaults, those of
+            :class:`qntrpo.QNTRPOConfig`) or ``"paper"`` (the paper's step; ``qntrpo presets`` lists it).
+        **kwargs: any QNTRM setting of :class:`qntrpo.QNTRPOConfig` (``QNTRPO_STEP_SETTINGS``:
+            ``inner_iterations``, ``max_radius``, ``final_kl_limit``, ``inner_kl_limit``, ``ratio_limit``,
+            ``guard_stop``, ...), and every argument of sb3-contrib's TRPO (``n_steps``, ``batch_size``, and
+            ``cg_damping`` and ``cg_max_steps``, which are also QNTRM's metric damping and CG budget).
+    """
 
-    def _setup_model(self) -> None:
-        """sb3-contrib's, then the check that needs the action space (``load`` sets the model up here too)."""
-        super()._setup_model()
-        if isinstance(self.action_space, spaces.Box) and not self.use_sde:
-            return
-        for name in self._config(self.cg_damping, self.cg_max_steps).gaussian_only_settings():
-            raise ConfigError(
-                f"qntrpo.sb3.QNTRPO: {name} acts on the state-independent log-std of a Gaussian policy, "
-                f"so it needs Box actions and use_sde=False: remove {name}",
-                (name,),
-            )
+    def __init__(self, policy: Any, env: Any, *, preset: str | None = None, **kwargs: Any):
+        step = {name: kwargs.pop(name) for name in list(kwargs) if name in QNTRPO_STEP_SETTINGS}
+        try:
+            resolved = resolve(preset, "qntrpo", "any", step)
+        except ConfigError as exc:
+            raise ConfigError(f"qntrpo.sb3.QNTRPO: {exc}", exc.names) from None
+        self.preset = preset
+        self.qntrm_settings = {name: value for name, value in resolved.items() if name in QNTRPO_STEP_SETTINGS}
+        config = self._config(kwargs.get("cg_damping", 0.1), kwargs.get("cg_max_steps", 15))  # bad input first
+        self.qntrm_settings = {name: getattr(config, name) for name in QNTRPO_STEP_SETTINGS}  # every one, resolved
+        super().__init__(policy, env, **kwargs)
 
     def _config(self, damping: float, cg_steps: int) -> QNTRPOConfig:
         try:
@@ -207,8 +170,7 @@ class QNTRPO(TRPO):
         problem = _RolloutProblem(
             self.policy, names, obs, actions, rollout.old_log_prob[:: self.sub_sampling_factor], advantages
         )
-        generator = torch.Generator().manual_seed(int(self.num_timesteps))
-        step = qntrpo_step(problem, config.qntrm_options(), generator=generator, **config.step_guards())
+        step = qntrpo_step(problem, config.qntrm_options(), **config.step_guards())
         with torch.no_grad():
             params = dict(self.policy.named_parameters())
             pieces = step.theta.split([params[n].numel() for n in names])

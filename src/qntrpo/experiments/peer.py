@@ -222,7 +222,9 @@ def main(argv: list[str] | None = None) -> int:
         rows = [r for r in progress.to_dict("records") if r["env_steps"] <= model.num_timesteps]
     else:
         run.path.mkdir(parents=True, exist_ok=True)
-        model = peer_class(args.algo)("MlpPolicy", train_env, seed=args.seed, device="cpu", **params)
+        # sb3-qntrpo's step: the paper's, with the spec's settings on top, as experiments/sb3.yaml measured it
+        preset = {"preset": "paper"} if args.algo == "sb3-qntrpo" else {}
+        model = peer_class(args.algo)("MlpPolicy", train_env, seed=args.seed, device="cpu", **preset, **params)
         params.update(getattr(model, "qntrm_settings", {}))  # sb3-qntrpo records every step setting
         atomic_write_json(
             run.config_path,

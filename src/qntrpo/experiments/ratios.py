@@ -58,7 +58,6 @@ def variants(check: float, radius: float) -> dict[str, Variant]:
         table["QNTRPO, final KL check 0.01"] = ("qntrpo", {"final_kl_limit": 0.01})
     table |= {
         f"QNTRPO, final KL check {c}, B₀ = Fisher": ("qntrpo", {"initial_hessian": "fisher"}),
-        f"QNTRPO, final KL check {c}, clipped surrogate ε = 0.2": ("qntrpo", {"surrogate_clip": 0.2}),
         f"QNTRPO, final KL check {c}, entropy bonus c = 0.01": ("qntrpo", {"entropy_coef": 0.01}),
         f"QNTRPO, final KL check {c}, cosine curvature test, scaled B₀": (
             "qntrpo",
@@ -69,15 +68,10 @@ def variants(check: float, radius: float) -> dict[str, Variant]:
             "qntrpo",
             {"curvature_test": "powell", "scale_initial_hessian": True},
         ),
-        f"QNTRPO, final KL check {c}, 20% held out": ("qntrpo", {"holdout_fraction": 0.2}),
         f"QNTRPO, final KL check {c}, inner KL guard {c}": ("qntrpo", {"inner_kl_limit": check}),
         f"QNTRPO, final KL check {c}, inner KL guard {c}, guard stop": (
             "qntrpo",
             {"inner_kl_limit": check, "guard_stop": True},
-        ),
-        f"QNTRPO, final KL check {c}, inner KL guard {c}, entropy bound 0.002": (
-            "qntrpo",
-            {"inner_kl_limit": check, "entropy_drop_limit": 0.002},
         ),
         f"QNTRPO, final KL check {c}, ratio guard c = 4": ("qntrpo", {"ratio_limit": 4.0}),
         f"QNTRPO, final KL check {c}, ratio guard c = 2": ("qntrpo", {"ratio_limit": 2.0}),
@@ -98,7 +92,7 @@ def variants(check: float, radius: float) -> dict[str, Variant]:
         name = f"QNTRPO, final KL check {c}, inner KL guard {c}, guard stop, ratio guard c = 20{suffix}"
         table[name] = ("qntrpo", {**ratio_guard, **model})
     # Each QNTRPO row sets its own guards, whatever the agent runs with (--set).
-    unguarded = {"inner_kl_limit": None, "ratio_limit": None, "guard_stop": False, "entropy_drop_limit": None}
+    unguarded = {"inner_kl_limit": None, "ratio_limit": None, "guard_stop": False}
     return {
         name: (solver, {**unguarded, **changes} if solver == "qntrpo" else changes)
         for name, (solver, changes) in table.items()
@@ -144,11 +138,9 @@ def variant_step(
     if solver == "trpo":
         shared = {name: getattr(config, name) for name in CommonConfig.field_names()}
         trpo = TRPOConfig(**{**shared, **(trpo_settings or {}), **changes})
-        return trpo_step(problem.twin(trpo.surrogate_clip, trpo.entropy_coef), trpo.trpo_options())
+        return trpo_step(problem.twin(trpo.entropy_coef), trpo.trpo_options())
     variant = dataclasses.replace(config, **changes)
-    twin = problem.twin(variant.surrogate_clip, variant.entropy_coef)
-    split = torch.Generator().manual_seed(0)  # the held-out split of a variant, not the agent's stream
-    return qntrpo_step(twin, variant.qntrm_options(), generator=split, **variant.step_guards())
+    return qntrpo_step(problem.twin(variant.entropy_coef), variant.qntrm_options(), **variant.step_guards())
 
 
 class ComparingQNTRPO(QNTRPO):

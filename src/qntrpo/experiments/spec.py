@@ -59,7 +59,7 @@ from typing import Any
 import yaml
 
 from ..errors import ConfigError
-from ..rl.config import CONFIGS, MAX_SEED
+from ..rl.config import CONFIGS, MAX_SEED, RETIRED, retired_message, retired_settings
 from ..rl.presets import resolve
 
 PEER_ALGOS = ("sb3-trpo", "sb3-qntrpo")
@@ -248,11 +248,34 @@ def _expand_grids(algos: dict[str, dict[str, Any]], hyper: set[str]) -> dict[str
     return out
 
 
-def load_spec(path: str | Path, import_envs: bool = True) -> Spec:
+def _strip_retired(raw: dict[str, Any], path: Path, to_run: bool) -> None:
+    """Remove the retired settings (:data:`~qntrpo.rl.config.RETIRED`) from every level of ``raw``, refusing
+    them first if the spec is to run and one is not at its off value."""
+    mappings = [raw]
+    for key in ("envs", "algos"):
+        if isinstance(raw.get(key), dict):
+            for over in raw[key].values():
+                if isinstance(over, dict):
+                    mappings.append(over)
+                    mappings += [v for v in over.values() if isinstance(v, dict)]
+    in_use: dict[str, Any] = {}
+    for mapping in mappings:
+        in_use |= retired_settings(mapping)
+        if isinstance(mapping.get("grid"), dict) and set(mapping["grid"]) & set(RETIRED):
+            in_use |= {key: mapping["grid"][key] for key in set(mapping["grid"]) & set(RETIRED)}
+    if in_use and to_run:
+        raise ConfigError(f"spec {path}: {retired_message(in_use)}")
+    for mapping in mappings:
+        for key in RETIRED:
+            mapping.pop(key, None)
+
+
+def load_spec(path: str | Path, to_run: bool = True) -> Spec:
     """Parse and validate a spec file; every cell's configuration is checked before anything runs.
 
-    ``import_envs=False`` checks env ids as names only, without importing the module a ``module:EnvId`` id
-    names: for a spec that is only read (a report's, which may have come in an archive), never run."""
+    ``to_run=False`` reads a spec that is only read, never run (a report's, which may have come in an
+    archive): env ids are checked as names only, without importing the module a ``module:EnvId`` id names,
+    and settings retired since the spec ran are left out rather than refused."""
     from ..rl.envs import check_env_id
 
     path = Path(path)
@@ -268,6 +291,7 @@ def load_spec(path: str | Path, import_envs: bool = True) -> Spec:
         raise ConfigError(f"spec {path} is not valid YAML: {str(exc).splitlines()[0]}") from None
     if not isinstance(raw, dict):
         raise ConfigError(f"spec {path} must be a YAML mapping with keys envs, algos, seeds")
+    _strip_retired(raw, path, to_run)
     hyper = _all_hyperparameters()
     _check_keys(raw, f"spec {path}", {"envs", "algos", "seeds"} | REPORT_KEYS | CELL_KEYS | SWEEP_KEYS | hyper)
     envs = _as_mapping(raw.get("envs"), "envs")
@@ -297,7 +321,7 @@ def load_spec(path: str | Path, import_envs: bool = True) -> Spec:
     for env in envs:
         check_name(env, f"spec {path}: the env id under envs")
     for env, env_over in envs.items():
-        if import_envs:
+        if to_run:
             check_env_id(env)
         _check_keys(env_over, f"envs.{env}", hyper | CELL_KEYS | set(algos) | {"skip"})
         skip = env_over.pop("skip", [])

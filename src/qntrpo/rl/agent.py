@@ -33,7 +33,15 @@ from ..errors import CheckpointError, ConfigError
 from ..io import load_checkpoint, save_checkpoint
 from .advantages import gae
 from .batch import Batch
-from .config import CommonConfig, QNTRPOConfig, TRPOConfig, check_seed, check_total_steps
+from .config import (
+    CommonConfig,
+    QNTRPOConfig,
+    TRPOConfig,
+    check_seed,
+    check_total_steps,
+    retired_message,
+    retired_settings,
+)
 from .critic import AdamFit, LBFGSFit, ValueFit
 from .envpool_sampler import EnvPoolSampler, check_envpool_task
 from .envs import EnvInfo, inspect_env, make_env
@@ -175,13 +183,8 @@ class PolicyOptimizer:
         self.env_info: EnvInfo = inspect_env(env)
         if config.env_backend == "envpool":
             check_envpool_task(env)
-        if self.env_info.discrete and isinstance(config, QNTRPOConfig):
-            for name in config.gaussian_only_settings():
-                raise ConfigError(
-                    f"{name} acts on a Gaussian policy's log-std, and {env} has discrete actions: remove {name}",
-                    (name,),
-                )
         self.env_id, self.seed = env, seed
+        self.retired_settings: dict[str, Any] = {}  # of a loaded model trained with options since removed
         cfg = self.config
         self.policy: GaussianPolicy | CategoricalPolicy
         with torch.random.fork_rng():
@@ -272,6 +275,8 @@ class PolicyOptimizer:
         ``callback(row)`` is called after every iteration with its ``progress.csv`` row (a dict).
         """
         check_total_steps(total_steps)
+        if self.retired_settings:
+            raise ConfigError(f"cannot train this model on: {retired_message(self.retired_settings)}")
         while self.env_steps < total_steps:
             row = self.train_iteration().row(self.algo)
             if callback is not None:
@@ -321,7 +326,6 @@ class PolicyOptimizer:
             cfg.fisher_fraction,
             self.torch_generator,
             fisher_dtype=getattr(torch, cfg.fisher_precision),
-            clip=cfg.surrogate_clip,
             entropy_coef=cfg.entropy_coef,
             kl_scale=1.0 / self.env_info.act_dim if cfg.kl_per_action_dim and not self.env_info.discrete else 1.0,
         )
@@ -482,6 +486,7 @@ class PolicyOptimizer:
             config = {key: value for key, value in saved.items() if key in outcome}
             agent = target(state["env_id"], seed=int(state["seed"]), **config)
             agent.load_state_dict(state, trusted)
+            agent.retired_settings = retired_settings(state["config"])  # evaluates; refuses to train on
         except (KeyError, RuntimeError, TypeError, ValueError) as exc:
             if isinstance(exc, ConfigError):
                 raise
@@ -550,7 +555,7 @@ class QNTRPO(PolicyOptimizer):
 
     def policy_step(self, problem: SurrogateProblem) -> PolicyStep:
         cfg = self.config
-        return qntrpo_step(problem, cfg.qntrm_options(), generator=self.torch_generator, **cfg.step_guards())
+        return qntrpo_step(problem, cfg.qntrm_options(), **cfg.step_guards())
 
 
 ALGORITHMS: dict[str, type[PolicyOptimizer]] = {"trpo": TRPO, "qntrpo": QNTRPO}

@@ -43,7 +43,6 @@ QNTRM_NAMES: dict[str, str] = {  # QNTRPOConfig field → QNTRMOptions field
     "scale_initial_hessian": "scale_initial",
     "max_radius": "max_radius",
     "initial_radius": "initial_radius",
-    "trust_region": "constraint",
     "initial_hessian": "initial_hessian",
     "cg_damping": "damping",
     "cg_iterations": "cg_max_iter",
@@ -54,19 +53,58 @@ INITIAL_HESSIANS: dict[str, str | float] = {"identity": 1.0, "fisher": "metric"}
 
 # The settings of QNTRPO's policy step besides the metric's damping and CG iterations (TRPO's own
 # ``cg_damping`` and ``cg_iterations``): what ``qntrpo.sb3.QNTRPO`` takes as keyword arguments.
-QNTRPO_STEP_GUARDS = (
-    "final_kl_limit",
-    "holdout_fraction",
-    "inner_kl_limit",
-    "ratio_limit",
-    "guard_stop",
-    "log_std_step",
-    "entropy_drop_limit",
-)
+QNTRPO_STEP_GUARDS = ("final_kl_limit", "inner_kl_limit", "ratio_limit", "guard_stop")
 QNTRPO_STEP_SETTINGS = (
     *[name for name in QNTRM_NAMES if name not in ("cg_damping", "cg_iterations")],
     *QNTRPO_STEP_GUARDS,
 )
+
+
+@dataclass(frozen=True)
+class Retired:
+    """A setting this qntrpo no longer has: the value at which it changed nothing, and the study whose
+    result retired it (its report stays as the record)."""
+
+    off: Any
+    study: str
+
+
+# The options of experiments the project's own results rejected. They came and went before 0.2.0 was
+# released; commit 2b650ba is the last that has them (and reruns those studies). A saved run or spec that
+# sets one at its ``off`` value loads as if it did not; any other value is refused where it would change
+# what runs (resume, a sweep), and ignored where it cannot (evaluating or reporting a finished run). See
+# :meth:`CommonConfig.from_dict`.
+LAST_COMMIT_WITH_RETIRED = "2b650ba"
+RETIRED: dict[str, Retired] = {
+    "surrogate_clip": Retired(None, "docs/results/ablation-clip-1m (the clipped surrogate: no gain)"),
+    "trust_region": Retired("norm", "docs/design.md (the appendix's ΔᵀFΔ ≤ δ and ½ΔᵀFΔ ≤ δ, never better)"),
+    "holdout_fraction": Retired(0.0, "docs/results/fair-screen (the held-out stop lost to the guard stop)"),
+    "log_std_step": Retired("qntrm", "docs/results/log-std-trpo-1m (TRPO's log-std step: no gain)"),
+    "entropy_drop_limit": Retired(None, "docs/results/entropy-bound-1m (the entropy bound: no gain)"),
+}
+
+
+def retired_settings(values: dict[str, Any]) -> dict[str, Any]:
+    """The retired settings (:data:`RETIRED`) of ``values`` that are not at their ``off`` value."""
+    out = {}
+    for key, retired in RETIRED.items():
+        if key in values:
+            value = values[key]
+            off = value == retired.off or (
+                retired.off is None and isinstance(value, str) and value.strip().lower() in ("none", "off", "")
+            )
+            if not off:
+                out[key] = value
+    return out
+
+
+def retired_message(settings: dict[str, Any]) -> str:
+    """One line naming each retired setting in use, the study that retired it, and what still works."""
+    named = "; ".join(f"{key}={value!r} (retired: {RETIRED[key].study})" for key, value in settings.items())
+    return (
+        f"{named}: this qntrpo no longer has that option, so it cannot train with it; such a run still "
+        f"evaluates and reports, and qntrpo at commit {LAST_COMMIT_WITH_RETIRED} reruns it"
+    )
 
 
 RAY_ADDRESS = re.compile(r"auto|[\w.\-]+:\d{1,5}")  # what ray_address takes: auto or host:port
@@ -229,15 +267,6 @@ class CommonConfig:
             choices=("float64", "float32"),
         ),
     )
-    surrogate_clip: float | None = field(
-        default=None,
-        metadata=_meta(
-            "if set, ε of a pessimistic clipped surrogate mean(min(rÂ, clip(r, 1±ε)Â)) in place of mean(rÂ); "
-            "none = off (the paper)",
-            positive=True,
-            optional=True,
-        ),
-    )
     entropy_coef: float = field(
         default=0.0,
         metadata=_meta(
@@ -303,11 +332,20 @@ class CommonConfig:
         return [f.name for f in fields(cls) if f.metadata.get("outcome", True)]
 
     @classmethod
-    def from_dict(cls, values: dict[str, Any]) -> CommonConfig:
-        """Build and validate from plain values (a config file, CLI strings, keyword arguments)."""
+    def from_dict(cls, values: dict[str, Any], retired: str = "refuse") -> CommonConfig:
+        """Build and validate from plain values (a config file, CLI strings, keyword arguments).
+
+        A retired setting (:data:`RETIRED`) at its ``off`` value is dropped; at another value it is refused
+        (``retired="refuse"``: it would change what runs) or dropped too (``retired="ignore"``: to read a
+        finished run's settings, which evaluating or reporting it does not need)."""
+        in_use = retired_settings(values)
+        if in_use and retired == "refuse":
+            raise ConfigError(retired_message(in_use))
         known = {f.name: f for f in fields(cls)}
         kwargs = {}
         for key, raw in values.items():
+            if key in RETIRED and key not in known:
+                continue
             if key not in known:
                 raise ConfigError(_unknown_key_message(key, cls))
             kwargs[key] = coerce(known[key], raw)
@@ -389,14 +427,6 @@ class QNTRPOConfig(CommonConfig):
             "scale_initial_hessian",
         ),
     )
-    trust_region: str = field(
-        default="norm",
-        metadata=_qntrm_meta(
-            "what δ bounds: kl (½ΔᵀFΔ ≤ δ), quadratic (ΔᵀFΔ ≤ δ) or norm (√ΔᵀFΔ ≤ δ)",
-            "trust_region",
-            choices=("kl", "quadratic", "norm"),
-        ),
-    )
     initial_hessian: str = field(
         default="identity",
         metadata=_qntrm_meta(
@@ -407,14 +437,6 @@ class QNTRPOConfig(CommonConfig):
     )
     bfgs_cg_iterations: int = field(
         default=50, metadata=_qntrm_meta("CG iterations for B⁻¹g when B₀ is the Fisher", "bfgs_cg_iterations")
-    )
-    holdout_fraction: float = field(
-        default=0.0,
-        metadata=_meta(
-            "if > 0, that fraction of the batch is held out of QNTRM's problem and stops the inner loop at the "
-            "first accepted step that makes its surrogate worse (the best step is kept); 0 = off (the paper)",
-            nonneg=True,
-        ),
     )
     final_kl_limit: float | None = field(
         default=0.01,
@@ -449,38 +471,10 @@ class QNTRPOConfig(CommonConfig):
             "shortened to the guard's boundary; false = shrink the radius and go on"
         ),
     )
-    log_std_step: str = field(
-        default="qntrm",
-        metadata=_meta(
-            "who moves a Gaussian policy's log-std: qntrm (every inner step, the paper) or trpo (TRPO's step at "
-            "θ_old, to inner_kl_limit; QNTRM then moves the mean only)",
-            choices=("qntrm", "trpo"),
-        ),
-    )
-    entropy_drop_limit: float | None = field(
-        default=None,
-        metadata=_meta(
-            "if set, a policy step lowers a Gaussian policy's entropy by at most this many nats per action "
-            "dimension (the log-std part of the step is scaled back); none = off (the paper)",
-            positive=True,
-            optional=True,
-        ),
-    )
 
     @property
     def algo(self) -> str:
         return "qntrpo"
-
-    def gaussian_only_settings(self) -> list[str]:
-        """The settings in use that act on the state-independent log-std of a Gaussian policy."""
-        return [
-            name
-            for name, on in (
-                ("log_std_step", self.log_std_step != "qntrm"),
-                ("entropy_drop_limit", self.entropy_drop_limit is not None),
-            )
-            if on
-        ]
 
     def step_guards(self) -> dict[str, Any]:
         """The keyword arguments of :func:`~qntrpo.rl.steps.qntrpo_step` besides QNTRM's options."""
@@ -493,28 +487,6 @@ class QNTRPOConfig(CommonConfig):
                 "guard_stop ends the inner loop at a guard's boundary, and no guard is set: "
                 "set inner_kl_limit (e.g. 0.01) or ratio_limit, or set guard_stop=False",
                 ("guard_stop", "inner_kl_limit", "ratio_limit"),
-            )
-        if self.guard_stop and self.holdout_fraction > 0:
-            raise ConfigError(
-                "guard_stop (on by default) and holdout_fraction both stop the inner loop: use one of them "
-                "(guard_stop=False for the held-out stop)",
-                ("guard_stop", "holdout_fraction"),
-            )
-        if self.log_std_step == "trpo" and self.inner_kl_limit is None:
-            raise ConfigError(
-                "log_std_step trpo takes TRPO's step on the log-std to inner_kl_limit, and it is not set: "
-                "set inner_kl_limit (e.g. 0.01)",
-                ("log_std_step", "inner_kl_limit"),
-            )
-        if self.log_std_step == "trpo" and self.holdout_fraction > 0:
-            raise ConfigError(
-                "log_std_step trpo and holdout_fraction cannot be combined: drop one of them",
-                ("log_std_step", "holdout_fraction"),
-            )
-        if not self.holdout_fraction < 1:
-            raise ConfigError(
-                f"holdout_fraction must be < 1, got {self.holdout_fraction}: e.g. holdout_fraction=0.2",
-                ("holdout_fraction",),
             )
         self.qntrm_options()
 

@@ -89,10 +89,6 @@ class SurrogateProblem(Surrogate):
         generator: RNG for the Fisher sub-sample.
         analytic: use the hand-written Fisher product when the policy supports it (default True).
         fisher_dtype: arithmetic precision of the analytic Fisher product (default float64).
-        clip: if set, ε of the clipped surrogate L = mean(min(r·Â, clip(r, 1−ε, 1+ε)·Â)), r = π_θ/π_old.
-            It equals the plain surrogate and its gradient near θ_old (|r − 1| ≤ ε) but gains nothing from
-            pushing a sample's ratio further, which a solver taking several exact steps on one batch (QNTRM)
-            otherwise exploits on a few samples. None (default): the paper's mean(r·Â).
         entropy_coef: c ≥ 0 of an entropy bonus: f = −(L + c·H̄(π_θ)), H̄ the batch-mean entropy. 0 (default):
             the paper's f = −L.
         kl_scale: a factor on the KL and its Fisher: 1/A (with A action dimensions) makes D̄_KL the mean KL
@@ -110,7 +106,6 @@ class SurrogateProblem(Surrogate):
         generator: torch.Generator | None = None,
         analytic: bool = True,
         fisher_dtype: torch.dtype = torch.float64,
-        clip: float | None = None,
         entropy_coef: float = 0.0,
         kl_scale: float = 1.0,
     ):
@@ -118,7 +113,6 @@ class SurrogateProblem(Surrogate):
         self.dist: Distribution = policy.distribution  # type: ignore[assignment]  # an nn.Module attribute
         self.flat = FlatParameters(policy)
         self.theta_old = FlatParameters.flatten(policy)
-        self.log_std_rows = self.flat.rows("log_std")
         self.obs, self.actions, self.advantages = obs, actions, advantages
         with torch.no_grad():
             self.old_params = tuple(t.detach() for t in self._dist_params(self.theta_old, obs))
@@ -132,28 +126,16 @@ class SurrogateProblem(Surrogate):
         self.n_fun = self.n_fvp = 0
         self.analytic = analytic and supports_analytic_fisher(policy)
         self.fisher_dtype = fisher_dtype
-        self.clip, self.entropy_coef = clip, entropy_coef
+        self.entropy_coef = entropy_coef
         self.kl_scale = kl_scale
         self._last: tuple[torch.Tensor, tuple[torch.Tensor, ...]] | None = None
 
-    def twin(self, clip: float | None = None, entropy_coef: float = 0.0) -> SurrogateProblem:
-        """The same batch, θ_old and Fisher sub-sample, with fresh counters and the given surrogate options:
-        two solvers (or two objectives) compared on exactly one problem."""
+    def twin(self, entropy_coef: float = 0.0) -> SurrogateProblem:
+        """The same batch, θ_old and Fisher sub-sample, with fresh counters and the given entropy bonus: two
+        solvers (or two objectives) compared on exactly one problem."""
         other = copy.copy(self)  # the tensors are shared; none of them is changed in place
         other.n_fun = other.n_fvp = 0
-        other.clip, other.entropy_coef = clip, entropy_coef
-        return other
-
-    def restricted(self, rows: torch.Tensor) -> SurrogateProblem:
-        """The problem on the samples ``rows`` of the batch: the same policy, θ_old, surrogate options and
-        Fisher sub-sample (the metric needs no advantages), fresh counters."""
-        other = copy.copy(self)
-        other.obs, other.actions, other.advantages = self.obs[rows], self.actions[rows], self.advantages[rows]
-        with torch.no_grad():
-            other.old_params = tuple(t.detach() for t in self._dist_params(self.theta_old, other.obs))
-        other.old_log_prob = self.old_log_prob[rows]
-        other.n_fun = other.n_fvp = 0
-        other._last = None
+        other.entropy_coef = entropy_coef
         return other
 
     def _dist_params(self, theta: torch.Tensor, obs: torch.Tensor) -> tuple[torch.Tensor, ...]:
@@ -174,11 +156,7 @@ class SurrogateProblem(Surrogate):
         params = self._dist_params(theta, self.obs)
         self._last = (theta.detach().clone(), tuple(t.detach() for t in params))
         ratio = torch.exp(self.dist.log_prob(params, self.actions) - self.old_log_prob)
-        if self.clip is None:
-            loss = -(ratio * self.advantages).mean()
-        else:
-            clipped = ratio.clamp(1.0 - self.clip, 1.0 + self.clip)
-            loss = -torch.minimum(ratio * self.advantages, clipped * self.advantages).mean()
+        loss = -(ratio * self.advantages).mean()
         if self.entropy_coef:
             loss = loss - self.entropy_coef * self.dist.entropy(params).mean()
         return loss

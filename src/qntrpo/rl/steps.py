@@ -5,8 +5,7 @@
   a positive improvement at least ``line_search_accept`` of the linear prediction and a KL within
   ``kl_tolerance · max_kl``; if none qualifies the parameters stay at θ_old.
 * :func:`qntrpo_step` — K iterations of QNTRM (:func:`qntrpo.optim.minimize_qntrm`) on f from θ_old, with
-  the metric F(θ_k) of the current inner iterate; optionally, a final check of the actual KL, and
-  optionally a held-out part of the batch that stops the inner loop (below).
+  the metric F(θ_k) of the current inner iterate, and optionally a final check of the actual KL.
 
 Two guards bound the whole step from θ_old while QNTRM runs, not only each inner step from the last
 iterate: an inner step whose trial point has an actual D̄_KL(θ_old ‖ θ) above ``inner_kl_limit``, or a
@@ -17,26 +16,6 @@ of r·Â weights each sample by its ratio r) cannot make a few samples carry the
 the inner loop ends at the first trial point a guard refuses instead, that last step shortened by
 bisection to the guards' boundary: QNTRM's steps grow toward the region's edge and stop there, as
 TRPO's single step does, instead of going on with smaller steps inside it.
-
-With ``log_std_step="trpo"`` QNTRM moves the mean's parameters only: the state-independent log-std takes
-its part of TRPO's step at θ_old first (the natural gradient −(F + λI)⁻¹∇f scaled so that its quadratic
-KL model is ``inner_kl_limit``; for a Gaussian F has no block between the mean and the log-std), and
-QNTRM then minimises f over the mean from there, the guards measuring the whole step from θ_old. The
-log-std is where the batch says least and re-linearising costs most: each inner step after the first
-sees the samples near a mean that has already moved, and narrows σ around them.
-
-A bound on the entropy answers the collapse the guards leave (``docs/design.md``): each inner step
-re-linearises f at an iterate whose mean has moved toward the batch's best actions, where narrowing σ
-gains surrogate, so QNTRM's steps lower the entropy faster than TRPO's single step from θ_old. With
-``entropy_drop_limit`` X, a step that lowers the mean log-std (the entropy per action dimension) by more
-than X has its log-std part scaled back to a drop of exactly X, before the final KL check (in every
-dimension where σ < σ_old, moving σ back toward σ_old lowers KL(N(μ_old, σ_old) ‖ N(μ, σ))). The mean's
-step is left as QNTRM found it.
-
-A held-out fraction h answers the failure ``docs/design.md`` found at small batches, inner steps that fit
-the surrogate on a few samples: QNTRM minimises f on the other 1 − h of the batch, each accepted inner
-iterate is scored by f on the held-out part, the loop stops at the first accepted iterate that scores
-worse than the best so far, and the step returns the best one (θ_old if none improved the held-out f).
 
 Both return a :class:`PolicyStep`: the new flat parameters and what the step did. A step whose
 surrogate, gradient or KL is not finite is rejected: θ_old is kept and the reason recorded.
@@ -51,7 +30,7 @@ from typing import Any, Protocol
 
 import torch
 
-from ..optim import DOGLEG, GD, QN, IterationRecord, QNTRMOptions, QNTRMResult, conjugate_gradient, minimize_qntrm
+from ..optim import DOGLEG, GD, QN, IterationRecord, QNTRMOptions, conjugate_gradient, minimize_qntrm
 from ..validation import range_problem
 
 
@@ -60,8 +39,6 @@ class PolicyProblem(Protocol):
     and so is the rollout problem of :class:`qntrpo.sb3.QNTRPO`."""
 
     theta_old: torch.Tensor
-    obs: torch.Tensor
-    log_std_rows: torch.Tensor  # where θ holds a Gaussian policy's state-independent log-std (empty if none)
     n_fun: int
     n_fvp: int
 
@@ -70,7 +47,6 @@ class PolicyProblem(Protocol):
     def kl(self, theta: torch.Tensor) -> float: ...
     def log_ratio(self, theta: torch.Tensor) -> torch.Tensor: ...
     def fisher_at(self, theta: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]: ...
-    def restricted(self, rows: torch.Tensor) -> PolicyProblem: ...
 
 
 @dataclass(frozen=True)
@@ -216,14 +192,10 @@ def qntrpo_step(
     problem: PolicyProblem,
     opts: QNTRMOptions,
     final_kl_limit: float | None = None,
-    holdout_fraction: float = 0.0,
-    generator: torch.Generator | None = None,
     *,
     inner_kl_limit: float | None = None,
     ratio_limit: float | None = None,
-    entropy_drop_limit: float | None = None,
     guard_stop: bool = False,
-    log_std_step: str = "qntrm",
 ) -> PolicyStep:
     """QNTRPO's policy step: QNTRM with ``opts`` on ``problem`` from θ_old (the module docstring).
 
@@ -231,38 +203,19 @@ def qntrpo_step(
         problem: the batch's surrogate, KL, log-ratios and Fisher products.
         opts: QNTRM's options (:meth:`qntrpo.rl.config.QNTRPOConfig.qntrm_options`).
         final_kl_limit: if set, a step whose actual KL exceeds it is scaled back until it does not.
-        holdout_fraction: if > 0, that fraction of the batch judges the inner iterates and stops the loop.
-        generator: the RNG of the held-out split.
         inner_kl_limit: if set, the inner KL guard: no trial point further than this KL from θ_old.
         ratio_limit: if set (c > 1), the ratio guard: every sample's π_θ/π_old within [1/c, c].
-        entropy_drop_limit: if set, the step lowers the entropy per action dimension by at most this.
         guard_stop: end the inner loop at the first trial point a guard refuses, landing on the boundary.
-        log_std_step: ``"qntrm"`` (QNTRM moves every parameter) or ``"trpo"`` (the log-std takes TRPO's step
-            and QNTRM moves the rest; needs ``inner_kl_limit``).
     """
     theta0 = problem.theta_old
-    guards = (inner_kl_limit, ratio_limit)
-    landing = std_note = ""
-    if holdout_fraction > 0:
-        result, theta, f0, f = _qntrm_with_holdout(problem, opts, holdout_fraction, generator, guards)
-    else:
-        guard = _guard(problem, *guards)
-        stop = _stop_at_guard if guard_stop else None
-        if log_std_step == "trpo" and problem.log_std_rows.numel():
-            assert inner_kl_limit is not None, "log_std_step trpo takes its δ from inner_kl_limit"
-            start, f0, extra_cg, std_note = _trpo_log_std_step(problem, opts, inner_kl_limit)
-            mean = _MeanOnly(problem, start)
-            result = minimize_qntrm(
-                mean.loss_and_grad, mean.restrict(start), mean.fisher_at, opts, stop, mean.guard(guard)
-            )
-            theta, f = mean.embed(result.x), result.fun
-            result.n_cg_iterations += extra_cg
-        else:
-            result = minimize_qntrm(problem.loss_and_grad, theta0, problem.fisher_at, opts, stop, guard)
-            theta, f = result.x, result.fun
-            f0 = result.history[0].f if result.history else result.fun
-        if guard is not None and guard.refused is not None and result.status == "callback":
-            theta, f, landing = _land(problem, theta, f, guard)
+    landing = ""
+    guard = _guard(problem, inner_kl_limit, ratio_limit)
+    stop = _stop_at_guard if guard_stop else None
+    result = minimize_qntrm(problem.loss_and_grad, theta0, problem.fisher_at, opts, stop, guard)
+    theta, f = result.x, result.fun
+    f0 = result.history[0].f if result.history else result.fun
+    if guard is not None and guard.refused is not None and result.status == "callback":
+        theta, f, landing = _land(problem, theta, f, guard)
     kinds = result.kind_counts()
     details = QNTRMDetails(
         inner_iterations=result.nit,
@@ -280,11 +233,8 @@ def qntrpo_step(
     reasons = sorted({r.reason for r in result.history if r.reason})
     if result.status == "nonfinite_start":
         reasons.append("non-finite surrogate or gradient at θ_old")
-    reasons += [note for note in (std_note, landing) if note]
-    if entropy_drop_limit is not None and not torch.equal(theta, theta0):
-        theta, f, reason = _bound_entropy_drop(problem, theta, f, f0, entropy_drop_limit)
-        if reason:
-            reasons.append(reason)
+    if landing:
+        reasons.append(landing)
     kl = problem.kl(theta) if not torch.equal(theta, theta0) else 0.0
     if not _finite(kl):
         reasons.append("non-finite KL")
@@ -292,9 +242,7 @@ def qntrpo_step(
     elif final_kl_limit is not None and kl > final_kl_limit:
         theta, f, kl, fraction = _backtrack_to_kl(problem, theta0, theta - theta0, f0, final_kl_limit, kl)
         reasons.append(f"final KL check: step scaled by {fraction:.3g}")
-    accepted = not torch.equal(
-        theta, theta0
-    )  # "whether the parameters moved": a landing or a log-std step alone counts
+    accepted = not torch.equal(theta, theta0)  # "whether the parameters moved": a landing alone counts
     return PolicyStep(theta, -f0, -f, kl, accepted, "; ".join(reasons), result.n_cg_iterations, details)
 
 
@@ -354,123 +302,6 @@ def _land(
     if not (_finite(f_landed) and f_landed < f):
         return theta, f, "guard stop: no gain on the refused step"
     return landed, f_landed, f"guard stop: the refused step landed at {inside:.3g} of its length"
-
-
-def _trpo_log_std_step(
-    problem: PolicyProblem, opts: QNTRMOptions, limit: float
-) -> tuple[torch.Tensor, float, int, str]:
-    """θ_old with its log-std moved by its part of TRPO's step at θ_old (the module docstring), f at θ_old,
-    the CG iterations taken and a note; θ_old itself if that move does not lower f."""
-    theta0 = problem.theta_old
-    f0, grad = problem.loss_and_grad(theta0)
-    if not (_finite(f0) and bool(torch.isfinite(grad).all())):
-        return theta0, f0, 0, ""
-    fisher = problem.fisher_at(theta0)
-
-    def metric(v: torch.Tensor) -> torch.Tensor:
-        return fisher(v) + opts.damping * v
-
-    cg = conjugate_gradient(metric, -grad, max_iter=opts.cg_max_iter)
-    quad = float(cg.x @ metric(cg.x))
-    if not (quad > 0 and _finite(quad)):
-        return theta0, f0, cg.iterations, ""
-    rows = problem.log_std_rows
-    start = theta0.clone()
-    start[rows] += math.sqrt(2.0 * limit / quad) * cg.x[rows]
-    f1 = problem.loss(start)
-    if not (_finite(f1) and f1 < f0):
-        return theta0, f0, cg.iterations, "log-std step: TRPO's gains nothing, the log-std is kept"
-    return start, f0, cg.iterations, ""
-
-
-class _MeanOnly:
-    """A policy problem over the coordinates of θ outside ``problem.log_std_rows``, the log-std held at
-    that of ``theta``: what QNTRM minimises over with ``log_std_step="trpo"``."""
-
-    def __init__(self, problem: PolicyProblem, theta: torch.Tensor):
-        self.problem, self.base = problem, theta.clone()
-        keep = torch.ones(theta.numel(), dtype=torch.bool)
-        keep[problem.log_std_rows] = False
-        self.free = keep.nonzero().squeeze(-1)
-
-    def restrict(self, theta: torch.Tensor) -> torch.Tensor:
-        return theta[self.free]
-
-    def embed(self, x: torch.Tensor) -> torch.Tensor:
-        theta = self.base.clone()
-        theta[self.free] = x
-        return theta
-
-    def loss_and_grad(self, x: torch.Tensor) -> tuple[float, torch.Tensor]:
-        f, grad = self.problem.loss_and_grad(self.embed(x))
-        return f, grad[self.free]
-
-    def fisher_at(self, x: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
-        product = self.problem.fisher_at(self.embed(x))
-
-        def restricted(v: torch.Tensor) -> torch.Tensor:
-            full = torch.zeros_like(self.base)
-            full[self.free] = v
-            return product(full)[self.free]
-
-        return restricted
-
-    def guard(self, guard: _Guard | None) -> Callable[[torch.Tensor], str] | None:
-        return None if guard is None else (lambda x: guard(self.embed(x)))
-
-
-def _bound_entropy_drop(
-    problem: PolicyProblem, theta: torch.Tensor, f: float, f0: float, limit: float
-) -> tuple[torch.Tensor, float, str]:
-    """θ with its log-std step scaled so that the mean log-std falls by at most ``limit``, f there and what
-    was done (empty if nothing); θ_old if the scaled step no longer decreases f."""
-    rows, theta0 = problem.log_std_rows, problem.theta_old
-    drop = -float((theta[rows] - theta0[rows]).mean()) if rows.numel() else 0.0
-    if not drop > limit:
-        return theta, f, ""
-    scale = limit / drop
-    bounded = theta.clone()
-    bounded[rows] = theta0[rows] + scale * (theta[rows] - theta0[rows])
-    f_bounded = problem.loss(bounded)
-    if not (_finite(f_bounded) and f_bounded < f0):
-        return theta0, f0, f"entropy bound: the step with its log-std scaled by {scale:.3g} gains nothing; θ_old kept"
-    return bounded, f_bounded, f"entropy bound: log-std step scaled by {scale:.3g}"
-
-
-def _qntrm_with_holdout(
-    problem: PolicyProblem,
-    opts: QNTRMOptions,
-    fraction: float,
-    generator: torch.Generator | None,
-    guards: tuple[float | None, float | None],
-) -> tuple[QNTRMResult, torch.Tensor, float, float]:
-    """QNTRM on a random 1 − ``fraction`` of the batch, stopped by the held-out rest: the result, the best
-    iterate by the held-out f, and f on the whole batch at θ_old and there. The sub-problems' evaluations
-    count in ``problem``'s."""
-    n = problem.obs.shape[0]
-    order = torch.randperm(n, generator=generator)
-    cut = min(n - 1, max(1, round(fraction * n)))
-    fit, held = problem.restricted(order[cut:]), problem.restricted(order[:cut])
-    best_x, best_score = problem.theta_old, held.loss(problem.theta_old)
-
-    def stop_when_held_out_worsens(x: torch.Tensor, record: IterationRecord) -> bool:
-        nonlocal best_x, best_score
-        if not record.accepted:
-            return False
-        score = held.loss(x)
-        if score < best_score:
-            best_x, best_score = x, score
-            return False
-        return True
-
-    result = minimize_qntrm(
-        fit.loss_and_grad, problem.theta_old, fit.fisher_at, opts, stop_when_held_out_worsens, _guard(fit, *guards)
-    )
-    theta = best_x
-    f0, f = problem.loss(problem.theta_old), problem.loss(theta)
-    problem.n_fun += fit.n_fun + held.n_fun
-    problem.n_fvp += fit.n_fvp
-    return result, theta, f0, f
 
 
 def _backtrack_to_kl(
