@@ -65,7 +65,7 @@ def machine() -> dict:
 def solvers(env_id: str, iterations: int) -> dict:
     """Whole iterations of QNTRPO and TRPO alternately, and both policy steps on QNTRPO's batches."""
     from qntrpo import QNTRPO, TRPO
-    from qntrpo.rl.steps import trpo_step
+    from qntrpo.algos.trpo import trpo_step
 
     t = TRPO(env_id, seed=0, **SETTINGS)
     trpo_options = t.config.trpo_options()
@@ -152,9 +152,10 @@ def speedups(env_id: str, repeats: int) -> dict:
     import torch
 
     from qntrpo import QNTRPO, TRPOConfig
+    from qntrpo.algos.qntrpo import qntrpo_step
+    from qntrpo.algos.trpo import trpo_step
     from qntrpo.rl.objective import SurrogateProblem
     from qntrpo.rl.presets import resolve
-    from qntrpo.rl.steps import qntrpo_step, trpo_step
 
     out: dict = {}
 

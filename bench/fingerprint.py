@@ -25,7 +25,7 @@ TASK, SEED, ITERATIONS = "Hopper-v5", 0, 4
 
 
 def fingerprint(algo: str, preset: str | None) -> dict[str, str]:
-    from qntrpo.rl.agent import ALGORITHMS
+    from qntrpo.algos import ALGORITHMS
 
     agent = ALGORITHMS[algo](TASK, seed=SEED, preset=preset, n_workers=1)
     rows: list[dict] = []

@@ -10,10 +10,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from qntrpo import QNTRPO, TRPO
+from qntrpo.algos.qntrpo import QNTRPOConfig
+from qntrpo.algos.trpo import TRPOConfig
 from qntrpo.cli import main
 from qntrpo.errors import CheckpointError, ConfigError, flag
 from qntrpo.experiments.spec import load_spec
-from qntrpo.rl.config import CommonConfig, QNTRPOConfig, TRPOConfig, parse_int
+from qntrpo.rl.config import CommonConfig, parse_int
 from qntrpo_test_envs import UNSUPPORTED
 
 HYPER = {f.name: (f, cls) for cls in (TRPOConfig, QNTRPOConfig) for f in fields(cls)}

@@ -252,8 +252,8 @@ def test_kl_per_action_dimension_is_what_sb3_contrib_bounds_and_its_step_is_sb3s
     bounded by A·max_kl and the damping A·λ."""
     from stable_baselines3.common.distributions import DiagGaussianDistribution, kl_divergence
 
+    from qntrpo.algos.trpo import TRPOStepOptions, trpo_step
     from qntrpo.rl.objective import SurrogateProblem
-    from qntrpo.rl.steps import TRPOStepOptions, trpo_step
     from test_rl import gaussian_problem
 
     joint = gaussian_problem(n=400)

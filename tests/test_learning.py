@@ -1,9 +1,9 @@
-"""Real learning: QNTRPO and TRPO each solve CartPole-v1 and InvertedPendulum-v5 within a small budget."""
+"""Real learning: QNTRPO, TRPO and NPG each solve CartPole-v1 and InvertedPendulum-v5 within a small budget."""
 
 import numpy as np
 import pytest
 
-from qntrpo import QNTRPO, TRPO
+from qntrpo import NPG, QNTRPO, TRPO
 
 pytestmark = pytest.mark.slow
 
@@ -15,7 +15,7 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("algo", [QNTRPO, TRPO], ids=["qntrpo", "trpo"])
+@pytest.mark.parametrize("algo", [QNTRPO, TRPO, NPG], ids=["qntrpo", "trpo", "npg"])
 @pytest.mark.parametrize("env_id, steps, threshold", CASES, ids=[c[0] for c in CASES])
 def test_solves_with_the_defaults(algo, env_id, steps, threshold):
     agent = algo(env_id, seed=0)

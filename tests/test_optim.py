@@ -432,7 +432,7 @@ def test_unconverged_cg_still_gives_descent():
 def test_the_design_notes_name_table_is_the_config_to_solver_mapping():
     from pathlib import Path
 
-    from qntrpo.rl.config import QNTRM_NAMES, QNTRPOConfig
+    from qntrpo.algos.qntrpo import QNTRM_NAMES, QNTRPOConfig
 
     text = (Path(__file__).parents[1] / "docs" / "design.md").read_text()
     for name, solver in QNTRM_NAMES.items():

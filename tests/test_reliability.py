@@ -191,8 +191,9 @@ def test_a_batch_whose_every_episode_is_dropped_is_skipped_and_poisons_nothing(a
 
 
 def test_a_zero_gradient_leaves_the_policy_unchanged():
+    from qntrpo.algos.qntrpo import qntrpo_step
+    from qntrpo.algos.trpo import TRPOStepOptions, trpo_step
     from qntrpo.optim import QNTRMOptions
-    from qntrpo.rl.steps import TRPOStepOptions, qntrpo_step, trpo_step
     from test_rl import gaussian_problem
 
     problem = gaussian_problem()

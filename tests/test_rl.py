@@ -7,6 +7,8 @@ import pytest
 import torch
 
 from qntrpo import QNTRPO, TRPO
+from qntrpo.algos.qntrpo import qntrpo_step
+from qntrpo.algos.trpo import TRPOStepOptions, trpo_step
 from qntrpo.errors import SamplerError
 from qntrpo.optim import QNTRMOptions
 from qntrpo.rl.advantages import compute_gae
@@ -15,7 +17,6 @@ from qntrpo.rl.normalizers import RunningMeanStd
 from qntrpo.rl.objective import SurrogateProblem
 from qntrpo.rl.policies import CategoricalPolicy, GaussianPolicy
 from qntrpo.rl.sampler import BehaviourPolicy, ParallelSampler, Sampler
-from qntrpo.rl.steps import TRPOStepOptions, qntrpo_step, trpo_step
 
 DT = torch.float64
 

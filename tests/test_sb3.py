@@ -10,8 +10,8 @@ import gymnasium as gym
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
+from qntrpo.algos.qntrpo import QNTRPO_STEP_SETTINGS, QNTRPOConfig
 from qntrpo.errors import ConfigError
-from qntrpo.rl.config import QNTRPO_STEP_SETTINGS, QNTRPOConfig
 from qntrpo.rl.presets import PRESETS
 from qntrpo.sb3 import QNTRPO
 

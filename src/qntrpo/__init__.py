@@ -1,18 +1,20 @@
-"""qntrpo: Quasi-Newton Trust Region Policy Optimization and TRPO for Gymnasium environments.
+"""qntrpo: Quasi-Newton Trust Region Policy Optimization, TRPO and NPG for Gymnasium environments.
 
-``from qntrpo import QNTRPO, TRPO`` is the public API. The names are imported on first use, so that a
+``from qntrpo import QNTRPO, TRPO, NPG`` is the public API. The names are imported on first use, so that a
 process that only needs part of the package (a sampling worker, say) does not import torch.
 """
 
 __version__ = "0.1.0"
 
 _EXPORTS = {
-    "QNTRPO": "qntrpo.rl.agent",
-    "TRPO": "qntrpo.rl.agent",
+    "QNTRPO": "qntrpo.algos.qntrpo",
+    "TRPO": "qntrpo.algos.trpo",
+    "NPG": "qntrpo.algos.npg",
     "PolicyOptimizer": "qntrpo.rl.agent",
     "ConfigError": "qntrpo.errors",
-    "QNTRPOConfig": "qntrpo.rl.config",
-    "TRPOConfig": "qntrpo.rl.config",
+    "QNTRPOConfig": "qntrpo.algos.qntrpo",
+    "TRPOConfig": "qntrpo.algos.trpo",
+    "NPGConfig": "qntrpo.algos.npg",
 }
 __all__ = [*_EXPORTS, "__version__"]
 

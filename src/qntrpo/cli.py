@@ -15,8 +15,9 @@ from dataclasses import fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
+from .algos import CONFIGS, REGISTRY
 from .errors import CheckpointError, ConfigError, SamplerError, WriteError, flag
-from .rl.config import CONFIGS, CommonConfig, QNTRPOConfig, TRPOConfig, check_seed, parse_int
+from .rl.config import CommonConfig, check_seed, parse_int
 
 if TYPE_CHECKING:
     from rich.progress import Progress
@@ -41,8 +42,11 @@ class Parser(argparse.ArgumentParser):
 
 
 def _hyperparameter_fields() -> list:
+    """(field, config class) of every hyperparameter, each once: the shared ones, then each algorithm's own
+    in registry order (a field two algorithms share, such as ``max_kl``, is listed with the first)."""
     seen: dict[str, Any] = {}
-    for cls in (CommonConfig, TRPOConfig, QNTRPOConfig):
+    classes: list[type[CommonConfig]] = [CommonConfig, *CONFIGS.values()]
+    for cls in classes:
         for f in fields(cls):
             seen.setdefault(f.name, (f, cls))
     return list(seen.values())
@@ -57,7 +61,8 @@ def build_parser() -> Parser:
     train = sub.add_parser(
         "train",
         help="train a policy and write a run directory",
-        description="Train with QNTRPO or TRPO; writes config.json, progress.csv, checkpoints/ and model.pt to --out.",
+        description="Train with one of qntrpo's algorithms (--algo); writes config.json, progress.csv, "
+        "checkpoints/ and model.pt to --out.",
     )
     train.add_argument("--env", required=True, help="Gymnasium environment id, e.g. Hopper-v5")
     train.add_argument("--algo", required=True, choices=sorted(CONFIGS), help="policy-step solver")
@@ -90,19 +95,23 @@ def build_parser() -> Parser:
         help="intra-op threads for torch, at most 1024 (default 1: the networks are "
         "small, and more threads than free cores slows every small operation)",
     )
-    groups = {
-        CommonConfig: train.add_argument_group("hyperparameters (both algorithms)"),
-        TRPOConfig: train.add_argument_group("TRPO step (--algo trpo)"),
-        QNTRPOConfig: train.add_argument_group("QNTRM step (--algo qntrpo)"),
-    }
+    groups = {CommonConfig: train.add_argument_group("hyperparameters (every algorithm)")}
+    for name, algorithm in REGISTRY.items():
+        groups[algorithm.config] = train.add_argument_group(f"{algorithm.title} step (--algo {name})")
     for f, cls in _hyperparameter_fields():
         default = ",".join(map(str, f.default)) if isinstance(f.default, tuple) else f.default
+        owners = [name for name, c in CONFIGS.items() if f.name in c.field_names()]
+        shared = (
+            "; for " + " and ".join(f"--algo {a}" for a in owners)
+            if cls is not CommonConfig and len(owners) > 1
+            else ""
+        )
         groups[cls].add_argument(
             flag(f.name),
             dest=f"hp_{f.name}",
             default=None,
             metavar="X",
-            help=f"{f.metadata['help']} (default {default})",
+            help=f"{f.metadata['help']} (default {default}{shared})",
         )
 
     evaluate = sub.add_parser(
@@ -247,8 +256,10 @@ def _train(args: argparse.Namespace) -> int:
     config_class = CONFIGS[args.algo]
     for name in given:
         if name not in config_class.field_names():
-            other = next(a for a, c in CONFIGS.items() if name in c.field_names())
-            raise ConfigError(f"{name} applies to algo {other} only: remove it or use algo {other}", (name, "algo"))
+            owners = [a for a, c in CONFIGS.items() if name in c.field_names()]
+            raise ConfigError(
+                f"{name} applies to algo {' or '.join(owners)} only: remove it or use algo {owners[0]}", (name, "algo")
+            )
     hyperparameters = resolve(args.preset, args.algo, args.env, given)
     config_class.from_dict(hyperparameters)  # every hyperparameter checked before the env and the output dir
     check_env_id(args.env)

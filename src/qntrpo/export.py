@@ -97,7 +97,9 @@ def _film(agent: PolicyOptimizer, path: Path) -> bool:
 def model_card(config: dict[str, Any], result: dict[str, Any], env_steps: int, video: bool) -> str:
     """The folder's README.md: Hugging Face Hub metadata, then the model, its result and how to use it."""
     algo, env_id = config["algo"], config["env_id"]
-    name = {"qntrpo": "QNTRPO", "trpo": "TRPO"}.get(algo, algo)
+    from .algos import REGISTRY
+
+    name = REGISTRY[algo].title if algo in REGISTRY else algo
     score = f"{result['mean_return']:.2f} +/- {result['std_return']:.2f}"
     metadata = "\n".join(
         [

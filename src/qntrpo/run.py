@@ -22,10 +22,11 @@ from typing import Any
 
 import pandas as pd
 
+from .algos import ALGORITHMS, CONFIGS
 from .errors import CheckpointError, ConfigError
 from .io import atomic_write_json, atomic_write_text, check_writable_directory
-from .rl.agent import ALGORITHMS, PolicyOptimizer, machine, versions
-from .rl.config import CONFIGS, check_total_steps
+from .rl.agent import PolicyOptimizer, machine, versions
+from .rl.config import check_total_steps
 from .rl.presets import saved_hyperparameters
 
 CHECKPOINT_RE = re.compile(r"iter-(\d+)\.pt$")

@@ -2,7 +2,7 @@
 
 ``qntrpo.sb3.QNTRPO`` is sb3-contrib's :class:`~sb3_contrib.TRPO` (rollouts, GAE, the critic's Adam
 epochs, logging, callbacks, ``save``/``load``, VecEnvs and ``VecNormalize``) whose ``train()`` takes the
-policy step with :func:`qntrpo.rl.steps.qntrpo_step`, the same function our own engine calls, on the
+policy step with :func:`qntrpo.algos.qntrpo.qntrpo_step`, the same function our own engine calls, on the
 rollout's surrogate problem. So sb3-contrib's TRPO and this class differ in the policy step only.
 Install with ``pip install 'qntrpo[sb3]'``::
 
@@ -36,11 +36,10 @@ from torch import nn
 from torch.func import functional_call
 from torch.nn import functional as F
 
+from .algos.qntrpo import QNTRPO_STEP_SETTINGS, QNTRMDetails, QNTRPOConfig, qntrpo_step
 from .errors import ConfigError
-from .rl.config import QNTRPO_STEP_SETTINGS, QNTRPOConfig
 from .rl.objective import Surrogate
 from .rl.presets import resolve
-from .rl.steps import QNTRMDetails, qntrpo_step
 
 
 class _Distribution(nn.Module):
@@ -190,7 +189,7 @@ class QNTRPO(TRPO):
                 self.policy.optimizer.step()
 
         self._n_updates += 1
-        details: QNTRMDetails = step.details  # type: ignore[assignment]
+        details: QNTRMDetails = step.details
         self.logger.record("train/policy_objective", step.surrogate_after)
         self.logger.record("train/kl_divergence_loss", step.kl)
         self.logger.record("train/value_loss", float(np.mean(value_losses)))

@@ -3,7 +3,7 @@
 A rule is a metadata key: ``min`` (an integer ≥ min, and ≤ ``max`` where one is given, a size beyond
 which a run could not allocate its arrays, with ``max_reason`` saying so), ``positive`` (> 0), ``nonneg``
 (≥ 0), ``unit`` ([0, 1]), ``open_unit`` ((0, 1)), ``fraction`` ((0, 1]) or ``above`` (> the value). The
-solver's options (:class:`qntrpo.optim.QNTRMOptions`, :class:`qntrpo.rl.steps.TRPOStepOptions`) declare the
+solver's options (:class:`qntrpo.optim.QNTRMOptions`, :class:`qntrpo.algos.trpo.TRPOStepOptions`) declare the
 rules of their fields; the training configs borrow them for the fields that feed a solver, so each rule
 lives in one place.
 """

@@ -29,9 +29,9 @@ from typing import Any
 
 import numpy as np
 
+from ..algos.qntrpo import QNTRPO_STEP_SETTINGS, QNTRPOConfig
 from ..errors import ConfigError, flag
 from ..io import atomic_write_json, atomic_write_text
-from ..rl.config import QNTRPO_STEP_SETTINGS, QNTRPOConfig
 from ..rl.presets import PRESETS
 
 ZOO_MUJOCO = {

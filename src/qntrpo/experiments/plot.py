@@ -13,7 +13,7 @@ from ..errors import ConfigError
 from ..io import check_writable_directory
 from ..run import RunDirectory
 
-COLORS = {"qntrpo": "tab:red", "trpo": "tab:blue", "sb3-trpo": "tab:green", "sb3-qntrpo": "tab:orange"}
+PEER_COLORS = {"sb3-trpo": "tab:green", "sb3-qntrpo": "tab:orange"}
 
 
 def load_curves(run_dirs: Sequence[str | Path]) -> dict[str, dict[str, list[pd.DataFrame]]]:
@@ -64,6 +64,9 @@ def plot_runs(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from ..algos import REGISTRY
+
+    colors = {**{name: a.color for name, a in REGISTRY.items()}, **PEER_COLORS}
     curves = load_curves(run_dirs)
     envs = sorted(curves)
     columns = min(columns or len(envs), len(envs))
@@ -75,7 +78,7 @@ def plot_runs(
         for algo in sorted(curves[env]):
             frames = curves[env][algo]
             steps, mean, std = mean_std_curve(frames, x=x)
-            color = COLORS.get(algo)  # known labels keep their colour; variants get matplotlib's cycle
+            color = colors.get(algo)  # known labels keep their colour; variants get matplotlib's cycle
             ax.plot(steps, mean, label=f"{algo} ({len(frames)} seed{'s' if len(frames) > 1 else ''})", color=color)
             if len(frames) > 1:
                 ax.fill_between(steps, mean - std, mean + std, alpha=0.2, color=color)

@@ -30,9 +30,10 @@ import numpy as np
 import torch
 import yaml
 
+from ..algos.qntrpo import QNTRPO, QNTRPOConfig, qntrpo_step
+from ..algos.trpo import TRPOConfig, trpo_step
 from ..io import atomic_write_json, atomic_write_text
-from ..rl.agent import QNTRPO
-from ..rl.config import CommonConfig, QNTRPOConfig, TRPOConfig
+from ..rl.config import CommonConfig
 from ..rl.objective import SurrogateProblem
 from ..rl.presets import resolve
 from ..rl.steps import PolicyStep
@@ -133,8 +134,6 @@ def variant_step(
     """The step of one variant: ``config`` with ``changes``, by TRPO (with the config's shared settings,
     then ``trpo_settings`` for TRPO's own, e.g. a preset's line search) or by QNTRPO, on a twin of
     ``problem``."""
-    from ..rl.steps import qntrpo_step, trpo_step
-
     if solver == "trpo":
         shared = {name: getattr(config, name) for name in CommonConfig.field_names()}
         trpo = TRPOConfig(**{**shared, **(trpo_settings or {}), **changes})

@@ -58,8 +58,9 @@ from typing import Any
 
 import yaml
 
+from ..algos import CONFIGS
 from ..errors import ConfigError
-from ..rl.config import CONFIGS, MAX_SEED, RETIRED, retired_message, retired_settings
+from ..rl.config import MAX_SEED, RETIRED, retired_message, retired_settings
 from ..rl.presets import resolve
 
 PEER_ALGOS = ("sb3-trpo", "sb3-qntrpo")

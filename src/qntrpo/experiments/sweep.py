@@ -25,9 +25,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..algos import CONFIGS
 from ..errors import ConfigError, flag
 from ..processes import die_with_parent
-from ..rl.config import CONFIGS
 from ..run import RunDirectory, changed_hyperparameters
 from .spec import Cell, Spec
 

@@ -1,4 +1,4 @@
-"""The training loop shared by TRPO and QNTRPO, and their public classes.
+"""The training loop every algorithm of :mod:`qntrpo.algos` shares, and its base class.
 
 One iteration, top to bottom (:meth:`PolicyOptimizer.train_iteration`):
 
@@ -9,8 +9,8 @@ One iteration, top to bottom (:meth:`PolicyOptimizer.train_iteration`):
 3. update the observation normaliser with the batch (:mod:`qntrpo.rl.normalizers`);
 4. fit V to the value targets Â + V, by L-BFGS or Adam (:mod:`qntrpo.rl.critic`);
 5. take the policy step on the surrogate problem of the batch (:meth:`PolicyOptimizer.policy_step`:
-   :func:`~qntrpo.rl.steps.trpo_step` or :func:`~qntrpo.rl.steps.qntrpo_step`, the only difference between
-   the two algorithms, and the one method to override to change or observe the step);
+   :func:`~qntrpo.algos.trpo.trpo_step`, :func:`~qntrpo.algos.qntrpo.qntrpo_step`, ..., the only difference
+   between the algorithms, and the one method to override to change or observe the step);
 6. apply the step's parameters;
 7. log one row of diagnostics (:class:`Iteration`, whose columns :mod:`qntrpo.rl.progress` lists).
 """
@@ -35,8 +35,6 @@ from .advantages import gae
 from .batch import Batch
 from .config import (
     CommonConfig,
-    QNTRPOConfig,
-    TRPOConfig,
     check_seed,
     check_total_steps,
     retired_message,
@@ -52,7 +50,7 @@ from .presets import resolve, saved_hyperparameters
 from .progress import column_names
 from .ray_sampler import RaySampler, connect
 from .sampler import BehaviourPolicy, ParallelSampler, Sampler
-from .steps import PolicyStep, QNTRMDetails, TRPODetails, qntrpo_step, trpo_step
+from .steps import PolicyStep
 
 Callback = Callable[[dict[str, Any]], None]
 
@@ -159,22 +157,22 @@ class Iteration:
 
 
 class PolicyOptimizer:
-    """Base class of :class:`TRPO` and :class:`QNTRPO`.
+    """Base class of the algorithms' optimizers (:class:`~qntrpo.TRPO`, :class:`~qntrpo.QNTRPO`, ...).
 
     Args:
         env: a Gymnasium environment id with a Box observation space and Box or Discrete actions.
         seed: seeds network initialisation, action sampling and the environments.
         preset: a named bundle of settings (:mod:`qntrpo.rl.presets`: ``default``, ``paper``, ``zoo``);
             the keyword arguments override it.
-        **hyperparameters: any field of the algorithm's config class (:class:`~qntrpo.rl.config.TRPOConfig`
-            or :class:`~qntrpo.rl.config.QNTRPOConfig`); invalid values raise ConfigError before anything is built.
+        **hyperparameters: any field of the algorithm's config class (``config_class``: :class:`~qntrpo.TRPOConfig`,
+            :class:`~qntrpo.QNTRPOConfig`, ...); invalid values raise ConfigError before anything is built.
 
     ``config`` holds the resolved settings (``n_workers`` as the number of sampling processes used).
     """
 
     algo: ClassVar[str]
     config_class: ClassVar[type[CommonConfig]]
-    details_class: ClassVar[type[TRPODetails] | type[QNTRMDetails]]
+    details_class: ClassVar[type[Any]]  # the step's diagnostics, with a ``skipped()`` constructor
 
     def __init__(self, env: str, seed: int = 0, preset: str | None = None, **hyperparameters: Any):
         check_seed(seed)
@@ -471,6 +469,8 @@ class PolicyOptimizer:
             path = path / "model.pt"
         state = load_checkpoint(path)
         algo = str(state.get("algo"))
+        from ..algos import ALGORITHMS
+
         target = ALGORITHMS.get(algo) if cls is PolicyOptimizer else cls
         if target is None or target.algo != algo:
             raise CheckpointError(
@@ -531,34 +531,6 @@ class PolicyOptimizer:
         if self._sampler is not None:
             self._sampler.close()
             self._sampler = None
-
-
-class TRPO(PolicyOptimizer):
-    """Trust Region Policy Optimization (Schulman et al., 2015) on the shared training loop."""
-
-    algo = "trpo"
-    config_class = TRPOConfig
-    details_class = TRPODetails
-    config: TRPOConfig
-
-    def policy_step(self, problem: SurrogateProblem) -> PolicyStep:
-        return trpo_step(problem, self.config.trpo_options())
-
-
-class QNTRPO(PolicyOptimizer):
-    """Quasi-Newton Trust Region Policy Optimization (Jha, Raghunathan & Romeres, CoRL 2019)."""
-
-    algo = "qntrpo"
-    config_class = QNTRPOConfig
-    details_class = QNTRMDetails
-    config: QNTRPOConfig
-
-    def policy_step(self, problem: SurrogateProblem) -> PolicyStep:
-        cfg = self.config
-        return qntrpo_step(problem, cfg.qntrm_options(), **cfg.step_guards())
-
-
-ALGORITHMS: dict[str, type[PolicyOptimizer]] = {"trpo": TRPO, "qntrpo": QNTRPO}
 
 
 def _to_tensors(value: Any) -> Any:

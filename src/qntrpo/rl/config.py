@@ -1,4 +1,5 @@
-"""Hyperparameters of TRPO and QNTRPO, with validation that names the offending field and the fix.
+"""The settings every algorithm shares (:class:`CommonConfig`; each algorithm's own config class, in its
+module of :mod:`qntrpo.algos`, adds its step's), with validation that names the offending field and the fix.
 
 The defaults are the best configuration measured at 1M steps on MuJoCo tasks (the fair test, docs/results/index.md):
 the engine of sb3-contrib's tuned TRPO (2 envs × 1024 steps, λ 0.95, observations clipped to ±10, reward
@@ -13,9 +14,9 @@ Field names are the Python keyword arguments; the CLI flag is the name with dash
 ``--batch-size``).
 
 The fields that configure a policy-step solver take their range rules from the solver's own options
-(:class:`~qntrpo.rl.steps.TRPOStepOptions`, :class:`~qntrpo.optim.QNTRMOptions`), so each rule is stated
+(:class:`~qntrpo.algos.trpo.TRPOStepOptions`, :class:`~qntrpo.optim.QNTRMOptions`), so each rule is stated
 once. TRPO's options carry the config's names; QNTRM, a general-purpose solver, has its own, and
-:data:`QNTRM_NAMES` is the one table between the two.
+:data:`qntrpo.algos.qntrpo.QNTRM_NAMES` is the one table between the two.
 """
 
 from __future__ import annotations
@@ -28,36 +29,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any
 
 from ..errors import ConfigError
-from ..optim import OptionError, QNTRMOptions
 from ..validation import range_problem
-from .steps import TRPOStepOptions
-
-QNTRM_NAMES: dict[str, str] = {  # QNTRPOConfig field → QNTRMOptions field
-    "inner_iterations": "max_iter",
-    "accept_ratio": "accept_ratio",
-    "expand_ratio": "expand_ratio",
-    "shrink_factor": "shrink_factor",
-    "expand_factor": "expand_factor",
-    "min_curvature": "min_curvature",
-    "curvature_test": "curvature_test",
-    "scale_initial_hessian": "scale_initial",
-    "max_radius": "max_radius",
-    "initial_radius": "initial_radius",
-    "initial_hessian": "initial_hessian",
-    "cg_damping": "damping",
-    "cg_iterations": "cg_max_iter",
-    "bfgs_cg_iterations": "bfgs_cg_max_iter",
-}
-INITIAL_HESSIANS: dict[str, str | float] = {"identity": 1.0, "fisher": "metric"}  # config value → QNTRMOptions value
-
-
-# The settings of QNTRPO's policy step besides the metric's damping and CG iterations (TRPO's own
-# ``cg_damping`` and ``cg_iterations``): what ``qntrpo.sb3.QNTRPO`` takes as keyword arguments.
-QNTRPO_STEP_GUARDS = ("final_kl_limit", "inner_kl_limit", "ratio_limit", "guard_stop")
-QNTRPO_STEP_SETTINGS = (
-    *[name for name in QNTRM_NAMES if name not in ("cg_damping", "cg_iterations")],
-    *QNTRPO_STEP_GUARDS,
-)
 
 
 @dataclass(frozen=True)
@@ -130,16 +102,6 @@ def _meta(help: str, **kw: Any) -> dict[str, Any]:
 
 def _solver_rules(options: type, name: str) -> dict[str, Any]:
     return dict(next(f for f in fields(options) if f.name == name).metadata)
-
-
-def _trpo_meta(help: str, name: str) -> dict[str, Any]:
-    """Metadata of a field that configures TRPO's step, with the step options' range rule."""
-    return {"help": help, **_solver_rules(TRPOStepOptions, name)}
-
-
-def _qntrm_meta(help: str, name: str, **kw: Any) -> dict[str, Any]:
-    """Metadata of a field that configures QNTRM, with the solver's range rule."""
-    return {"help": help, **_solver_rules(QNTRMOptions, QNTRM_NAMES[name]), **kw}
 
 
 @dataclass(frozen=True)
@@ -252,10 +214,8 @@ class CommonConfig:
             choices=("float64", "float32"),
         ),
     )
-    cg_iterations: int = field(
-        default=25, metadata=_trpo_meta("conjugate-gradient iterations for F⁻¹g", "cg_iterations")
-    )
-    cg_damping: float = field(default=0.1, metadata=_trpo_meta("damping λ in F + λI", "cg_damping"))
+    cg_iterations: int = field(default=25, metadata=_meta("conjugate-gradient iterations for F⁻¹g", min=1))
+    cg_damping: float = field(default=0.1, metadata=_meta("damping λ in F + λI", nonneg=True))
     fisher_fraction: float = field(
         default=1.0,
         metadata=_meta("fraction of the batch used for Fisher-vector products, (0, 1] (1 = the paper)", fraction=True),
@@ -354,176 +314,19 @@ class CommonConfig:
         return config
 
 
-@dataclass(frozen=True)
-class TRPOConfig(CommonConfig):
-    """TRPO's policy step: natural gradient scaled to max_kl, then a backtracking line search."""
-
-    max_kl: float = field(default=0.01, metadata=_trpo_meta("KL bound δ of the TRPO step", "max_kl"))
-    line_search_steps: int = field(
-        default=10, metadata=_trpo_meta("backtracking steps before giving up", "line_search_steps")
-    )
-    line_search_shrink: float = field(
-        default=0.8, metadata=_trpo_meta("step fraction factor per backtrack, (0, 1)", "line_search_shrink")
-    )
-    kl_tolerance: float = field(
-        default=1.0, metadata=_trpo_meta("accept a line-search step with KL ≤ kl_tolerance × max_kl", "kl_tolerance")
-    )
-    line_search_accept: float = field(
-        default=0.0, metadata=_trpo_meta("accept if improvement ≥ this × expected improvement", "line_search_accept")
-    )
-
-    @property
-    def algo(self) -> str:
-        return "trpo"
-
-    def trpo_options(self) -> TRPOStepOptions:
-        """The options of :func:`~qntrpo.rl.steps.trpo_step` that this config sets."""
-        names = {f.name for f in fields(TRPOStepOptions)}
-        return TRPOStepOptions(**{name: getattr(self, name) for name in self.field_names() if name in names})
-
-
-@dataclass(frozen=True)
-class QNTRPOConfig(CommonConfig):
-    """QNTRPO's policy step: K iterations of QNTRM (dogleg + BFGS + adaptive radius)."""
-
-    inner_iterations: int = field(
-        default=10, metadata=_qntrm_meta("K, QNTRM iterations per policy step", "inner_iterations")
-    )
-    max_radius: float = field(default=0.4, metadata=_qntrm_meta("δ̄, the largest trust-region radius", "max_radius"))
-    initial_radius: float = field(
-        default=0.01, metadata=_qntrm_meta("δ₀ ∈ (0, δ̄], the radius of the first inner step", "initial_radius")
-    )
-    accept_ratio: float = field(
-        default=0.1, metadata=_qntrm_meta("ν_, accept a step if actual/predicted reduction ≥ ν_", "accept_ratio")
-    )
-    expand_ratio: float = field(
-        default=0.75, metadata=_qntrm_meta("ν̄, enlarge the radius if the ratio ≥ ν̄ on the boundary", "expand_ratio")
-    )
-    shrink_factor: float = field(
-        default=0.3, metadata=_qntrm_meta("ω_ ∈ (0, 1), radius factor on rejection", "shrink_factor")
-    )
-    expand_factor: float = field(
-        default=2.0, metadata=_qntrm_meta("ω̄ > 1, radius factor on expansion", "expand_factor")
-    )
-    min_curvature: float = field(
-        default=1e-3,
-        metadata=_qntrm_meta(
-            "κ of the curvature test (absolute, cosine, model; powell takes every pair)", "min_curvature"
-        ),
-    )
-    curvature_test: str = field(
-        default="powell",
-        metadata=_qntrm_meta(
-            "when a BFGS pair enters: absolute (sᵀy ≥ κ, the paper), cosine (sᵀy ≥ κ‖s‖‖y‖), model "
-            "(sᵀy ≥ κ·sᵀBs) or powell (every pair, Powell-damped to sᵀy ≥ 0.2·sᵀBs)",
-            "curvature_test",
-            choices=("absolute", "cosine", "model", "powell"),
-        ),
-    )
-    scale_initial_hessian: bool = field(
-        default=True,
-        metadata=_qntrm_meta(
-            "rescale B₀ with the first BFGS pair (σI with σ = yᵀy/sᵀy; the Fisher by sᵀy/sᵀFs); false = the paper",
-            "scale_initial_hessian",
-        ),
-    )
-    initial_hessian: str = field(
-        default="identity",
-        metadata=_qntrm_meta(
-            "B₀: identity (the authors' code) or fisher (damped Fisher at θ_old; first step = TRPO's)",
-            "initial_hessian",
-            choices=tuple(INITIAL_HESSIANS),
-        ),
-    )
-    bfgs_cg_iterations: int = field(
-        default=50, metadata=_qntrm_meta("CG iterations for B⁻¹g when B₀ is the Fisher", "bfgs_cg_iterations")
-    )
-    final_kl_limit: float | None = field(
-        default=0.01,
-        metadata=_meta(
-            "if set, scale back a policy step whose actual KL(π_old‖π_new) exceeds it; none = off (the paper)",
-            positive=True,
-            optional=True,
-        ),
-    )
-    inner_kl_limit: float | None = field(
-        default=0.01,
-        metadata=_meta(
-            "if set, reject an inner step whose trial point's actual KL(π_old‖π) exceeds it, so that the whole "
-            "step stays within it while QNTRM runs; none = off (the paper)",
-            positive=True,
-            optional=True,
-        ),
-    )
-    ratio_limit: float | None = field(
-        default=20.0,
-        metadata=_meta(
-            "if set (c > 1), reject an inner step that moves any sample's ratio π/π_old out of [1/c, c]; "
-            "none = off (the paper)",
-            above=1,
-            optional=True,
-        ),
-    )
-    guard_stop: bool = field(
-        default=True,
-        metadata=_meta(
-            "end QNTRM's inner loop at the first trial point the inner KL or ratio guard refuses, that step "
-            "shortened to the guard's boundary; false = shrink the radius and go on"
-        ),
-    )
-
-    @property
-    def algo(self) -> str:
-        return "qntrpo"
-
-    def step_guards(self) -> dict[str, Any]:
-        """The keyword arguments of :func:`~qntrpo.rl.steps.qntrpo_step` besides QNTRM's options."""
-        return {name: getattr(self, name) for name in QNTRPO_STEP_GUARDS}
-
-    def _check_relations(self) -> None:
-        super()._check_relations()
-        if self.guard_stop and self.inner_kl_limit is None and self.ratio_limit is None:
-            raise ConfigError(
-                "guard_stop ends the inner loop at a guard's boundary, and no guard is set: "
-                "set inner_kl_limit (e.g. 0.01) or ratio_limit, or set guard_stop=False",
-                ("guard_stop", "inner_kl_limit", "ratio_limit"),
-            )
-        self.qntrm_options()
-
-    def qntrm_options(self) -> QNTRMOptions:
-        """The :class:`~qntrpo.optim.QNTRMOptions` that this config sets (through :data:`QNTRM_NAMES`);
-        the solver's rules are checked there and reported with this config's names."""
-        values: dict[str, Any] = {solver: getattr(self, name) for name, solver in QNTRM_NAMES.items()}
-        values["initial_hessian"] = INITIAL_HESSIANS[self.initial_hessian]
-        try:
-            return QNTRMOptions(**values)
-        except OptionError as exc:
-            config_names = {solver: name for name, solver in QNTRM_NAMES.items()}
-            raise ConfigError(_rename(str(exc), config_names), tuple(QNTRM_NAMES)) from None
-
-
-def _rename(message: str, names: dict[str, str]) -> str:
-    """``message`` with every solver name in ``names`` replaced by its config name."""
-    import re
-
-    for solver, name in sorted(names.items(), key=lambda kv: -len(kv[0])):
-        if solver != name:
-            message = re.sub(rf"(?<![\w]){re.escape(solver)}(?![\w])", name, message)
-    return message
-
-
-CONFIGS: dict[str, type[CommonConfig]] = {"trpo": TRPOConfig, "qntrpo": QNTRPOConfig}
-
-
 def _unknown_key_message(key: str, cls: type[CommonConfig]) -> str:
     import difflib
 
+    from ..algos import CONFIGS
+
     names = [f.name for f in fields(cls)]
     close = difflib.get_close_matches(key, names, n=1)
-    others = [c for algo, c in CONFIGS.items() if c is not cls and key in c.field_names()]
-    if others:
-        owner = next(a for a, c in CONFIGS.items() if c is others[0])
-        return f"hyperparameter {key} applies to algo {owner} only, not {cls().algo}: remove it or change the algorithm"
+    owners = [algo for algo, c in CONFIGS.items() if c is not cls and key in c.field_names()]
+    if owners:
+        return (
+            f"hyperparameter {key} applies to algo {' or '.join(owners)} only, not {cls().algo}: remove it or "
+            "change the algorithm"
+        )
     hint = f" (did you mean {close[0]}?)" if close else ""
     return f"unknown hyperparameter {key}{hint}: valid names are listed by `qntrpo train --help`"
 

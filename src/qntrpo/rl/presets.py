@@ -33,7 +33,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..errors import ConfigError
-from .config import CONFIGS
 
 
 @dataclass(frozen=True)
@@ -45,6 +44,8 @@ class Preset:
 
     def resolve(self, algo: str, env_id: str) -> dict[str, Any]:
         """The values this preset sets for ``algo`` on ``env_id``."""
+        from ..algos import CONFIGS
+
         names = set(CONFIGS[algo].field_names())
         task = env_id.split(":")[-1].split("-")[0]
         merged = {**self.values, **self.per_env.get(task, {})}

@@ -1,5 +1,6 @@
-"""The columns of ``progress.csv``: one row per iteration, the same schema for TRPO and QNTRPO where they
-share a column. The README's list of columns is checked against this table by a test.
+"""The columns of ``progress.csv``: one row per iteration. :data:`COLUMNS` are every algorithm's; each
+algorithm's own (its step's diagnostics) follow them, as its entry in :data:`qntrpo.algos.REGISTRY` lists
+them. The README's list of columns is checked against :func:`markdown_table` by a test.
 """
 
 from __future__ import annotations
@@ -11,7 +12,6 @@ from dataclasses import dataclass
 class Column:
     name: str
     description: str
-    algos: tuple[str, ...] = ("trpo", "qntrpo")
 
 
 COLUMNS: tuple[Column, ...] = (
@@ -41,31 +41,22 @@ COLUMNS: tuple[Column, ...] = (
     Column("step_accepted", "whether the parameters moved"),
     Column("step_reason", "why a step was rejected, shortened or skipped (no usable sample); empty if none"),
     Column("cg_iterations", "conjugate-gradient iterations of the step"),
-    Column("line_search_steps", "line-search fractions tried", ("trpo",)),
-    Column("step_fraction", "fraction of the full step taken (0 if none)", ("trpo",)),
-    Column("inner_iterations", "QNTRM iterations", ("qntrpo",)),
-    Column("inner_accepted", "accepted inner steps", ("qntrpo",)),
-    Column("inner_rejected", "rejected inner steps", ("qntrpo",)),
-    Column("inner_guarded", "of which rejected by inner_kl_limit or ratio_limit", ("qntrpo",)),
-    Column("bfgs_updates", "inner iterations whose (s, y) pair entered the BFGS model", ("qntrpo",)),
-    Column("curvature_positive", "inner steps along which the surrogate curved up, sᵀy > 0", ("qntrpo",)),
-    Column("steps_qn", "inner steps that were the full quasi-Newton step", ("qntrpo",)),
-    Column("steps_gd", "inner steps that were the scaled gradient step", ("qntrpo",)),
-    Column("steps_dogleg", "inner steps on the dogleg segment", ("qntrpo",)),
-    Column("final_radius", "trust-region radius δ after the last inner iteration", ("qntrpo",)),
-    Column("solver_status", "why QNTRM stopped: max_iter, gtol or nonfinite_start", ("qntrpo",)),
 )
 
 
 def column_names(algo: str) -> list[str]:
     """The columns of ``algo``'s ``progress.csv``, in file order."""
-    return [c.name for c in COLUMNS if algo in c.algos]
+    from ..algos import REGISTRY
+
+    return [c.name for c in (*COLUMNS, *REGISTRY[algo].columns)]
 
 
 def markdown_table() -> str:
     """The README's table of columns (the README holds this text; a test keeps the two the same)."""
+    from ..algos import REGISTRY
+
     lines = ["| column | algorithms | meaning |", "|---|---|---|"]
-    for c in COLUMNS:
-        algos = "both" if len(c.algos) == 2 else {"trpo": "TRPO", "qntrpo": "QNTRPO"}[c.algos[0]]
-        lines.append(f"| `{c.name}` | {algos} | {c.description} |")
+    lines += [f"| `{c.name}` | all | {c.description} |" for c in COLUMNS]
+    for algorithm in REGISTRY.values():
+        lines += [f"| `{c.name}` | {algorithm.title} | {c.description} |" for c in algorithm.columns]
     return "\n".join(lines) + "\n"

@@ -1,0 +1,29 @@
+"""What an algorithm tells the rest of the library: the one entry in :data:`qntrpo.algos.REGISTRY` that the
+command line, specs, ``progress.csv``, plots, reports and export read."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ..rl.agent import PolicyOptimizer
+    from ..rl.config import CommonConfig
+    from ..rl.progress import Column
+
+
+@dataclass(frozen=True)
+class Algorithm:
+    """One algorithm: its name (``--algo``, a spec's ``algo``, ``config.json``), its name in prose and plots,
+    its optimizer class (whose ``config_class`` is its settings and ``details_class`` its step's
+    diagnostics), the ``progress.csv`` columns of those diagnostics, in file order, and its plot colour."""
+
+    name: str
+    title: str
+    optimizer: type[PolicyOptimizer]
+    columns: tuple[Column, ...]
+    color: str
+
+    @property
+    def config(self) -> type[CommonConfig]:
+        return self.optimizer.config_class
