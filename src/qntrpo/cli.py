@@ -208,6 +208,12 @@ def build_parser() -> Parser:
     )
     pack.add_argument("sweep_dir", help="a sweep directory")
     pack.add_argument("--out", required=True, help="archive to write, e.g. docs/results/parity/runs.tar.gz")
+    pack.add_argument(
+        "--final",
+        action="store_true",
+        help="an experiment that has ended: each run's final policy without its training state (the critic's "
+        "optimizer, the envs' states), about half the size; it reports and evaluates, and is not extended",
+    )
     unpack = sub.add_parser(
         "unpack",
         help="unpack a sweep archive into a new directory",
@@ -509,7 +515,7 @@ def _report(args: argparse.Namespace) -> int:
 def _pack(args: argparse.Namespace) -> int:
     from .experiments.archive import pack
 
-    held = pack(args.sweep_dir, args.out)
+    held = pack(args.sweep_dir, args.out, final=args.final)
     print(
         f"wrote {args.out}: {held['runs']} runs, {held['bytes'] / 1e6:.2f} MB "
         f"({held['bytes_per_run'] / 1e3:.0f} kB per run)"

@@ -24,7 +24,7 @@ import pandas as pd
 
 from .algos import ALGORITHMS, CONFIGS
 from .errors import CheckpointError, ConfigError
-from .io import atomic_write_json, atomic_write_text, check_writable_directory
+from .io import atomic_write_json, atomic_write_text, check_writable_directory, load_checkpoint
 from .rl.agent import PolicyOptimizer, machine, versions
 from .rl.config import check_total_steps
 from .rl.presets import saved_hyperparameters
@@ -380,6 +380,12 @@ def _resume(
             f"cannot resume {run.path} with different hyperparameters ({', '.join(changed)}): "
             f"give the same flags as the original run"
         )
+    checkpoints = run.checkpoints()
+    if checkpoints and _final_only(checkpoints[-1]):
+        raise ConfigError(
+            f"cannot resume {run.path}: its newest checkpoint holds the final policy only (an archive of "
+            "qntrpo pack --final), not the state that training on needs; train it again here to extend it"
+        )
     for stale in run.path.rglob(".*.tmp"):  # half-written files of a killed process; we hold the lock
         stale.unlink(missing_ok=True)
     agent: PolicyOptimizer | None = None
@@ -410,6 +416,13 @@ def _resume(
         atomic_write_json(run.config_path, saved)
     run.model_path.unlink(missing_ok=True)
     return agent, run, rows
+
+
+def _final_only(path: Path) -> bool:
+    try:
+        return bool(load_checkpoint(path).get("final_only"))
+    except CheckpointError:
+        return False  # a damaged newest checkpoint is skipped below, as always
 
 
 def execute_run(

@@ -5,7 +5,9 @@ cached evaluation (``eval.json``) and the final state: for a qntrpo run its newe
 finished that is byte for byte ``model.pt``, stored once), for an ``sb3-trpo`` run ``model.zip`` and its
 normalisation statistics (the latest checkpoint while unfinished). Intermediate checkpoints and logs are
 left out, and the sweep's ``spec.yaml`` is kept. ``qntrpo unpack FILE --out DIR`` rebuilds a directory
-tree that ``qntrpo report`` reads and ``qntrpo sweep`` resumes or extends.
+tree that ``qntrpo report`` reads and ``qntrpo sweep`` resumes or extends. ``qntrpo pack --final``, for an
+experiment that has ended, keeps each qntrpo run's final policy without its training state
+(:func:`~qntrpo.io.final_policy`): such a tree reports and evaluates, and is not extended.
 
 An archive may come from anyone, so unpacking reads it as data and trusts nothing in it:
 
@@ -47,8 +49,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, BinaryIO, NoReturn, cast
 
+import torch
+
 from ..errors import ConfigError
-from ..io import DIRECTORY_MODE, atomic_write_bytes, check_writable_directory
+from ..io import DIRECTORY_MODE, atomic_write_bytes, check_writable_directory, final_policy, load_checkpoint
 from ..run import RunDirectory
 from .peer import CHECKPOINT_FILES, PEERS
 from .spec import name_problem
@@ -102,8 +106,29 @@ def _run_members(run: RunDirectory) -> dict[str, Path]:
     return {name: path for name, path in members.items() if path.exists()}
 
 
-def pack(sweep_dir: str | Path, out: str | Path) -> dict[str, Any]:
-    """Write the archive of ``sweep_dir`` to ``out``; return what it holds (runs, bytes, bytes per run)."""
+def _final_members(run: RunDirectory, members: dict[str, bytes]) -> dict[str, bytes]:
+    """The members of a finished qntrpo run with its final checkpoint reduced to the final policy
+    (:func:`~qntrpo.io.final_policy`), and its cached evaluation moved onto that file (the same policy and
+    normalisers, so the same deterministic returns)."""
+    checkpoint = next(name for name in members if CHECKPOINT_MEMBER.fullmatch(name))
+    before = hashlib.sha256(members[checkpoint]).hexdigest()
+    buffer = io.BytesIO()
+    torch.save(final_policy(load_checkpoint(run.path / checkpoint)), buffer)
+    members = {**members, checkpoint: buffer.getvalue()}
+    if "eval.json" in members:
+        cached = json.loads(members["eval.json"])
+        if isinstance(cached, dict) and cached.get("model_sha256") == before:
+            cached["model_sha256"] = hashlib.sha256(members[checkpoint]).hexdigest()
+            members["eval.json"] = (json.dumps(cached, indent=2, sort_keys=True) + "\n").encode()
+    return members
+
+
+def pack(sweep_dir: str | Path, out: str | Path, final: bool = False) -> dict[str, Any]:
+    """Write the archive of ``sweep_dir`` to ``out``; return what it holds (runs, bytes, bytes per run).
+
+    ``final`` is for an experiment that has ended: each qntrpo run keeps its final policy without the
+    training state (:func:`~qntrpo.io.final_policy`), so the archive reports and evaluates but does not
+    extend; every run must be finished. An experiment still being extended is packed whole."""
     root = Path(sweep_dir)
     runs = [RunDirectory(p.parent) for p in sorted(root.glob("*/*/seed-*/config.json"))]
     if not runs:
@@ -116,8 +141,16 @@ def pack(sweep_dir: str | Path, out: str | Path) -> dict[str, Any]:
         prefix = run.path.relative_to(root).as_posix()
         if (problem := run_path_problem(prefix)) is not None:  # unpack would refuse the archive
             raise ConfigError(f"cannot pack {run.path}: its path {prefix!r} {problem}; rename it or move it away")
-        for name, path in _run_members(run).items():
-            files[f"{prefix}/{name}"] = path.read_bytes()
+        members = {name: path.read_bytes() for name, path in _run_members(run).items()}
+        if final:
+            if not run.is_complete():
+                raise ConfigError(
+                    f"{run.path} is not finished, and --final packs an experiment that has ended: finish it, "
+                    "or pack without --final to keep what it resumes from"
+                )
+            if run.read_config().get("algo") not in PEERS:
+                members = _final_members(run, members)
+        files.update({f"{prefix}/{name}": data for name, data in members.items()})
         entries.append({"path": prefix, "complete": run.is_complete()})
     total = sum(len(data) for data in files.values())
     if total > ARCHIVE_LIMIT:
