@@ -15,6 +15,7 @@ import pytest
 import torch
 
 from qntrpo.cli import main
+from test_reliability import _Payload  # unpickling it creates a file
 
 QNTRPO_BIN = str(Path(sys.executable).parent / "qntrpo")
 TINY = ["--env", "CartPole-v1", "--algo", "trpo", "--batch-size", "256", "--n-envs", "2", "--no-progress"]
@@ -170,16 +171,6 @@ def test_two_fresh_runs_started_at_once_leave_one_whole_run(tmp_path, train):
     loser = next(err for code, err in results if code == 2)
     assert len(loser.strip().splitlines()) == 1 and ("in use by" in loser or "not empty" in loser), loser
     _consistent(run)
-
-
-class _Payload:
-    """Unpickling this creates a file: the stand-in for code a hostile checkpoint would run."""
-
-    def __init__(self, path):
-        self.path = str(path)
-
-    def __reduce__(self):
-        return (Path.touch, (Path(self.path),))
 
 
 def _plant(run, marker):
