@@ -395,3 +395,29 @@ def test_checkpoints_holding_python_objects_are_refused_unlike_truncated_ones(tm
     truncated.write_bytes(data[: len(data) // 2])
     line = refusal(capsys, ["evaluate", str(truncated)])
     assert f"checkpoint {truncated} is corrupt or truncated" in line and "Python objects" not in line, line
+
+
+def test_a_config_json_that_is_not_a_runs_or_holds_a_bad_value_is_blamed_on_the_file(tmp_path, capsys):
+    """A run directory's config.json is refused in one line naming the file: a JSON list, one without the
+    keys every run writes, and, on --resume, a value this qntrpo cannot use (named by its key, not as the
+    command line's flag, which the user did not give)."""
+    import json
+
+    run = tmp_path / "run"
+    args = ["train", "--env", "CartPole-v1", "--algo", "trpo", "--batch-size", "64", "--n-envs", "2", "--out", str(run)]
+    assert main([*args, "--total-steps", "64", "--no-progress"]) == 0
+    config = json.loads((run / "config.json").read_text())
+    for text, needle in (("[1, 2]", "holds a JSON list"), ('{"seed": 0}', "has no algo, env_id")):
+        (run / "config.json").write_text(text)
+        capsys.readouterr()
+        plot, resume = ["plot", str(run), "--out", str(tmp_path / "c.png")], [*args, "--total-steps", "128", "--resume"]
+        for command in (plot, resume):
+            assert main(command) == 2
+            lines = capsys.readouterr().err.strip().splitlines()
+            assert len(lines) == 1 and needle in lines[0] and "config.json" in lines[0], lines
+    config["hyperparameters"]["gamma"] = 7.0
+    (run / "config.json").write_text(json.dumps(config))
+    assert main([*args, "--total-steps", "128", "--resume"]) == 2
+    line = capsys.readouterr().err.strip()
+    assert "its config.json holds settings this qntrpo cannot use" in line and "gamma" in line
+    assert "--gamma" not in line and len(line.splitlines()) == 1
