@@ -394,3 +394,19 @@ def test_float32_fisher_products_change_a_policy_step_by_less_than_1e_4(seed):
     ):
         a, b = step(p64).theta, step(p32).theta
         assert (a - b).norm() <= 1e-4 * (a - theta_old).norm()
+
+
+def test_the_sampler_table_chooses_one_backend_and_each_states_its_own_rules():
+    from qntrpo.algos.trpo import TRPOConfig
+    from qntrpo.rl.backends import backend_for
+
+    chosen = {
+        "in-process": TRPOConfig(n_workers=1),
+        "processes": TRPOConfig(n_workers=2, n_envs=2),
+        "ray": TRPOConfig(n_workers=2, ray_address="auto"),
+        "envpool": TRPOConfig(n_workers=2, env_backend="envpool"),
+    }
+    for name, config in chosen.items():
+        backend = backend_for(config)
+        assert backend.name == name and backend.exact_resume == (name != "envpool")
+        assert all(callable(getattr(backend, method)) for method in ("open", "check_task", "collect", "get_state"))

@@ -26,6 +26,7 @@ from .algos import ALGORITHMS, CONFIGS
 from .errors import CheckpointError, ConfigError
 from .io import atomic_write_json, atomic_write_text, check_writable_directory, load_checkpoint
 from .rl.agent import PolicyOptimizer, machine, versions
+from .rl.backends import backend_for
 from .rl.config import check_total_steps
 from .rl.presets import saved_hyperparameters
 
@@ -358,22 +359,23 @@ def _resume(
     for key, given in (("algo", algo), ("env_id", env_id), ("seed", seed)):
         if saved.get(key) != given:
             raise ConfigError(f"cannot resume {run.path}: it was started with {key}={saved.get(key)!r}, not {given!r}")
-    if (saved.get("hyperparameters") or {}).get("env_backend") == "envpool":
-        raise ConfigError(
-            f"cannot resume {run.path}: it sampled with env_backend envpool, which cannot save its envs' "
-            "states, so its episodes cannot continue exactly; start it again (overwrite), or train with "
-            "env_backend=gymnasium to be able to resume",
-            ("env_backend", "overwrite"),
-        )
     stored = saved.get("hyperparameters") or {}
     try:
-        CONFIGS[algo].from_dict(saved_hyperparameters(algo, stored))
+        started = CONFIGS[algo].from_dict(saved_hyperparameters(algo, stored))
     except ConfigError as exc:  # the file's fault, not the command line's: named by its keys, not as flags
         raise ConfigError(
             f"cannot resume {run.path}: its config.json holds settings this qntrpo cannot use ({exc}); "
             "it was edited or written by another version: start the run again with overwrite, or into another out",
             ("overwrite", "out"),
         ) from None
+    backend = backend_for(started)
+    if not backend.exact_resume:
+        raise ConfigError(
+            f"cannot resume {run.path}: it sampled with env_backend {started.env_backend} (the {backend.name} "
+            "sampler), which cannot save its envs' states, so its episodes cannot continue exactly; start it "
+            "again (overwrite), or train with env_backend=gymnasium to be able to resume",
+            ("env_backend", "overwrite"),
+        )
     changed = changed_hyperparameters(algo, hyperparameters, stored)
     if changed:
         raise ConfigError(

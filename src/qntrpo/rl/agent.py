@@ -32,6 +32,7 @@ from .. import __version__
 from ..errors import CheckpointError, ConfigError
 from ..io import load_checkpoint, save_checkpoint
 from .advantages import gae
+from .backends import Placement, SamplerBackend, backend_for
 from .batch import Batch
 from .config import (
     CommonConfig,
@@ -41,15 +42,14 @@ from .config import (
     retired_settings,
 )
 from .critic import AdamFit, LBFGSFit, ValueFit
-from .envpool_sampler import EnvPoolSampler, check_envpool_task
 from .envs import EnvInfo, inspect_env, make_env
 from .normalizers import IdentityNormalizer, ReturnNormalizer, RunningMeanStd
 from .objective import FlatParameters, SurrogateProblem
 from .policies import DTYPE, CategoricalPolicy, GaussianPolicy, ValueFunction
 from .presets import resolve, saved_hyperparameters
 from .progress import column_names
-from .ray_sampler import RaySampler, connect
-from .sampler import BehaviourPolicy, ParallelSampler, Sampler
+from .ray_sampler import connect
+from .sampler import BehaviourPolicy
 from .steps import PolicyStep
 
 Callback = Callable[[dict[str, Any]], None]
@@ -179,8 +179,7 @@ class PolicyOptimizer:
         config = self.config_class.from_dict(resolve(preset, self.algo, env, hyperparameters))
         self.config = _placed(config)
         self.env_info: EnvInfo = inspect_env(env)
-        if config.env_backend == "envpool":
-            check_envpool_task(env)
+        backend_for(self.config).check_task(env)  # an id the chosen sampler cannot step, before any work
         self.env_id, self.seed = env, seed
         self.retired_settings: dict[str, Any] = {}  # of a loaded model trained with options since removed
         cfg = self.config
@@ -213,7 +212,7 @@ class PolicyOptimizer:
         self.torch_generator = torch.Generator().manual_seed(seed)
         self.iteration = 0
         self.env_steps = 0
-        self._sampler: Sampler | ParallelSampler | RaySampler | EnvPoolSampler | None = None
+        self._sampler: SamplerBackend | None = None
         self.time_physics = False  # benchmarks set it to time mujoco.mj_step inside sampling
         self._sampler_state: list[dict[str, Any]] | None = (
             None  # env states from a checkpoint, applied when sampling starts
@@ -391,35 +390,21 @@ class PolicyOptimizer:
         replace the step: ``problem.twin()`` gives the same problem with fresh counters for a comparison."""
         raise NotImplementedError
 
-    def _ensure_sampler(self) -> Sampler | ParallelSampler | RaySampler | EnvPoolSampler:
+    def _ensure_sampler(self) -> SamplerBackend:
         if self._sampler is None:
             info, cfg = self.env_info, self.config
             # Fresh episodes, seeded by where the run is; a checkpoint's env states replace them just below.
-            seed = self.seed + 7919 * self.iteration
-            workers = cfg.sampling_workers()
-            if cfg.env_backend == "envpool":
-                self._sampler = EnvPoolSampler(
-                    self.env_id, cfg.n_envs, seed, workers, info.action_low, info.action_high
-                )
-            elif cfg.ray_address is not None:
-                self._sampler = RaySampler(
-                    self.env_id,
-                    cfg.n_envs,
-                    seed,
-                    workers,
-                    info.action_low,
-                    info.action_high,
-                    self.time_physics,
-                    address=cfg.ray_address,
-                )
-            elif workers > 1:
-                self._sampler = ParallelSampler(
-                    self.env_id, cfg.n_envs, seed, workers, info.action_low, info.action_high, self.time_physics
-                )
-            else:
-                self._sampler = Sampler(
-                    self.env_id, cfg.n_envs, seed, info.action_low, info.action_high, self.time_physics
-                )
+            placement = Placement(
+                self.env_id,
+                cfg.n_envs,
+                self.seed + 7919 * self.iteration,
+                cfg.sampling_workers(),
+                info.action_low,
+                info.action_high,
+                self.time_physics,
+                cfg.ray_address,
+            )
+            self._sampler = backend_for(cfg).open(placement)
             if self._sampler_state is not None:  # resuming: continue the saved episodes exactly
                 self._sampler.set_state(self._sampler_state)
                 self._sampler_state = None

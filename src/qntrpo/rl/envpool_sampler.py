@@ -20,12 +20,15 @@ HalfCheetah-v5 are the same to 1e-5; Humanoid-v5's contact-force observations di
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from ..errors import ConfigError
 from .sampler import EnvGroup, env_streams
+
+if TYPE_CHECKING:
+    from .backends import Placement
 
 
 def _envpool() -> Any:
@@ -54,9 +57,21 @@ def check_envpool_task(env_id: str) -> None:
 class EnvPoolSampler(EnvGroup):
     """All ``n_envs`` envs in one EnvPool with ``n_threads`` threads (the module docstring).
 
-    Same interface as :class:`~qntrpo.rl.sampler.Sampler`; ``get_state`` returns nothing (no env states
-    to save) and ``set_state`` ignores what it is given.
+    A :class:`~qntrpo.rl.backends.SamplerBackend` that cannot resume exactly: ``get_state`` returns nothing
+    (no env states to save) and ``set_state`` ignores what it is given.
     """
+
+    name: ClassVar[str] = "envpool"
+    exact_resume: ClassVar[bool] = False
+
+    @classmethod
+    def check_task(cls, env_id: str) -> None:
+        check_envpool_task(env_id)
+
+    @classmethod
+    def open(cls, placement: Placement) -> EnvPoolSampler:
+        p = placement
+        return cls(p.env_id, p.n_envs, p.seed, p.workers, p.action_low, p.action_high)
 
     def __init__(
         self,

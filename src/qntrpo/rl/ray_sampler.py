@@ -21,7 +21,7 @@ observations, actions, reward, three flags): 8.5 kB per step on Humanoid-v5 (127
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -29,6 +29,9 @@ from ..errors import ConfigError, SamplerError
 from .batch import Batch
 from .normalizers import RunningMeanStd
 from .sampler import BehaviourPolicy, EnvGroup, env_chunks
+
+if TYPE_CHECKING:
+    from .backends import Placement
 
 
 def _ray() -> Any:
@@ -108,6 +111,21 @@ class RaySampler:
         address: the cluster, 'auto' or host:port (:func:`connect`).
         max_replacements: lost actors replaced within one collection before giving up.
     """
+
+    name: ClassVar[str] = "ray"
+    exact_resume: ClassVar[bool] = True
+
+    @classmethod
+    def check_task(cls, env_id: str) -> None:
+        """Any Gymnasium id (:func:`~qntrpo.rl.envs.check_env_id` has checked it)."""
+
+    @classmethod
+    def open(cls, placement: Placement) -> RaySampler:
+        p = placement
+        assert p.ray_address is not None, "the ray backend is chosen for a ray_address"
+        return cls(
+            p.env_id, p.n_envs, p.seed, p.workers, p.action_low, p.action_high, p.time_physics, address=p.ray_address
+        )
 
     def __init__(
         self,

@@ -18,7 +18,7 @@ from __future__ import annotations
 import contextlib
 import time
 from multiprocessing.connection import Connection
-from typing import Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -29,6 +29,9 @@ from .batch import Batch
 from .envs import make_env
 from .normalizers import RunningMeanStd
 from .policies import CategoricalPolicy, GaussianPolicy
+
+if TYPE_CHECKING:
+    from .backends import Placement
 
 
 class BehaviourPolicy:
@@ -310,6 +313,9 @@ class Sampler:
         action_low, action_high: Box action bounds; sampled actions are clipped to them for the env only.
     """
 
+    name: ClassVar[str] = "in-process"
+    exact_resume: ClassVar[bool] = True
+
     def __init__(
         self,
         env_id: str,
@@ -321,6 +327,15 @@ class Sampler:
     ):
         self.n_envs = n_envs
         self.group = EnvGroup(env_id, list(range(n_envs)), n_envs, seed, action_low, action_high, time_physics)
+
+    @classmethod
+    def check_task(cls, env_id: str) -> None:
+        """Any Gymnasium id (:func:`~qntrpo.rl.envs.check_env_id` has checked it)."""
+
+    @classmethod
+    def open(cls, placement: Placement) -> Sampler:
+        p = placement
+        return cls(p.env_id, p.n_envs, p.seed, p.action_low, p.action_high, p.time_physics)
 
     def collect(self, policy: BehaviourPolicy, normalizer: RunningMeanStd, steps_per_env: int) -> Batch:
         """Run ``steps_per_env`` steps of every env; the normaliser is applied, not updated."""
@@ -385,6 +400,18 @@ class ParallelSampler:
     per-step inter-process pipes cost more than they save on a 2-core machine. For the same seed the
     transitions are those of :class:`Sampler` (per-env seeds and noise streams). Workers die with the parent.
     """
+
+    name: ClassVar[str] = "processes"
+    exact_resume: ClassVar[bool] = True
+
+    @classmethod
+    def check_task(cls, env_id: str) -> None:
+        """Any Gymnasium id (:func:`~qntrpo.rl.envs.check_env_id` has checked it)."""
+
+    @classmethod
+    def open(cls, placement: Placement) -> ParallelSampler:
+        p = placement
+        return cls(p.env_id, p.n_envs, p.seed, p.workers, p.action_low, p.action_high, p.time_physics)
 
     def __init__(
         self,
