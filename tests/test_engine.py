@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from qntrpo import QNTRPO, TRPO
+from qntrpo import QNTRPO, TRPO, QNTRPOConfig
 from qntrpo.cli import main
 from qntrpo.errors import ConfigError
 from qntrpo.io import load_checkpoint, save_checkpoint
@@ -178,8 +178,9 @@ def test_a_run_saved_before_a_setting_existed_reads_it_as_it_ran(tmp_path):
     )
     assert (loaded.curvature_test, loaded.scale_initial_hessian) == ("absolute", False)  # not the new defaults'
     given = resolve("zoo", "qntrpo", "Pendulum-v1", {"batch_size": 64, "n_envs": 2, "inner_iterations": 2})
-    assert changed_hyperparameters("qntrpo", given, state["config"]) == ["kl_per_action_dim"]
-    assert changed_hyperparameters("qntrpo", {**given, "kl_per_action_dim": False}, state["config"]) == []
+    assert changed_hyperparameters(QNTRPOConfig.from_dict(given), state["config"]) == ["kl_per_action_dim"]
+    unchanged = QNTRPOConfig.from_dict({**given, "kl_per_action_dim": False})
+    assert changed_hyperparameters(unchanged, state["config"]) == []
 
 
 def test_cli_preset_is_stored_resolved_and_an_unknown_one_is_refused(tmp_path, capsys):
@@ -275,3 +276,15 @@ def test_kl_per_action_dimension_is_what_sb3_contrib_bounds_and_its_step_is_sb3s
     b = trpo_step(joint.twin(), TRPOStepOptions(max_kl=0.01 * A, cg_damping=0.1 * A, cg_iterations=50))
     torch.testing.assert_close(a.theta, b.theta, rtol=1e-6, atol=1e-9)
     assert a.kl == pytest.approx(b.kl / A, rel=1e-9)
+
+
+def test_an_optimizer_takes_one_validated_config_or_keyword_arguments_not_both():
+    """The boundary builds the config once (the CLI, prepare_run); the engine takes that object as it is."""
+    config = QNTRPOConfig.from_dict({"batch_size": 64, "n_envs": 2, "inner_iterations": 2, "n_workers": 1})
+    agent = QNTRPO("Pendulum-v1", seed=0, config=config)
+    assert agent.config == config
+    agent.close()
+    with pytest.raises(ConfigError, match="either config"):
+        QNTRPO("Pendulum-v1", config=config, batch_size=128)
+    with pytest.raises(ConfigError, match="a QNTRPOConfig"):
+        QNTRPO("Pendulum-v1", config=TRPO.config_class())

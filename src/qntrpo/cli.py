@@ -266,18 +266,17 @@ def _train(args: argparse.Namespace) -> int:
             raise ConfigError(
                 f"{name} applies to algo {' or '.join(owners)} only: remove it or use algo {owners[0]}", (name, "algo")
             )
-    hyperparameters = resolve(args.preset, args.algo, args.env, given)
-    config_class.from_dict(hyperparameters)  # every hyperparameter checked before the env and the output dir
+    # The command line's boundary: the flags become one validated config, the object the engine receives.
+    config = config_class.from_dict(resolve(args.preset, args.algo, args.env, given))
     check_env_id(args.env)
     if args.tensorboard is not None:
         check_tensorboard(args.tensorboard)
     agent, run, rows = prepare_run(
         args.out,
-        args.algo,
+        config,
         args.env,
         seed,
         total_steps,
-        hyperparameters,
         overwrite=args.overwrite,
         resume=args.resume,
         command=sys.argv,

@@ -27,7 +27,7 @@ from .errors import CheckpointError, ConfigError
 from .io import atomic_write_json, atomic_write_text, check_writable_directory, load_checkpoint
 from .rl.agent import PolicyOptimizer, machine, versions
 from .rl.backends import backend_for
-from .rl.config import check_total_steps
+from .rl.config import CommonConfig, check_total_steps
 from .rl.presets import saved_hyperparameters
 
 CHECKPOINT_RE = re.compile(r"iter-(\d+)\.pt$")
@@ -241,11 +241,10 @@ class RunDirectory:
 
 def prepare_run(
     out: str | Path,
-    algo: str,
+    config: CommonConfig,
     env_id: str,
     seed: int,
     total_steps: int,
-    hyperparameters: dict[str, Any],
     overwrite: bool = False,
     resume: bool = False,
     command: list[str] | None = None,
@@ -254,14 +253,13 @@ def prepare_run(
 ) -> tuple[PolicyOptimizer, RunDirectory, list[dict[str, Any]]]:
     """Validate everything, then create (or reopen) the run directory and the agent.
 
-    ``hyperparameters`` are the resolved ones (a preset's values with the given ones on top; ``preset`` is
-    recorded in ``config.json``). Nothing is written before the configuration, the environment and the
-    output directory have been checked.
+    ``config`` is the run's settings, validated once where they were given (a preset's values with the given
+    ones on top; ``preset`` is recorded in ``config.json``); its class names the algorithm. Nothing is
+    written before the environment and the output directory have been checked.
     Returns the agent (restored from the newest checkpoint when resuming), the run directory and the
     progress rows kept so far.
     """
-    if algo not in ALGORITHMS:
-        raise ConfigError(f"unknown algorithm {algo!r}: choose one of {', '.join(ALGORITHMS)}")
+    algo = config.algo
     check_total_steps(total_steps)
     run = RunDirectory(out)
     if resume and overwrite:
@@ -271,13 +269,13 @@ def prepare_run(
         run.lock()
         try:
             if run.exists():
-                return _resume(run, algo, env_id, seed, total_steps, hyperparameters)
+                return _resume(run, config, env_id, seed, total_steps)
         except BaseException:
             run.unlock()
             raise
     else:
         check_replaceable(run, overwrite)  # refused before anything is built; checked again under the lock
-    agent = ALGORITHMS[algo](env_id, seed=seed, **hyperparameters)  # validates config, env id and spaces
+    agent = ALGORITHMS[algo](env_id, seed=seed, config=config)  # checks the env id and its spaces
     try:
         run.lock()  # before the directory is checked, emptied or written: one writer for its whole life
         check_replaceable(run, overwrite)
@@ -340,21 +338,20 @@ def check_replaceable(run: RunDirectory, overwrite: bool) -> None:
         )
 
 
-def changed_hyperparameters(algo: str, given: dict[str, Any], saved: dict[str, Any]) -> list[str]:
-    """The hyperparameters of ``algo`` in which ``given`` (as a run would be started now) and a run's saved
-    ones differ. Both are read through the config, a setting added to qntrpo after the run started at the
-    value it ran with (:func:`~qntrpo.rl.presets.saved_hyperparameters`); settings that do not change what
-    a run computes (``n_workers``) are not compared."""
-    config, started_with = (
-        CONFIGS[algo].from_dict(values).to_dict() for values in (given, saved_hyperparameters(algo, saved))
-    )
-    compared = CONFIGS[algo].outcome_fields()
-    return sorted(key for key in compared if config[key] != started_with.get(key))
+def changed_hyperparameters(config: CommonConfig, saved: dict[str, Any]) -> list[str]:
+    """The settings in which ``config`` (as a run would be started now) and a run's saved hyperparameters
+    differ. The saved ones are read through the same config class, a setting added to qntrpo after the run
+    started at the value it ran with (:func:`~qntrpo.rl.presets.saved_hyperparameters`); settings that do
+    not change what a run computes (``n_workers``) are not compared."""
+    given = config.to_dict()
+    started_with = type(config).from_dict(saved_hyperparameters(config.algo, saved)).to_dict()
+    return sorted(key for key in type(config).outcome_fields() if given[key] != started_with.get(key))
 
 
 def _resume(
-    run: RunDirectory, algo: str, env_id: str, seed: int, total_steps: int, hyperparameters: dict[str, Any]
+    run: RunDirectory, config: CommonConfig, env_id: str, seed: int, total_steps: int
 ) -> tuple[PolicyOptimizer, RunDirectory, list[dict[str, Any]]]:
+    algo = config.algo
     saved = run.read_config()
     for key, given in (("algo", algo), ("env_id", env_id), ("seed", seed)):
         if saved.get(key) != given:
@@ -376,7 +373,7 @@ def _resume(
             "again (overwrite), or train with env_backend=gymnasium to be able to resume",
             ("env_backend", "overwrite"),
         )
-    changed = changed_hyperparameters(algo, hyperparameters, stored)
+    changed = changed_hyperparameters(config, stored)
     if changed:
         raise ConfigError(
             f"cannot resume {run.path} with different hyperparameters ({', '.join(changed)}): "
@@ -400,10 +397,9 @@ def _resume(
         except CheckpointError:
             continue
     if agent is None:
-        agent = ALGORITHMS[algo](env_id, seed=seed, **hyperparameters)
+        agent = ALGORITHMS[algo](env_id, seed=seed, config=config)
     else:  # where to sample is this command's choice, not the checkpoint's
-        outcome = set(CONFIGS[algo].outcome_fields())
-        agent.place_sampling(**{key: value for key, value in hyperparameters.items() if key not in outcome})
+        agent.set_sampling(config)
     progress = run.read_progress()
     # Rows after the checkpoint are dropped: they are recomputed. Missing values stay missing (written
     # back as empty fields, as the original run wrote them), so the file reads the same as before the kill.

@@ -81,7 +81,7 @@ def _differences(cell: Cell, saved: dict[str, Any]) -> list[str]:
     if cell.algo in CONFIGS:
         if saved.get("algo") != cell.algo:  # another algorithm's settings cannot be read as this one's
             return changed
-        return changed_hyperparameters(cell.algo, cell.hyperparameters, stored)
+        return changed_hyperparameters(CONFIGS[cell.algo].from_dict(cell.hyperparameters), stored)
     from .peer import zoo_hyperparameters
 
     wanted = {**zoo_hyperparameters(cell.env), **cell.hyperparameters}

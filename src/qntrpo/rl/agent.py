@@ -55,7 +55,7 @@ from .steps import PolicyStep
 Callback = Callable[[dict[str, Any]], None]
 
 
-def _placed(config: CommonConfig) -> CommonConfig:
+def _with_workers_resolved(config: CommonConfig) -> CommonConfig:
     """``config`` with ``n_workers`` resolved: for auto, one per core this process may use or, on a Ray
     cluster (joined here, so that a wrong address is refused before any work), one per CPU of the
     cluster; at most ``n_envs``."""
@@ -164,8 +164,10 @@ class PolicyOptimizer:
         seed: seeds network initialisation, action sampling and the environments.
         preset: a named bundle of settings (:mod:`qntrpo.rl.presets`: ``default``, ``paper``, ``zoo``);
             the keyword arguments override it.
-        **hyperparameters: any field of the algorithm's config class (``config_class``: :class:`~qntrpo.TRPOConfig`,
-            :class:`~qntrpo.QNTRPOConfig`, ...); invalid values raise ConfigError before anything is built.
+        config: the settings as one validated object of the algorithm's config class (``config_class``), as
+            the command line and ``qntrpo.run.prepare_run`` pass them; or, instead of it,
+        **hyperparameters: any field of that class (:class:`~qntrpo.TRPOConfig`, :class:`~qntrpo.QNTRPOConfig`,
+            ...); invalid values raise ConfigError before anything is built.
 
     ``config`` holds the resolved settings (``n_workers`` as the number of sampling processes used).
     """
@@ -174,10 +176,24 @@ class PolicyOptimizer:
     config_class: ClassVar[type[CommonConfig]]
     details_class: ClassVar[type[Any]]  # the step's diagnostics, with a ``skipped()`` constructor
 
-    def __init__(self, env: str, seed: int = 0, preset: str | None = None, **hyperparameters: Any):
+    def __init__(
+        self,
+        env: str,
+        seed: int = 0,
+        preset: str | None = None,
+        *,
+        config: CommonConfig | None = None,
+        **hyperparameters: Any,
+    ):
         check_seed(seed)
-        config = self.config_class.from_dict(resolve(preset, self.algo, env, hyperparameters))
-        self.config = _placed(config)
+        if config is None:  # the Python API's boundary: the one place keyword arguments become a config
+            config = self.config_class.from_dict(resolve(preset, self.algo, env, hyperparameters))
+        elif preset is not None or hyperparameters or type(config) is not self.config_class:
+            raise ConfigError(
+                f"{type(self).__name__}: give either config (a {self.config_class.__name__}) or preset and keyword "
+                "arguments, not both"
+            )
+        self.config = _with_workers_resolved(config)
         self.env_info: EnvInfo = inspect_env(env)
         backend_for(self.config).check_task(env)  # an id the chosen sampler cannot step, before any work
         self.env_id, self.seed = env, seed
@@ -480,16 +496,13 @@ class PolicyOptimizer:
             ) from None
         return agent
 
-    def place_sampling(self, **placement: Any) -> None:
-        """Sample the next batches elsewhere: ``n_workers`` and ``ray_address`` as the config takes them
-        (the transitions do not depend on them). A resumed run takes them from its new command line."""
-        names = set(self.config_class.field_names()) - set(self.config_class.outcome_fields())
-        unknown = sorted(set(placement) - names)
-        if unknown:
-            raise ConfigError(f"place_sampling takes {', '.join(sorted(names))}, not {', '.join(unknown)}")
-        values = {**self.config.to_dict(), "n_workers": None, "ray_address": None, **placement}
+    def set_sampling(self, config: CommonConfig) -> None:
+        """Sample the next batches where ``config`` says (``n_workers``, ``ray_address``: the settings that
+        do not change the transitions), keeping every other setting. A resumed run takes them from its new
+        command line."""
+        placement = {name: getattr(config, name) for name in self.config_class.placement_fields()}
         self.close()
-        self.config = _placed(self.config_class.from_dict(values))
+        self.config = _with_workers_resolved(dataclasses.replace(self.config, **placement))
 
     def load_state_dict(self, state: dict[str, Any], trusted: bool = False) -> None:
         """Restore the training state; pickled env states are used only if ``trusted`` (see :meth:`load`)."""

@@ -292,6 +292,12 @@ class CommonConfig:
         return [f.name for f in fields(cls) if f.metadata.get("outcome", True)]
 
     @classmethod
+    def placement_fields(cls) -> list[str]:
+        """The fields that say where a run samples, not what it computes (``n_workers``, ``ray_address``)."""
+        outcome = set(cls.outcome_fields())
+        return [name for name in cls.field_names() if name not in outcome]
+
+    @classmethod
     def from_dict(cls, values: dict[str, Any], retired: str = "refuse") -> CommonConfig:
         """Build and validate from plain values (a config file, CLI strings, keyword arguments).
 
