@@ -141,6 +141,15 @@ class QNTRPO(TRPO):
         self.qntrm_settings = {name: getattr(config, name) for name in QNTRPO_STEP_SETTINGS}  # every one, resolved
         super().__init__(policy, env, **kwargs)
 
+    def _setup_model(self) -> None:
+        """sb3-contrib's, then the step's settings as one validated config, once (``load`` sets up here too,
+        after it has restored ``qntrm_settings``)."""
+        super()._setup_model()
+        self.qntrm_config = self._config(self.cg_damping, self.cg_max_steps)
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "qntrm_config"]  # saved as qntrm_settings, rebuilt on load
+
     def _config(self, damping: float, cg_steps: int) -> QNTRPOConfig:
         try:
             config = QNTRPOConfig.from_dict({**self.qntrm_settings, "cg_damping": damping, "cg_iterations": cg_steps})
@@ -157,7 +166,7 @@ class QNTRPO(TRPO):
         """One policy step by QNTRM on the rollout, then sb3-contrib's critic epochs."""
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
-        config = self._config(self.cg_damping, self.cg_max_steps)
+        config = self.qntrm_config
         names = self._actor_parameters()
         rollout = next(iter(self.rollout_buffer.get(batch_size=None)))
         obs, actions = rollout.observations[:: self.sub_sampling_factor], rollout.actions[:: self.sub_sampling_factor]
