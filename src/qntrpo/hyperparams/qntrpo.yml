@@ -1,9 +1,10 @@
 # rl-baselines3-zoo hyperparameters for qntrpo.sb3.QNTRPO, in the zoo's format (read by `qntrpo zoo train
 # --algo qntrpo`, or pass your own with --conf-file). Each entry is the zoo's tuned TRPO entry for the task
-# (rl_zoo3/hyperparams/trpo.yml) with QNTRM as the policy step and its final KL check at TRPO's target_kl,
-# so that the two take steps of the same size. The MuJoCo entries take the step that experiments/sb3.yaml
-# measured against sb3-contrib's TRPO (docs/results/sb3): δ̄ 0.4, K 10 and the inner KL guard at the
-# target KL too; the others keep qntrpo's QNTRM defaults.
+# (rl_zoo3/hyperparams/trpo.yml) with QNTRM as the policy step: the library's default step (the one
+# `qntrpo train` and qntrpo.QNTRPO take), its KL limits at the task's target_kl, so that QNTRPO and TRPO take
+# steps of the same size. The MuJoCo entries name the step's δ̄ 0.4, K 10 and KL limits (the defaults; 0.04
+# on HalfCheetah, the zoo's target there). docs/results/sb3 measured those values on the paper's step
+# (experiments/sb3.yaml, which still runs it); on the default step they are not yet measured in SB3.
 default:
   n_timesteps: !!float 1e6
   policy: 'MlpPolicy'
