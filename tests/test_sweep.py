@@ -501,51 +501,39 @@ def test_the_narrowing_table_counts_every_iteration_of_a_qntrpo_sweep_once(tmp_p
     assert narrowing([str(sweep), "--label", "trpo", "--out", str(out)]) == 2  # not a QNTRPO run
 
 
-def test_a_final_archive_holds_the_final_policies_reports_the_same_and_is_not_extended(tmp_path, finished_sweep):
+def test_a_final_archive_holds_the_final_policies_reports_the_same_and_is_not_extended(
+    tmp_path, finished_sweep, capsys
+):
     """``pack --final`` for an experiment that has ended: each run's final policy without the critic's
     optimizer and the envs' states. The report of its unpacked tree is the whole archive's (the cached
     evaluations moved onto the smaller files, nothing evaluated again), and a run of it does not resume."""
+    from qntrpo.cli import main
+
     sweep = tmp_path / "sweep"
     shutil.copytree(finished_sweep, sweep)
     whole, final = tmp_path / "whole.tar.gz", tmp_path / "final.tar.gz"
-    subprocess.run([QNTRPO_BIN, "report", str(sweep), "--out", str(tmp_path / "r0")], check=True, capture_output=True)
-    for archive, extra in ((whole, []), (final, ["--final"])):
-        res = subprocess.run([QNTRPO_BIN, "pack", str(sweep), "--out", str(archive), *extra], capture_output=True)
-        assert res.returncode == 0, res.stderr
+    assert main(["report", str(sweep), "--out", str(tmp_path / "r0")]) == 0  # every run's eval.json cached
+    assert main(["pack", str(sweep), "--out", str(whole)]) == 0
+    assert main(["pack", str(sweep), "--out", str(final), "--final"]) == 0
     assert final.stat().st_size < 0.8 * whole.stat().st_size
     for archive in (whole, final):
         out = tmp_path / archive.name.split(".")[0]
-        assert (
-            subprocess.run([QNTRPO_BIN, "unpack", str(archive), "--out", str(out)], capture_output=True).returncode == 0
-        )
-        report = subprocess.run(
-            [QNTRPO_BIN, "report", str(out), "--out", str(tmp_path / f"report-{out.name}")], capture_output=True
-        )
-        assert report.returncode == 0, report.stderr
+        assert main(["unpack", str(archive), "--out", str(out)]) == 0
+        assert main(["report", str(out), "--out", str(tmp_path / f"report-{out.name}")]) == 0
     run = tmp_path / "final" / "CartPole-v1" / "trpo" / "seed-0"
     cached = json.loads((run / "eval.json").read_text())
     assert cached["model_sha256"] == hashlib.sha256((run / "model.pt").read_bytes()).hexdigest()  # not redone
     assert _comparable_metrics(tmp_path / "report-final" / "metrics.json") == _comparable_metrics(
         tmp_path / "report-whole" / "metrics.json"
     )
-    evaluated = subprocess.run(
-        [QNTRPO_BIN, "evaluate", str(run), "--episodes", str(cached["episodes"]), "--json"],
-        capture_output=True,
-        text=True,
-    )
-    assert evaluated.returncode == 0, evaluated.stderr
-    assert json.loads(evaluated.stdout)["returns"] == cached["returns"]  # the final policy, exactly
-    args = [QNTRPO_BIN, "train", "--env", "CartPole-v1", "--algo", "trpo", "--seed", "0", "--batch-size", "256"]
-    res = subprocess.run(
-        [*args, "--n-envs", "2", "--total-steps", "2048", "--out", str(run), "--resume", "--checkpoint-every", "1"],
-        capture_output=True,
-        text=True,
-    )
-    assert res.returncode == 2 and "holds the final policy only" in res.stderr
-    assert len(res.stderr.strip().splitlines()) == 1
+    capsys.readouterr()
+    assert main(["evaluate", str(run), "--episodes", str(cached["episodes"]), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["returns"] == cached["returns"]  # the final policy, exactly
+    args = ["train", "--env", "CartPole-v1", "--algo", "trpo", "--seed", "0", "--batch-size", "256", "--n-envs", "2"]
+    assert main([*args, "--total-steps", "2048", "--out", str(run), "--resume", "--checkpoint-every", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "holds the final policy only" in err and len(err.splitlines()) == 1
     # An experiment still being extended keeps its checkpoints: --final refuses an unfinished run.
     (sweep / "CartPole-v1" / "trpo" / "seed-1" / "model.pt").unlink()
-    res = subprocess.run(
-        [QNTRPO_BIN, "pack", str(sweep), "--out", str(tmp_path / "x.tar.gz"), "--final"], capture_output=True, text=True
-    )
-    assert res.returncode == 2 and "is not finished" in res.stderr and not (tmp_path / "x.tar.gz").exists()
+    assert main(["pack", str(sweep), "--out", str(tmp_path / "x.tar.gz"), "--final"]) == 2
+    assert "is not finished" in capsys.readouterr().err and not (tmp_path / "x.tar.gz").exists()
