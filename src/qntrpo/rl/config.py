@@ -106,7 +106,7 @@ def _solver_rules(options: type, name: str) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class CommonConfig:
-    """Settings shared by TRPO and QNTRPO (only the policy step differs)."""
+    """Settings every algorithm shares (only the policy step differs between them)."""
 
     batch_size: int = field(
         default=2048,
