@@ -1,4 +1,4 @@
-"""The per-iteration policy problem of TRPO and QNTRPO on a flat parameter vector θ.
+"""The per-iteration policy problem every algorithm's step solves, on a flat parameter vector θ.
 
 For a batch {(s_i, a_i, Â_i)} collected with π_old = π_θold,
 
