@@ -140,8 +140,9 @@ def save_checkpoint(path: str | Path, state: dict) -> None:
 def final_policy(state: dict) -> dict:
     """A checkpoint's state with what only training on needs left out: the critic's optimizer state and the
     environments' states. What remains (the networks, the normalisers, the counters) evaluates, records and
-    reports exactly as the whole checkpoint does, at about half its size; ``final_only`` marks it, and a run
-    whose newest checkpoint is one does not resume (:func:`qntrpo.run.prepare_run`)."""
+    reports exactly as the whole checkpoint does, at about half its size; ``final_only`` marks it (a loaded
+    model's ``final_only``), and a run whose newest checkpoint is one does not resume
+    (:func:`qntrpo.run.prepare_run`)."""
     return {**state, "critic": None, "sampler": None, "final_only": True}
 
 

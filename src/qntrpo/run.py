@@ -24,7 +24,7 @@ import pandas as pd
 
 from .algos import ALGORITHMS, CONFIGS
 from .errors import CheckpointError, ConfigError
-from .io import atomic_write_json, atomic_write_text, check_writable_directory, load_checkpoint
+from .io import atomic_write_json, atomic_write_text, check_writable_directory
 from .rl.agent import PolicyOptimizer, machine, versions
 from .rl.backends import backend_for
 from .rl.config import CommonConfig, check_total_steps
@@ -39,6 +39,14 @@ _RUN_FILE = re.compile(
     r"|\.lock|\.untrusted" + _TEMPORARY
 )
 _RUN_CHECKPOINT = re.compile(r"iter-\d+\.pt|latest\.zip|latest-vecnormalize\.pkl" + _TEMPORARY)
+
+
+def _holder_named_in(fd: int) -> str:
+    """The process a lock file names (its holder writes its pid there), as a refusal names it."""
+    import os
+
+    pid = os.pread(fd, 32, 0).decode(errors="replace").strip()
+    return f"process {pid}" if pid.isdigit() else "another process"
 
 
 class RunDirectory:
@@ -72,9 +80,9 @@ class RunDirectory:
                 break
             except OSError:
                 if time.monotonic() > deadline:
-                    holder = os.pread(fd, 32, 0).decode(errors="replace").strip()
+                    holder = _holder_named_in(fd)
                     os.close(fd)
-                    raise self._in_use(f"process {holder}" if holder.isdigit() else "another process") from None
+                    raise self._in_use(holder) from None
                 time.sleep(0.1)
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)  # who holds it, for the refusal above
@@ -99,8 +107,7 @@ class RunDirectory:
         try:
             fcntl.lockf(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
         except OSError:
-            holder = os.pread(fd, 32, 0).decode(errors="replace").strip()
-            return f"process {holder}" if holder.isdigit() else "another process"
+            return _holder_named_in(fd)
         finally:
             os.close(fd)
         return None
@@ -343,9 +350,13 @@ def changed_hyperparameters(config: CommonConfig, saved: dict[str, Any]) -> list
     differ. The saved ones are read through the same config class, a setting added to qntrpo after the run
     started at the value it ran with (:func:`~qntrpo.rl.presets.saved_hyperparameters`); settings that do
     not change what a run computes (``n_workers``) are not compared."""
-    given = config.to_dict()
-    started_with = type(config).from_dict(saved_hyperparameters(config.algo, saved)).to_dict()
-    return sorted(key for key in type(config).outcome_fields() if given[key] != started_with.get(key))
+    return _changed(config, type(config).from_dict(saved_hyperparameters(config.algo, saved)))
+
+
+def _changed(config: CommonConfig, started: CommonConfig) -> list[str]:
+    """The settings that change what a run computes in which two configs of one algorithm differ."""
+    given, started_with = config.to_dict(), started.to_dict()
+    return sorted(key for key in type(config).outcome_fields() if given[key] != started_with[key])
 
 
 def _resume(
@@ -373,17 +384,11 @@ def _resume(
             "again (overwrite), or train with env_backend=gymnasium to be able to resume",
             ("env_backend", "overwrite"),
         )
-    changed = changed_hyperparameters(config, stored)
+    changed = _changed(config, started)
     if changed:
         raise ConfigError(
             f"cannot resume {run.path} with different hyperparameters ({', '.join(changed)}): "
             f"give the same flags as the original run"
-        )
-    checkpoints = run.checkpoints()
-    if checkpoints and _final_only(checkpoints[-1]):
-        raise ConfigError(
-            f"cannot resume {run.path}: its newest checkpoint holds the final policy only (an archive of "
-            "qntrpo pack --final), not the state that training on needs; train it again here to extend it"
         )
     for stale in run.path.rglob(".*.tmp"):  # half-written files of a killed process; we hold the lock
         stale.unlink(missing_ok=True)
@@ -396,6 +401,12 @@ def _resume(
             break
         except CheckpointError:
             continue
+    if agent is not None and agent.final_only:
+        agent.close()
+        raise ConfigError(
+            f"cannot resume {run.path}: its newest checkpoint holds the final policy only (an archive of "
+            "qntrpo pack --final), not the state that training on needs; train it again here to extend it"
+        )
     if agent is None:
         agent = ALGORITHMS[algo](env_id, seed=seed, config=config)
     else:  # where to sample is this command's choice, not the checkpoint's
@@ -414,13 +425,6 @@ def _resume(
         atomic_write_json(run.config_path, saved)
     run.model_path.unlink(missing_ok=True)
     return agent, run, rows
-
-
-def _final_only(path: Path) -> bool:
-    try:
-        return bool(load_checkpoint(path).get("final_only"))
-    except CheckpointError:
-        return False  # a damaged newest checkpoint is skipped below, as always
 
 
 def execute_run(

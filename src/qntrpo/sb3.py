@@ -142,8 +142,8 @@ class QNTRPO(TRPO):
         super().__init__(policy, env, **kwargs)
 
     def _setup_model(self) -> None:
-        """sb3-contrib's, then the step's settings as one validated config, once (``load`` sets up here too,
-        after it has restored ``qntrm_settings``)."""
+        """sb3-contrib's, then the step's settings as the validated config ``train()`` uses (``__init__``
+        checked them before SB3 built anything; ``load`` sets up here after restoring ``qntrm_settings``)."""
         super()._setup_model()
         self.qntrm_config = self._config(self.cg_damping, self.cg_max_steps)
 

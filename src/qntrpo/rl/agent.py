@@ -198,6 +198,7 @@ class PolicyOptimizer:
         backend_for(self.config).check_task(env)  # an id the chosen sampler cannot step, before any work
         self.env_id, self.seed = env, seed
         self.retired_settings: dict[str, Any] = {}  # of a loaded model trained with options since removed
+        self.final_only = False  # loaded from a checkpoint without the training state (io.final_policy)
         cfg = self.config
         self.policy: GaussianPolicy | CategoricalPolicy
         with torch.random.fork_rng():
@@ -488,6 +489,7 @@ class PolicyOptimizer:
             agent = target(state["env_id"], seed=int(state["seed"]), **config)
             agent.load_state_dict(state, trusted)
             agent.retired_settings = retired_settings(state["config"])  # evaluates; refuses to train on
+            agent.final_only = bool(state.get("final_only"))  # a final policy (pack --final): no training state
         except (KeyError, RuntimeError, TypeError, ValueError) as exc:
             if isinstance(exc, ConfigError):
                 raise
