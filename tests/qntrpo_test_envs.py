@@ -104,3 +104,85 @@ for _name, _kwargs in {
 }.items():
     if _name not in gym.envs.registry:
         gym.register(_name, entry_point=_ScriptedEnv, kwargs=_kwargs)
+
+
+class _CueEnv(gym.Env):
+    """A contextual bandit for one kind of space: each step shows a random cue in the observation, and the
+    reward is the share of the action's parts that answer it (1.0 for a perfect answer, about half for a
+    random one). Episodes last 8 steps. A policy learns it only if it reads that kind of observation and
+    acts in that kind of action space.
+
+    ``kind``: ``"image"`` (a uint8 image, HWC, with a bright patch in its left or right half; Discrete(2)),
+    ``"dict"`` (Dict of a one-hot cue and a noise vector; Discrete(2)), ``"multidiscrete"`` (one-hot cues
+    of 2 and 3 values; MultiDiscrete([2, 3])) or ``"multibinary"`` (a 0/1 vector; MultiBinary(3)).
+    """
+
+    EPISODE = 8
+
+    def __init__(self, kind, size=36, channels=1):
+        self.kind, self.size, self.channels = kind, size, channels
+        box = gym.spaces.Box
+        if kind == "image":
+            self.observation_space = box(0, 255, (size, size, channels), dtype="uint8")
+            self.action_space = gym.spaces.Discrete(2)
+        elif kind == "dict":
+            self.observation_space = gym.spaces.Dict({"cue": box(0.0, 1.0, (2,)), "noise": box(-1.0, 1.0, (3,))})
+            self.action_space = gym.spaces.Discrete(2)
+        elif kind == "multidiscrete":
+            self.observation_space = box(0.0, 1.0, (5,))
+            self.action_space = gym.spaces.MultiDiscrete([2, 3])
+        elif kind == "multibinary":
+            self.observation_space = box(0.0, 1.0, (3,))
+            self.action_space = gym.spaces.MultiBinary(3)
+        else:
+            raise ValueError(f"unknown cue kind {kind!r}")
+
+    def _observe(self):
+        import numpy as np
+
+        rng = self.np_random
+        if self.kind in ("image", "dict"):
+            self.cue = np.array([rng.integers(2)])
+        elif self.kind == "multidiscrete":
+            self.cue = np.array([rng.integers(2), rng.integers(3)])
+        else:
+            self.cue = rng.integers(2, size=3)
+        if self.kind == "image":
+            image = np.zeros((self.size, self.size, self.channels), dtype=np.uint8)
+            half, patch = self.size // 2, max(1, self.size // 4)
+            row = int(rng.integers(self.size - patch + 1))
+            col = int(rng.integers(half - patch + 1)) + half * int(self.cue[0])
+            image[row : row + patch, col : col + patch, :] = 255
+            return image
+        if self.kind == "dict":
+            return {
+                "cue": np.eye(2, dtype=np.float32)[self.cue[0]],
+                "noise": rng.uniform(-1, 1, 3).astype(np.float32),
+            }
+        if self.kind == "multidiscrete":
+            return np.concatenate([np.eye(2)[self.cue[0]], np.eye(3)[self.cue[1]]]).astype(np.float32)
+        return self.cue.astype(np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return self._observe(), {}
+
+    def step(self, action):
+        import numpy as np
+
+        reward = float(np.mean(np.asarray(action).reshape(-1) == self.cue))
+        self.t += 1
+        return self._observe(), reward, False, self.t >= self.EPISODE, {}
+
+
+CUES = {
+    "CueImage-v0": {"kind": "image"},
+    "CueImageSmall-v0": {"kind": "image", "size": 10, "channels": 4},
+    "CueDict-v0": {"kind": "dict"},
+    "CueMultiDiscrete-v0": {"kind": "multidiscrete"},
+    "CueMultiBinary-v0": {"kind": "multibinary"},
+}
+for _name, _kwargs in CUES.items():
+    if _name not in gym.envs.registry:
+        gym.register(_name, entry_point=_CueEnv, kwargs=_kwargs)

@@ -84,3 +84,30 @@ def test_bad_arguments_are_refused_naming_the_argument(kwargs, name):
     with pytest.raises(ConfigError, match=name) as raised:
         QNTRPO("MlpPolicy", "CartPole-v1", device="cpu", **kwargs)
     assert "--" not in str(raised.value)
+
+
+@pytest.mark.parametrize(
+    ("env_id", "policy"),
+    [
+        ("CueMultiDiscrete-v0", "MlpPolicy"),
+        ("CueMultiBinary-v0", "MlpPolicy"),
+        ("CueDict-v0", "MultiInputPolicy"),
+        ("CueImage-v0", "CnnPolicy"),
+    ],
+)
+def test_every_space_sb3s_trpo_takes_learns_within_the_kl_bound_and_loads_to_the_same_actions(env_id, policy, tmp_path):
+    """MultiDiscrete and MultiBinary actions, Dict observations, images: a cue each step, answered right
+    for a reward of 1 (a random answer earns about half)."""
+    model = QNTRPO(policy, env_id, n_steps=256, seed=0, device="cpu")
+    model.learn(1536)
+    assert 0.0 < model.logger.name_to_value["train/kl_divergence_loss"] <= QNTRPOConfig().final_kl_limit
+    mean, _ = evaluate_policy(model, gym.make(env_id), n_eval_episodes=10, deterministic=True)
+    assert mean >= 0.9 * 8, mean
+    model.save(tmp_path / "model.zip")
+    loaded = QNTRPO.load(tmp_path / "model.zip", device="cpu")
+    env = gym.make(env_id)
+    for seed in range(5):
+        obs, _ = env.reset(seed=seed)
+        np.testing.assert_array_equal(
+            model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0]
+        )

@@ -175,15 +175,19 @@ class QNTRPO(TRPO):
         config = self.qntrm_config
         names = self._actor_parameters()
         rollout = next(iter(self.rollout_buffer.get(batch_size=None)))
-        obs, actions = rollout.observations[:: self.sub_sampling_factor], rollout.actions[:: self.sub_sampling_factor]
+        every = self.sub_sampling_factor
+        obs: Any = (  # a Dict observation space's rollout holds a tensor per key
+            {key: value[::every] for key, value in rollout.observations.items()}
+            if isinstance(rollout.observations, dict)
+            else rollout.observations[::every]
+        )
+        actions = rollout.actions[::every]
         if isinstance(self.action_space, spaces.Discrete):
             actions = actions.long().flatten()
-        advantages = rollout.advantages[:: self.sub_sampling_factor]
+        advantages = rollout.advantages[::every]
         if self.normalize_advantage:
             advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
-        problem = _RolloutProblem(
-            self.policy, names, obs, actions, rollout.old_log_prob[:: self.sub_sampling_factor], advantages
-        )
+        problem = _RolloutProblem(self.policy, names, obs, actions, rollout.old_log_prob[::every], advantages)
         step = qntrpo_step(problem, config.step_options(self.qntrm_radius), **config.step_guards())
         if np.isfinite(step.details.final_radius):
             self.qntrm_radius = step.details.final_radius  # saved with the model, for carry_radius
