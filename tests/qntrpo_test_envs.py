@@ -23,12 +23,14 @@ class _SpaceEnv(gym.Env):
 
 
 _BOX = gym.spaces.Box(-1.0, 1.0, (3,))
+# Spaces the engine does not take, each with the one-line refusal's words that name it.
 UNSUPPORTED = {
-    "DictObs-v0": (gym.spaces.Dict({"a": _BOX}), gym.spaces.Discrete(2)),
     "TupleObs-v0": (gym.spaces.Tuple((_BOX, _BOX)), gym.spaces.Discrete(2)),
-    "ImageObs-v0": (gym.spaces.Box(0, 255, (16, 16, 3), dtype="uint8"), gym.spaces.Discrete(2)),
-    "MultiDiscreteAct-v0": (_BOX, gym.spaces.MultiDiscrete([2, 3])),
+    "NestedDictObs-v0": (gym.spaces.Dict({"a": gym.spaces.Dict({"b": _BOX})}), gym.spaces.Discrete(2)),
+    "TextObs-v0": (gym.spaces.Text(8), gym.spaces.Discrete(2)),
     "TupleAct-v0": (_BOX, gym.spaces.Tuple((gym.spaces.Discrete(2), gym.spaces.Discrete(2)))),
+    "MultiDiscrete2dAct-v0": (_BOX, gym.spaces.MultiDiscrete([[2, 3], [2, 2]])),
+    "ImageAct-v0": (_BOX, gym.spaces.Box(-1.0, 1.0, (2, 2))),
 }
 for _name, (_obs, _act) in UNSUPPORTED.items():
     if _name not in gym.envs.registry:
@@ -118,9 +120,10 @@ class _CueEnv(gym.Env):
     """
 
     EPISODE = 8
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}  # noqa: RUF012  (Gymnasium's own form)
 
-    def __init__(self, kind, size=36, channels=1):
-        self.kind, self.size, self.channels = kind, size, channels
+    def __init__(self, kind, size=36, channels=1, render_mode=None):
+        self.kind, self.size, self.channels, self.render_mode = kind, size, channels, render_mode
         box = gym.spaces.Box
         if kind == "image":
             self.observation_space = box(0, 255, (size, size, channels), dtype="uint8")
@@ -167,6 +170,14 @@ class _CueEnv(gym.Env):
         super().reset(seed=seed)
         self.t = 0
         return self._observe(), {}
+
+    def render(self):
+        """A 32×32 frame, white on the side of the first cue's value."""
+        import numpy as np
+
+        frame = np.zeros((32, 32, 3), dtype=np.uint8)
+        frame[:, 16 * int(self.cue[0] % 2) :][:, :16] = 255
+        return frame
 
     def step(self, action):
         import numpy as np

@@ -131,10 +131,12 @@ def test_unknown_env_ids_are_refused(tmp_path, capsys, env_id):
 @pytest.mark.parametrize("env_id", sorted(UNSUPPORTED))
 def test_unsupported_spaces_are_refused(tmp_path, capsys, env_id):
     out = tmp_path / "out"
-    needle = "action space" if "Act" in env_id else "observation space"
-    assert_refused(
-        capsys, ["train", "--env", env_id, "--algo", "trpo", "--total-steps", "100", "--out", str(out)], needle, out
-    )
+    needle = "action space" if "Act-" in env_id else "observation space"
+    argv = ["train", "--env", env_id, "--algo", "trpo", "--total-steps", "100", "--out", str(out)]
+    assert main(argv) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert needle in line and "wrap it" in line, line  # the space, and what would help
+    assert not out.exists()
 
 
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

@@ -42,10 +42,11 @@ from .config import (
     retired_settings,
 )
 from .critic import AdamFit, LBFGSFit, ValueFit
+from .distributions import Bernoulli, Categorical, Distribution, MultiCategorical
 from .envs import EnvInfo, inspect_env, make_env
 from .normalizers import IdentityNormalizer, ReturnNormalizer, RunningMeanStd
 from .objective import FlatParameters, SurrogateProblem
-from .policies import DTYPE, CategoricalPolicy, GaussianPolicy, ValueFunction
+from .policies import DTYPE, CategoricalPolicy, GaussianPolicy, ValueFunction, encoder_for
 from .presets import resolve, saved_hyperparameters
 from .progress import column_names
 from .ray_sampler import connect
@@ -160,7 +161,9 @@ class PolicyOptimizer:
     """Base class of the algorithms' optimizers (:class:`~qntrpo.TRPO`, :class:`~qntrpo.QNTRPO`, ...).
 
     Args:
-        env: a Gymnasium environment id with a Box observation space and Box or Discrete actions.
+        env: a Gymnasium environment id whose spaces :func:`~qntrpo.rl.envs.describe_spaces` takes (Box
+            vectors and images, Dict, Discrete, MultiDiscrete, MultiBinary observations; Box, Discrete,
+            MultiDiscrete, MultiBinary actions).
         seed: seeds network initialisation, action sampling and the environments.
         preset: a named bundle of settings (:mod:`qntrpo.rl.presets`: ``default``, ``paper``, ``zoo``);
             the keyword arguments override it.
@@ -201,15 +204,26 @@ class PolicyOptimizer:
         self.final_only = False  # loaded from a checkpoint without the training state (io.final_policy)
         cfg = self.config
         self.policy: GaussianPolicy | CategoricalPolicy
+        info = self.env_info
         with torch.random.fork_rng():
             torch.manual_seed(seed)
-            if self.env_info.discrete:
+            if info.discrete:
                 gain = 0.01 if cfg.policy_head_gain is None else cfg.policy_head_gain
-                self.policy = CategoricalPolicy(self.env_info.obs_dim, self.env_info.act_dim, cfg.hidden_sizes, gain)
+                distribution: Distribution = Categorical
+                logits = info.act_dim
+                if info.action_kind == "multidiscrete":
+                    distribution, logits = MultiCategorical(info.nvec), sum(info.nvec)
+                elif info.action_kind == "multibinary":
+                    distribution = Bernoulli
+                self.policy = CategoricalPolicy(
+                    info.obs_dim, logits, cfg.hidden_sizes, gain, encoder_for(info.observation), distribution
+                )
             else:
                 gain = 0.1 if cfg.policy_head_gain is None else cfg.policy_head_gain
-                self.policy = GaussianPolicy(self.env_info.obs_dim, self.env_info.act_dim, cfg.hidden_sizes, gain)
-            self.value = ValueFunction(self.env_info.obs_dim, cfg.hidden_sizes)
+                self.policy = GaussianPolicy(
+                    info.obs_dim, info.act_dim, cfg.hidden_sizes, gain, encoder_for(info.observation)
+                )
+            self.value = ValueFunction(info.obs_dim, cfg.hidden_sizes, encoder_for(info.observation))
         self.policy.to(DTYPE)
         self.value.to(getattr(torch, cfg.value_precision))
         self.critic: LBFGSFit | AdamFit = (
@@ -221,9 +235,9 @@ class PolicyOptimizer:
             ReturnNormalizer(cfg.n_envs, cfg.gamma, cfg.reward_clip) if cfg.normalize_reward else None
         )
         self.normalizer = (
-            RunningMeanStd(self.env_info.obs_dim, clip=cfg.obs_clip)
+            RunningMeanStd(info.obs_dim, clip=cfg.obs_clip, fixed=info.layout.scale)
             if cfg.normalize_obs
-            else IdentityNormalizer(self.env_info.obs_dim)
+            else IdentityNormalizer(info.obs_dim, fixed=info.layout.scale)
         )
         self.rng = np.random.default_rng(seed)
         self.torch_generator = torch.Generator().manual_seed(seed)
@@ -237,13 +251,14 @@ class PolicyOptimizer:
 
     # ----------------------------------------------------------------------------------------------- acting
     def predict(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
-        """Actions for raw observations ([D] or [N, D]); Box actions are clipped to the action bounds."""
+        """Actions for raw observations, one or a batch ([D] or [N, D] for a vector; an image, a dict of the
+        space's entries, or a batch of them); Box actions are clipped to the action bounds."""
         return self._predict(BehaviourPolicy.from_module(self.policy), obs, deterministic)
 
     def _predict(self, behaviour: BehaviourPolicy, obs: np.ndarray, deterministic: bool) -> np.ndarray:
-        obs = np.asarray(obs, dtype=np.float64)
-        single = obs.ndim == 1
-        norm = self.normalizer.normalize(obs.reshape(-1, self.env_info.obs_dim))
+        layout = self.env_info.layout
+        single = layout.is_single(obs)
+        norm = self.normalizer.normalize(layout.flatten_many(obs))
         action = behaviour.act(norm, [self.rng] * norm.shape[0], deterministic)
         if not self.env_info.discrete:
             action = np.clip(action, self.env_info.action_low, self.env_info.action_high)

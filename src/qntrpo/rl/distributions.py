@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 
 import torch
+from torch.nn import functional as F
 
 LOG_2PI = math.log(2.0 * math.pi)
 
@@ -83,4 +84,70 @@ class Categorical:
         return ((pd - p * pd.sum(-1, keepdim=True)) / n,)
 
 
-Distribution = type[DiagGaussian] | type[Categorical]  # what a policy's ``distribution`` attribute holds
+class MultiCategorical:
+    """Independent softmaxes over the consecutive groups of ``logits`` (one per MultiDiscrete component,
+    ``nvec`` logits each): log-probabilities, KLs and entropies are the sums over the components."""
+
+    def __init__(self, nvec: tuple[int, ...]):
+        self.nvec = tuple(int(n) for n in nvec)
+
+    def _groups(self, logits: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        return torch.split(logits, list(self.nvec), -1)
+
+    def log_prob(self, params: tuple[torch.Tensor, ...], actions: torch.Tensor) -> torch.Tensor:
+        actions = actions.long().reshape(-1, len(self.nvec))
+        return sum(
+            (Categorical.log_prob((g,), actions[:, k]) for k, g in enumerate(self._groups(params[0]))),
+            torch.zeros(()),
+        )
+
+    def kl(self, old: tuple[torch.Tensor, ...], new: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        pairs = zip(self._groups(old[0]), self._groups(new[0]))
+        return sum((Categorical.kl((a,), (b,)) for a, b in pairs), torch.zeros(()))
+
+    def entropy(self, params: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        return sum((Categorical.entropy((g,)) for g in self._groups(params[0])), torch.zeros(()))
+
+    def fisher_weight(
+        self, params: tuple[torch.Tensor, ...], tangent: tuple[torch.Tensor, ...], n: int
+    ) -> tuple[torch.Tensor, ...]:
+        """M·(J v), block diagonal: each group's softmax Fisher (:meth:`Categorical.fisher_weight`)."""
+        pairs = zip(self._groups(params[0]), self._groups(tangent[0]))
+        return (torch.cat([Categorical.fisher_weight((p,), (d,), n)[0] for p, d in pairs], -1),)
+
+
+class Bernoulli:
+    """Independent Bernoulli bits, P(1) = sigmoid(logit), one logit per MultiBinary component."""
+
+    @staticmethod
+    def log_prob(params: tuple[torch.Tensor, ...], actions: torch.Tensor) -> torch.Tensor:
+        (logits,) = params
+        actions = actions.to(logits.dtype).reshape(logits.shape)
+        return (actions * F.logsigmoid(logits) + (1.0 - actions) * F.logsigmoid(-logits)).sum(-1)
+
+    @staticmethod
+    def kl(old: tuple[torch.Tensor, ...], new: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        (l0,), (l1,) = old, new
+        p0 = torch.sigmoid(l0)
+        on = F.logsigmoid(l0) - F.logsigmoid(l1)
+        off = F.logsigmoid(-l0) - F.logsigmoid(-l1)
+        return (p0 * on + (1.0 - p0) * off).sum(-1)
+
+    @staticmethod
+    def entropy(params: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        (logits,) = params
+        p = torch.sigmoid(logits)
+        return -(p * F.logsigmoid(logits) + (1.0 - p) * F.logsigmoid(-logits)).sum(-1)
+
+    @staticmethod
+    def fisher_weight(
+        params: tuple[torch.Tensor, ...], tangent: tuple[torch.Tensor, ...], n: int
+    ) -> tuple[torch.Tensor, ...]:
+        """M·(J v) with M = diag(p(1 − p)), the Fisher of a Bernoulli with respect to its logit."""
+        p = torch.sigmoid(params[0])
+        return (p * (1.0 - p) * tangent[0] / n,)
+
+
+# What a policy's ``distribution`` attribute holds: a class of static methods, or an instance
+# (MultiCategorical, which knows its components' sizes).
+Distribution = type[DiagGaussian] | type[Categorical] | type[Bernoulli] | MultiCategorical

@@ -6,22 +6,40 @@ import difflib
 import os
 import re
 from dataclasses import dataclass
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from ..errors import ConfigError
+from .spaces import ObservationLayout, unsupported_observation
 
 
 @dataclass(frozen=True)
 class EnvInfo:
+    """What the engine needs to know of an environment's spaces.
+
+    ``obs_dim`` is the length of the flat observation (:class:`~qntrpo.rl.spaces.ObservationLayout`);
+    ``action_kind`` is ``"box"``, ``"discrete"``, ``"multidiscrete"`` or ``"multibinary"``; ``act_dim`` the
+    number of actions of a Discrete space, else the number of action components; ``nvec`` the choices of
+    each MultiDiscrete component (a Discrete is one component of ``act_dim`` choices).
+    """
+
     env_id: str
     obs_dim: int
-    discrete: bool
-    act_dim: int  # number of actions if discrete, else the action dimension
+    discrete: bool  # not a Box: no clipping, no per-dimension KL
+    act_dim: int
     action_low: np.ndarray | None
     action_high: np.ndarray | None
     max_episode_steps: int | None
+    action_kind: str = "box"
+    nvec: tuple[int, ...] = ()
+    observation: ObservationLayout | None = None
+
+    @property
+    def layout(self) -> ObservationLayout:
+        assert self.observation is not None
+        return self.observation
 
 
 MODULE_NAME = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*")  # an absolute, dotted module name
@@ -80,8 +98,8 @@ def _import_env_module(given: str, module: str, env_id: str) -> None:
         ) from None
 
 
-def _one_line(exc: BaseException) -> str:
-    """An exception's message on one line (a module's error may span several)."""
+def _one_line(exc: BaseException | gym.Space) -> str:
+    """An exception's message, or a space, on one line (a module's error may span several)."""
     return " ".join(str(exc).split()) or "(no message)"
 
 
@@ -114,25 +132,30 @@ def inspect_env(env_id: str) -> EnvInfo:
 
 
 def describe_spaces(env_id: str, obs_space: gym.Space, act_space: gym.Space, max_steps: int | None) -> EnvInfo:
-    if not isinstance(obs_space, gym.spaces.Box) or len(obs_space.shape) != 1:
-        shape = getattr(obs_space, "shape", None)
+    problem = unsupported_observation(obs_space)
+    if problem is not None:
         raise ConfigError(
-            f"environment {env_id!r} has observation space {type(obs_space).__name__}{'' if shape is None else shape}; "
-            f"qntrpo supports flat Box observations only (wrap it, e.g. with gymnasium.wrappers.FlattenObservation)"
+            f"environment {env_id!r} has observation space {_one_line(obs_space)}, and qntrpo cannot read "
+            f"{problem}: it reads Box (vectors, and uint8 or bool images), Discrete, MultiDiscrete, MultiBinary "
+            "and a Dict of those; wrap it, e.g. with gymnasium.wrappers.FlattenObservation"
         )
+    layout = ObservationLayout(obs_space)
+
+    def info(act_dim: int, kind: str, nvec: tuple[int, ...] = (), low: Any = None, high: Any = None) -> EnvInfo:
+        return EnvInfo(env_id, layout.dim, kind != "box", act_dim, low, high, max_steps, kind, nvec, layout)
+
     if isinstance(act_space, gym.spaces.Discrete):
-        return EnvInfo(env_id, int(obs_space.shape[0]), True, int(act_space.n), None, None, max_steps)
+        return info(int(act_space.n), "discrete", (int(act_space.n),))
+    if isinstance(act_space, gym.spaces.MultiDiscrete) and act_space.nvec.ndim == 1 and not act_space.start.any():
+        nvec = tuple(int(n) for n in act_space.nvec)
+        return info(len(nvec), "multidiscrete", nvec)
+    if isinstance(act_space, gym.spaces.MultiBinary) and len(act_space.shape) == 1:
+        return info(int(act_space.shape[0]), "multibinary")
     if isinstance(act_space, gym.spaces.Box) and len(act_space.shape) == 1:
-        return EnvInfo(
-            env_id,
-            int(obs_space.shape[0]),
-            False,
-            int(act_space.shape[0]),
-            act_space.low.astype(np.float64),
-            act_space.high.astype(np.float64),
-            max_steps,
-        )
+        low, high = act_space.low.astype(np.float64), act_space.high.astype(np.float64)
+        return info(int(act_space.shape[0]), "box", (), low, high)
     raise ConfigError(
-        f"environment {env_id!r} has action space {type(act_space).__name__}; "
-        f"qntrpo supports Box (1-D) or Discrete actions only"
+        f"environment {env_id!r} has action space {_one_line(act_space)}; qntrpo acts in 1-D Box, Discrete, "
+        "MultiDiscrete (one axis, starting at 0) and MultiBinary (one axis) spaces: wrap it in a "
+        "gymnasium.ActionWrapper that maps one of those onto it"
     )

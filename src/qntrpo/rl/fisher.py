@@ -19,12 +19,17 @@ from collections.abc import Callable
 import torch
 from torch import nn
 
+from .distributions import Categorical, DiagGaussian
 from .policies import CategoricalPolicy, GaussianPolicy
 
 
 def supports_analytic_fisher(policy: nn.Module) -> bool:
+    """Whether :func:`analytic_fisher` computes ``policy``'s Fisher: a tanh MLP with a Gaussian or one
+    softmax, without an encoder (any other policy takes ``torch.func``'s products)."""
     net = policy.mean if isinstance(policy, GaussianPolicy) else getattr(policy, "logits", None)
     if not isinstance(policy, (GaussianPolicy, CategoricalPolicy)) or not isinstance(net, nn.Sequential):
+        return False
+    if policy.encoder is not None or policy.distribution not in (DiagGaussian, Categorical):
         return False
     return all(isinstance(m, (nn.Linear, nn.Tanh)) for m in net)
 

@@ -13,13 +13,27 @@ import numpy as np
 
 
 class RunningMeanStd:
-    """Running mean and variance over batches (Chan et al.'s parallel update), for observation normalisation."""
+    """Running mean and variance over batches (Chan et al.'s parallel update), for observation normalisation.
 
-    def __init__(self, dim: int, clip: float = 5.0, epsilon: float = 1e-8):
+    ``fixed``, if given, is a scale per entry: where it is not NaN (an image's pixels), the entry is
+    multiplied by it instead of normalised by the running statistics.
+    """
+
+    def __init__(self, dim: int, clip: float = 5.0, epsilon: float = 1e-8, fixed: np.ndarray | None = None):
         self.mean = np.zeros(dim)
         self.var = np.ones(dim)
         self.count = 1e-4
         self.clip, self.epsilon = clip, epsilon
+        self.fixed_at: np.ndarray | None = None
+        if fixed is not None and not np.isnan(fixed).all():
+            self.fixed_at = np.flatnonzero(~np.isnan(fixed))
+            self.fixed_scale = fixed[self.fixed_at]
+
+    def _scaled(self, x: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """``out`` with the fixed entries set to those of ``x`` times their scale."""
+        if self.fixed_at is not None:
+            out[..., self.fixed_at] = x[..., self.fixed_at] * self.fixed_scale
+        return out
 
     def update(self, x: np.ndarray) -> None:
         x = x.reshape(-1, self.mean.shape[0])
@@ -31,7 +45,7 @@ class RunningMeanStd:
         self.count = total
 
     def normalize(self, x: np.ndarray) -> np.ndarray:
-        return np.clip((x - self.mean) / np.sqrt(self.var + self.epsilon), -self.clip, self.clip)
+        return self._scaled(x, np.clip((x - self.mean) / np.sqrt(self.var + self.epsilon), -self.clip, self.clip))
 
     def state_dict(self) -> dict[str, Any]:
         return {"mean": self.mean.copy(), "var": self.var.copy(), "count": self.count, "clip": self.clip}
@@ -42,13 +56,14 @@ class RunningMeanStd:
 
 
 class IdentityNormalizer(RunningMeanStd):
-    """Leaves observations as they are (``normalize_obs=False``)."""
+    """Leaves observations as they are (``normalize_obs=False``), but for the ``fixed`` scale of images."""
 
     def update(self, x: np.ndarray) -> None:
         pass
 
     def normalize(self, x: np.ndarray) -> np.ndarray:
-        return np.asarray(x, dtype=np.float64)
+        x = np.asarray(x, dtype=np.float64)
+        return x if self.fixed_at is None else self._scaled(x, x.copy())
 
 
 class ReturnNormalizer:

@@ -16,44 +16,73 @@ checks included on our side.
 from __future__ import annotations
 
 import contextlib
+import copy
 import time
 from multiprocessing.connection import Connection
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
+import torch
 from torch import nn
 
 from ..errors import SamplerError
 from .batch import Batch
+from .distributions import Bernoulli, DiagGaussian, MultiCategorical
 from .envs import make_env
 from .normalizers import RunningMeanStd
 from .policies import CategoricalPolicy, GaussianPolicy
+from .spaces import ObservationLayout
 
 if TYPE_CHECKING:
     from .backends import Placement
 
 
 class BehaviourPolicy:
-    """The policy's forward pass in NumPy, for acting: no autograd, no torch threads, cheap to ship to workers.
+    """The policy's forward pass for acting: no autograd, cheap to ship to workers.
 
-    Built from a :class:`~qntrpo.rl.policies.GaussianPolicy` or :class:`~qntrpo.rl.policies.CategoricalPolicy`
-    (tanh MLPs). Action noise comes from one generator per environment, so the actions of env i do not
-    depend on how the environments are split between processes.
+    A tanh-MLP policy (:class:`~qntrpo.rl.policies.GaussianPolicy`, :class:`~qntrpo.rl.policies.CategoricalPolicy`)
+    acts in NumPy, without torch threads; a policy with a convolutional encoder acts through a copy of its
+    module under ``torch.no_grad``. Action noise comes from one generator per environment, so the actions of
+    env i do not depend on how the environments are split between processes. ``kind`` is the action
+    distribution's: ``"gaussian"``, ``"categorical"``, ``"multicategorical"`` (``nvec`` logits per component)
+    or ``"bernoulli"``.
     """
 
-    def __init__(self, layers: list[tuple[np.ndarray, np.ndarray]], log_std: np.ndarray | None):
-        self.layers, self.log_std = layers, log_std
+    def __init__(
+        self,
+        layers: list[tuple[np.ndarray, np.ndarray]],
+        log_std: np.ndarray | None,
+        kind: str | None = None,
+        nvec: tuple[int, ...] = (),
+        module: nn.Module | None = None,
+    ):
+        self.layers, self.log_std, self.module = layers, log_std, module
+        self.kind = kind or ("categorical" if log_std is None else "gaussian")
+        self.nvec = nvec
 
     @classmethod
     def from_module(cls, policy: GaussianPolicy | CategoricalPolicy) -> BehaviourPolicy:
+        dist = policy.distribution
+        nvec: tuple[int, ...] = ()
+        if isinstance(dist, MultiCategorical):
+            kind, nvec = "multicategorical", dist.nvec
+        else:
+            kind = "gaussian" if dist is DiagGaussian else "bernoulli" if dist is Bernoulli else "categorical"
+        log_std = policy.log_std.detach().numpy().copy() if isinstance(policy, GaussianPolicy) else None
+        if policy.encoder is not None:
+            module = copy.deepcopy(policy).requires_grad_(False)
+            return cls([], log_std, kind, nvec, module)
         net = policy.mean if isinstance(policy, GaussianPolicy) else policy.logits
         linears = [m for m in net if isinstance(m, nn.Linear)]
         layers = [(m.weight.detach().numpy().copy(), m.bias.detach().numpy().copy()) for m in linears]
-        log_std = policy.log_std.detach().numpy().copy() if isinstance(policy, GaussianPolicy) else None
-        return cls(layers, log_std)
+        return cls(layers, log_std, kind, nvec)
 
     def forward(self, obs: np.ndarray) -> np.ndarray:
+        """The Gaussian's mean or the logits, [N, ·]."""
+        if self.module is not None:
+            with torch.no_grad():
+                return self.module(torch.as_tensor(obs))[0].numpy()
         h = obs
         for i, (w, b) in enumerate(self.layers):
             h = h @ w.T + b
@@ -63,17 +92,37 @@ class BehaviourPolicy:
 
     def act(self, obs: np.ndarray, rngs: list[np.random.Generator], deterministic: bool = False) -> np.ndarray:
         out = self.forward(obs)
-        if self.log_std is None:  # categorical: inverse-CDF sampling, one uniform draw per env
+        if self.kind == "categorical":
+            return _categorical(out, rngs, deterministic)
+        if self.kind == "multicategorical":
+            groups = np.split(out, np.cumsum(self.nvec)[:-1], axis=-1)
             if deterministic:
-                return out.argmax(-1)
-            z = out - out.max(-1, keepdims=True)
-            cdf = np.cumsum(np.exp(z), -1)
-            u = np.array([rng.random() for rng in rngs]) * cdf[:, -1]
-            return np.minimum((cdf < u[:, None]).sum(-1), out.shape[-1] - 1)
+                return np.stack([g.argmax(-1) for g in groups], -1)
+            u = np.array([rng.random(len(self.nvec)) for rng in rngs])  # one draw per env and component
+            return np.stack([_inverse_cdf(g, u[:, k]) for k, g in enumerate(groups)], -1)
+        if self.kind == "bernoulli":
+            if deterministic:
+                return (out > 0).astype(np.int8)
+            u = np.array([rng.random(out.shape[-1]) for rng in rngs])
+            return (u < 1.0 / (1.0 + np.exp(-out))).astype(np.int8)
         if deterministic:
             return out
+        assert self.log_std is not None
         noise = np.stack([rng.standard_normal(out.shape[-1]) for rng in rngs])
         return out + np.exp(self.log_std) * noise
+
+
+def _inverse_cdf(logits: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Softmax samples by inverse-CDF sampling, one uniform ``u`` per row."""
+    z = logits - logits.max(-1, keepdims=True)
+    cdf = np.cumsum(np.exp(z), -1)
+    return np.minimum((cdf < (u * cdf[:, -1])[:, None]).sum(-1), logits.shape[-1] - 1)
+
+
+def _categorical(logits: np.ndarray, rngs: list[np.random.Generator], deterministic: bool) -> np.ndarray:
+    if deterministic:
+        return logits.argmax(-1)
+    return _inverse_cdf(logits, np.array([rng.random() for rng in rngs]))  # one uniform draw per env
 
 
 def _time_limit(env: Any) -> Any:
@@ -153,6 +202,7 @@ class EnvGroup:
         self.env_id, self.indices = env_id, indices
         self.action_low, self.action_high = action_low, action_high
         self.envs = [make_env(env_id) for _ in indices]
+        self.layout = ObservationLayout(self.envs[0].observation_space)  # any space as one flat vector
         self.physics_seconds = 0.0
         if time_physics:
             for env in self.envs:
@@ -179,7 +229,7 @@ class EnvGroup:
         seeds, rngs = env_streams(seed, n_envs)
         self.rngs = [rngs[i] for i in self.indices]
         self._obs = np.stack(
-            [np.asarray(env.reset(seed=seeds[i])[0], dtype=np.float64) for env, i in zip(self.envs, self.indices)]
+            [self.layout.flatten(env.reset(seed=seeds[i])[0]) for env, i in zip(self.envs, self.indices)]
         )
         self._ep_return = np.zeros(len(self.indices))
         self._ep_length = np.zeros(len(self.indices), dtype=np.int64)
@@ -268,11 +318,11 @@ class EnvGroup:
         for i, env in enumerate(self.envs):
             try:
                 o, reward, term[i], trunc[i], _ = env.step(actions[i])
-                o, rewards[i] = np.asarray(o, dtype=np.float64), float(reward)
+                o, rewards[i] = self.layout.flatten(o), float(reward)
                 broken[i] = not (np.isfinite(rewards[i]) and np.isfinite(o).all())
                 if term[i] or trunc[i] or broken[i]:
                     ends_in[i] = o
-                    o, _ = env.reset()
+                    o = self.layout.flatten(env.reset()[0])
             except Exception as exc:
                 raise SamplerError(f"environment {self.env_id} raised in step: {type(exc).__name__}: {exc}") from exc
             current[i] = o
