@@ -288,3 +288,26 @@ def test_an_optimizer_takes_one_validated_config_or_keyword_arguments_not_both()
         QNTRPO("Pendulum-v1", config=config, batch_size=128)
     with pytest.raises(ConfigError, match="a QNTRPOConfig"):
         QNTRPO("Pendulum-v1", config=TRPO.config_class())
+
+
+def test_the_zoo_preset_and_the_sb3_peer_take_rl_zoos_own_per_task_exceptions_for_mujoco():
+    import os
+
+    import rl_zoo3
+    import yaml
+
+    from qntrpo.experiments.peer import zoo_hyperparameters
+    from qntrpo.rl.presets import PRESETS
+
+    with open(os.path.join(os.path.dirname(rl_zoo3.__file__), "hyperparams", "trpo.yml")) as f:
+        zoo = yaml.safe_load(f)
+    tasks = ("Ant", "HalfCheetah", "Hopper", "Walker2d", "Humanoid", "Swimmer")
+    for task in tasks:
+        entry = zoo[f"{task}-v4"]
+        target_kl, gamma = float(entry.get("target_kl", 0.01)), float(entry["gamma"])
+        peer = zoo_hyperparameters(f"{task}-v5")
+        assert (peer["target_kl"], peer["gamma"]) == (target_kl, gamma), task
+        ours = PRESETS["zoo"].resolve("trpo", f"{task}-v5")
+        assert (ours["max_kl"], ours["gamma"]) == (target_kl, gamma), task
+        assert PRESETS["zoo"].resolve("qntrpo", f"{task}-v5")["gamma"] == gamma, task
+    assert float(zoo["Swimmer-v4"]["gamma"]) == 0.9999  # the exception this test exists for

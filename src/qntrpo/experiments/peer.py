@@ -47,7 +47,7 @@ ZOO_MUJOCO = {
     "learning_rate": 1e-3,
     "target_kl": 0.01,
 }
-ZOO_OVERRIDES = {"HalfCheetah": {"target_kl": 0.04}}
+ZOO_OVERRIDES = {"HalfCheetah": {"target_kl": 0.04}, "Swimmer": {"gamma": 0.9999}}  # rl-zoo's tuned exceptions
 
 
 PEERS = ("sb3-trpo", "sb3-qntrpo")

@@ -130,7 +130,7 @@ PRESETS: dict[str, Preset] = {
                 "kl_per_action_dim": True,
                 **_PAPER_QNTRPO_STEP,
             },
-            per_env={"HalfCheetah": {"max_kl": 0.04}},
+            per_env={"HalfCheetah": {"max_kl": 0.04}, "Swimmer": {"gamma": 0.9999}},  # the zoo's exceptions
         ),
     )
 }
