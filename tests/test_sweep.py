@@ -50,6 +50,22 @@ def test_spec_builds_the_grid_with_overrides(tmp_path):
     assert spec.thresholds == {"CartPole-v1": 30.0} and spec.budgets == [512]
 
 
+def test_an_envs_seeds_replace_the_top_levels_for_its_cells(tmp_path):
+    path = tmp_path / "spec.yaml"
+    path.write_text(
+        "envs:\n  CartPole-v1: {seeds: 5}\n  Acrobot-v1: {}\n  Pendulum-v1: {seeds: [7, 9]}\n"
+        "algos: [trpo, qntrpo]\nseeds: 3\ntotal_steps: 10\n"
+    )
+    seeds = {}
+    for cell in load_spec(path).cells:
+        seeds.setdefault((cell.env, cell.label), []).append(cell.seed)
+    assert seeds[("CartPole-v1", "qntrpo")] == [0, 1, 2, 3, 4] and seeds[("Acrobot-v1", "trpo")] == [0, 1, 2]
+    assert seeds[("Pendulum-v1", "trpo")] == [7, 9]
+    path.write_text("envs:\n  CartPole-v1: {seeds: 0}\nalgos: [trpo]\nseeds: 3\ntotal_steps: 10\n")
+    with pytest.raises(ConfigError, match="envs.CartPole-v1.seeds must be a count"):
+        load_spec(path)
+
+
 @pytest.mark.parametrize(
     "text, needle",
     [

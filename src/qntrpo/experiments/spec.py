@@ -16,12 +16,19 @@ Overrides nest under an env or an algorithm (written as mappings). An algorithm 
     algos:
       trpo: {}
       qntrpo: {}
-      qntrpo-kl: {algo: qntrpo, trust_region: kl, final_kl_limit: 0.02}
+      qntrpo-kl: {algo: qntrpo, final_kl_limit: 0.02}
 
 An env's overrides may nest a mapping under an algorithm label, for that pair only::
 
     envs:
       CartPole-v1: {total_steps: 80000, qntrpo: {final_kl_limit: 0.05}}
+
+``seeds`` under an env replaces the top level's for that env's cells (a benchmark runs more seeds on
+some tasks than on others)::
+
+    envs:
+      Hopper-v5: {seeds: 5}
+      Swimmer-v5: {}
 
 ``preset: NAME`` (at any level) starts a cell from a preset (:mod:`qntrpo.rl.presets`); the spec's values
 override it.
@@ -271,6 +278,21 @@ def _strip_retired(raw: dict[str, Any], path: Path, to_run: bool) -> None:
             mapping.pop(key, None)
 
 
+def _seeds(value: Any, where: str) -> list[int]:
+    """A spec's ``seeds`` (a count n for 0 … n−1, or a list) as the list of seeds."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        value = list(range(value))
+    if (
+        not isinstance(value, list)
+        or not value
+        or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in value)
+    ):
+        raise ConfigError(f"spec key {where} must be a count or a non-empty list of non-negative integers")
+    if max(value) > MAX_SEED:
+        raise ConfigError(f"spec key {where} holds {max(value)}, above the largest seed torch takes, {MAX_SEED}")
+    return value
+
+
 def load_spec(path: str | Path, to_run: bool = True) -> Spec:
     """Parse and validate a spec file; every cell's configuration is checked before anything runs.
 
@@ -297,17 +319,7 @@ def load_spec(path: str | Path, to_run: bool = True) -> Spec:
     _check_keys(raw, f"spec {path}", {"envs", "algos", "seeds"} | REPORT_KEYS | CELL_KEYS | SWEEP_KEYS | hyper)
     envs = _as_mapping(raw.get("envs"), "envs")
     algos = _as_mapping(raw.get("algos"), "algos")
-    seeds = raw.get("seeds")
-    if isinstance(seeds, int) and not isinstance(seeds, bool):
-        seeds = list(range(seeds))
-    if (
-        not isinstance(seeds, list)
-        or not seeds
-        or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds)
-    ):
-        raise ConfigError("spec key seeds must be a count or a non-empty list of non-negative integers")
-    if max(seeds) > MAX_SEED:
-        raise ConfigError(f"spec key seeds holds {max(seeds)}, above the largest seed torch takes, {MAX_SEED}")
+    seeds = _seeds(raw.get("seeds"), "seeds")
     top = {k: v for k, v in raw.items() if k in hyper or k in CELL_KEYS}
     tensorboard = raw.get("tensorboard")
     if tensorboard is not None and not isinstance(tensorboard, str):
@@ -324,7 +336,8 @@ def load_spec(path: str | Path, to_run: bool = True) -> Spec:
     for env, env_over in envs.items():
         if to_run:
             check_env_id(env)
-        _check_keys(env_over, f"envs.{env}", hyper | CELL_KEYS | set(algos) | {"skip"})
+        _check_keys(env_over, f"envs.{env}", hyper | CELL_KEYS | set(algos) | {"skip", "seeds"})
+        env_seeds = _seeds(env_over.pop("seeds"), f"envs.{env}.seeds") if "seeds" in env_over else seeds
         skip = env_over.pop("skip", [])
         if not isinstance(skip, list) or any(label not in algos for label in skip):
             raise ConfigError(f"spec envs.{env}.skip must list algorithm labels of this spec, got {skip!r}")
@@ -368,7 +381,7 @@ def load_spec(path: str | Path, to_run: bool = True) -> Spec:
             else:  # a peer keeps its own (rl-zoo) settings; only its label's own keys override them
                 own = {**algo_over, **pair_overrides.get(base, {})}
                 params = {k: v for k, v in own.items() if k in peer_keys}
-            for seed in seeds:
+            for seed in env_seeds:
                 cells.append(Cell(env, label, algo, seed, total, params, preset, board))
     budgets = raw.get("budgets", [250_000, 500_000, 1_000_000])
     thresholds = raw.get("thresholds", {})
