@@ -62,7 +62,7 @@ def test_an_envs_seeds_replace_the_top_levels_for_its_cells(tmp_path):
     assert seeds[("CartPole-v1", "qntrpo")] == [0, 1, 2, 3, 4] and seeds[("Acrobot-v1", "trpo")] == [0, 1, 2]
     assert seeds[("Pendulum-v1", "trpo")] == [7, 9]
     path.write_text("envs:\n  CartPole-v1: {seeds: 0}\nalgos: [trpo]\nseeds: 3\ntotal_steps: 10\n")
-    with pytest.raises(ConfigError, match="envs.CartPole-v1.seeds must be a count"):
+    with pytest.raises(ConfigError, match=r"envs\.CartPole-v1\.seeds must be a count"):
         load_spec(path)
 
 
