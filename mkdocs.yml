@@ -14,6 +14,8 @@ nav:
       - Findings, study by study: results/findings.md
       - "Headline: QNTRPO against both TRPOs": results/headline/report.md
       - "Headline: a reading": results/headline/reading.md
+      - "The step screen: guards that free the step": results/step-screen/report.md
+      - "The step screen: a reading": results/step-screen/reading.md
       - TRPO at the same KL: results/matched-kl-1m/report.md
       - Parity with sb3-contrib's TRPO: results/parity/report.md
       - Parity, joint KL control: results/parity-jointkl/report.md
