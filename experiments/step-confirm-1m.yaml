@@ -8,6 +8,8 @@
 # three archives into runs/parity (the two QNTRPO archives into one label folder), and only
 # qntrpo-quantile99 trains. HalfCheetah-v5 gets the zoo's target KL of 0.04 on every line, as in the
 # headline.
+# Staged by seeds. Stage 1 (seeds: 3, seeds 0-2) ran on 2026-12-22 on a 2-core AMD EPYC. Stage 2 sets
+# seeds: 5 and reruns the same command. Its new runs are packed alone (docs/contributing.md, archives).
 # Reproduce: qntrpo sweep experiments/step-confirm-1m.yaml --out runs/parity --workers 2 --report docs/results/step-confirm-1m
 envs:
   Hopper-v5: {}
@@ -30,7 +32,7 @@ algos:
   qntrpo-quantile99: {algo: qntrpo, ratio_quantile: 0.99}
   trpo-zoo: {algo: trpo, preset: zoo}
   sb3-trpo: {}
-seeds: 5
+seeds: 3
 total_steps: 1000000
 thresholds: {Hopper-v5: 1500, Walker2d-v5: 1500, HalfCheetah-v5: 1500}
 budgets: [250000, 500000, 1000000]
