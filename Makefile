@@ -21,7 +21,7 @@ $(VENV)/.installed-run: pyproject.toml | $(BIN)/python
 	touch $@
 
 $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
-	$(BIN)/pip install --quiet -e '.[test,sb3,ray,tensorboard,video,zoo,envpool]'
+	$(BIN)/pip install --quiet -e '.[test,sb3,ray,tensorboard,video,zoo,envpool,minatar]'
 	touch $@
 
 $(VENV)/.installed-check: pyproject.toml | $(BIN)/python

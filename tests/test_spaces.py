@@ -161,3 +161,30 @@ def test_the_command_line_trains_evaluates_records_and_exports_an_image_policy(t
     obs = gym.make("CueImageSmall-v0").observation_space.sample()
     assert loaded.predict(obs) in (0, 1)
     assert json.loads((out / "config.json").read_text())["env_id"] == env
+
+
+def test_a_namespaced_minatar_id_trains_and_its_sweep_directory_holds_no_slash(tmp_path, monkeypatch):
+    pytest.importorskip("minatar")
+    from qntrpo.errors import ConfigError
+    from qntrpo.experiments.report import build_report
+    from qntrpo.experiments.spec import load_spec
+    from qntrpo.rl import envs
+
+    env = "MinAtar/Breakout-v1"  # registered only when minatar.gym.register_envs() is called: qntrpo calls it
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(f"envs: [{env}]\nalgos: [trpo]\nseeds: 1\ntotal_steps: 256\nthresholds: {{{env}: 0.1}}\n")
+    (cell,) = load_spec(spec).cells
+    out = cell.path(tmp_path / "sweep")
+    assert out.relative_to(tmp_path / "sweep").parts == ("MinAtar-Breakout-v1", "trpo", "seed-0")
+    argv = ["train", "--env", env, "--algo", "trpo", "--total-steps", "256", "--batch-size", "128", "--out", str(out)]
+    assert main([*argv, "--no-progress"]) == 0
+    text = build_report(tmp_path / "sweep", tmp_path / "report", episodes=1, cells=[(env, "trpo", 0)],
+                        thresholds={env: 0.1}).read_text()  # fmt: skip
+    assert "## MinAtar-Breakout-v1" in text and "steps to 0.1" in text
+
+    spec.write_text(f"envs: [{env}, MinAtar-Breakout-v1]\nalgos: [trpo]\nseeds: 1\ntotal_steps: 256\n")
+    with pytest.raises(ConfigError, match="would share the directory 'MinAtar-Breakout-v1'"):
+        load_spec(spec, to_run=False)
+    monkeypatch.setitem(envs.REGISTRARS, "Elsewhere", ("qntrpo_no_such_package", "register", "elsewhere"))
+    with pytest.raises(ConfigError, match=r"needs the elsewhere package, .*pip install 'qntrpo\[elsewhere\]'"):
+        envs.check_env_id("Elsewhere/Game-v0")

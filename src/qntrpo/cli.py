@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any, NoReturn
 from .algos import CONFIGS, REGISTRY
 from .errors import CheckpointError, ConfigError, SamplerError, WriteError, flag
 from .rl.config import CommonConfig, check_seed, parse_int
+from .rl.envs import env_directory
 
 if TYPE_CHECKING:
     from rich.progress import Progress
@@ -289,7 +290,7 @@ def _train(args: argparse.Namespace) -> int:
         saved = run.read_config()
         settings = {k: v for k, v in saved.items() if k not in ("hyperparameters", "versions", "machines", "command")}
         board = TensorBoardLogger(
-            run_log_dir(args.tensorboard, args.env, saved["label"], seed),
+            run_log_dir(args.tensorboard, env_directory(args.env), saved["label"], seed),
             {**settings, **saved["hyperparameters"]},
             resumed_at=agent.env_steps if rows else None,
         )

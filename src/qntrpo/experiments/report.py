@@ -36,6 +36,7 @@ import pandas as pd
 
 from ..errors import ConfigError
 from ..io import atomic_write_json, atomic_write_text, check_writable_directory, remove_stale_temporaries
+from ..rl.envs import env_directory
 from ..run import RunDirectory
 from .peer import PEERS
 from .spec import parse_grid_label
@@ -281,13 +282,13 @@ def build_report(
     root, out = Path(root), Path(out)
     check_writable_directory(out, "report directory")  # a file in the way is refused before any evaluation
     runs = find_runs(root)
-    if cells is not None:
-        wanted = set(cells)
+    if cells is not None:  # a run's directory is its env id's directory name (namespaced ids: no "/")
+        wanted = {(env_directory(env), label, seed) for env, label, seed in cells}
         runs = [r for r in runs if (r.path.parent.parent.name, r.path.parent.name, _seed(r)) in wanted]
     if not runs:
         raise ConfigError(f"no runs under {root}: expected {root}/<env>/<label>/seed-<s>/config.json")
     budgets = budgets or [250_000, 500_000, 1_000_000]
-    thresholds = thresholds or {}
+    thresholds = {env_directory(env): value for env, value in (thresholds or {}).items()}
     progress = {run.path: run.read_progress() for run in runs}  # read once, for every table
     groups: dict[str, dict[str, list[RunDirectory]]] = defaultdict(lambda: defaultdict(list))
     for run in runs:

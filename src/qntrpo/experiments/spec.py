@@ -51,9 +51,9 @@ Report settings: ``budgets`` (env steps at which to read the return, default 250
 
 A spec may come from elsewhere (``qntrpo unpack`` carries one), so it is read as data: env ids and labels
 (grid labels included) are the names of directories and must be safe names (:func:`name_problem`: no
-``/``, no ``..``, nothing that could climb out of the sweep directory or read as a flag), and a key given
-twice in one mapping is refused rather than silently won by the last one. YAML merge keys
-(``<<: *anchor``) work as YAML defines them: a key given next to a merge overrides the merged one.
+``/`` but a namespaced env id's one, no ``..``, nothing that could climb out of the sweep directory or
+read as a flag), and a key given twice in one mapping is refused rather than silently won by the last
+one. YAML merge keys (``<<: *anchor``) work as YAML defines them: a key given next to a merge overrides the merged one.
 """
 
 from __future__ import annotations
@@ -68,6 +68,7 @@ import yaml
 from ..algos import CONFIGS
 from ..errors import ConfigError
 from ..rl.config import MAX_SEED, RETIRED, retired_message, retired_settings
+from ..rl.envs import env_directory
 from ..rl.presets import resolve
 
 PEER_ALGOS = ("sb3-trpo", "sb3-qntrpo")
@@ -86,11 +87,11 @@ NAME_RULE = (
 
 
 def name_problem(name: object) -> str | None:
-    """Why ``name`` cannot be an env id or a label, or None if it can.
+    """Why ``name`` cannot be an env id's directory or a label, or None if it can.
 
     Both name a directory of a sweep (``DIR/<env>/<label>/seed-<s>``), in specs and archives that may come
-    from elsewhere, so a name is one plain path component: no ``/`` or ``\\`` (no namespaced Gymnasium ids
-    such as ``ALE/Pong-v5``, which would nest a level deeper than a sweep's layout), no NUL or other
+    from elsewhere, so a name is one plain path component: no ``/`` or ``\\`` (a namespaced Gymnasium id
+    such as ``MinAtar/Breakout-v1`` names its directory by :func:`~qntrpo.rl.envs.env_directory`), no NUL or other
     control character, not ``.``, ``..`` or anything holding ``..``, not hidden (a leading ``.``), not
     read as a flag (a leading ``-``), at most :data:`NAME_LIMIT` characters; the characters grid labels
     use (``qntrpo--max_radius=0.1--hidden_sizes=[64, 64]``) are allowed. The answer is a phrase such as
@@ -115,6 +116,20 @@ def name_problem(name: object) -> str | None:
     if name.endswith(" "):
         return "it ends with a space"
     return None
+
+
+NAMESPACE = re.compile(r"[A-Za-z][\w-]*")  # a Gymnasium namespace, the part of an id before its one "/"
+
+
+def env_name_problem(env: object) -> str | None:
+    """Why ``env`` cannot be a spec's env id, or None if it can: its directory
+    (:func:`~qntrpo.rl.envs.env_directory`) must be a safe name, and a ``/`` may only follow a namespace."""
+    if isinstance(env, str) and "/" in env:
+        namespace, _, rest = env.partition("/")
+        if not NAMESPACE.fullmatch(namespace) or "/" in rest:
+            return "a '/' may only follow a namespace, as in MinAtar/Breakout-v1"
+        return name_problem(env_directory(env))
+    return name_problem(env)
 
 
 def check_name(name: object, what: str) -> None:
@@ -170,7 +185,7 @@ class Cell:
     tensorboard: str | None = field(default=None, compare=False)  # the spec's TensorBoard root, absolute
 
     def path(self, root: Path) -> Path:
-        return root / self.env / self.label / f"seed-{self.seed}"
+        return root / env_directory(self.env) / self.label / f"seed-{self.seed}"
 
 
 @dataclass
@@ -331,8 +346,19 @@ def load_spec(path: str | Path, to_run: bool = True) -> Spec:
     for label, (base, _) in points.items():
         check_name(label, f"spec {path}: the grid label of algos.{base}")
     cells = []
+    directories: dict[str, str] = {}
     for env in envs:
-        check_name(env, f"spec {path}: the env id under envs")
+        problem = env_name_problem(env)
+        if problem is not None:
+            raise ConfigError(
+                f"spec {path}: the env id under envs {env!r} is not a safe name ({problem}): it names a "
+                f"directory, so use {NAME_RULE}, or a Gymnasium namespace before one '/'"
+            )
+        other = directories.setdefault(env_directory(env), env)
+        if other != env:
+            raise ConfigError(
+                f"spec {path}: the env ids {other!r} and {env!r} would share the directory {env_directory(env)!r}"
+            )
     for env, env_over in envs.items():
         if to_run:
             check_env_id(env)

@@ -44,6 +44,36 @@ class EnvInfo:
 
 MODULE_NAME = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*")  # an absolute, dotted module name
 
+# Namespaces whose environments a package registers only when asked: namespace → (module, function,
+# the extra that installs it). ``MinAtar/Breakout-v1`` works once ``minatar.gym.register_envs()`` ran.
+REGISTRARS: dict[str, tuple[str, str, str]] = {"MinAtar": ("minatar.gym", "register_envs", "minatar")}
+
+
+def register_namespace(env_id: str) -> None:
+    """Register the environments of ``env_id``'s namespace if a package does so only when asked
+    (:data:`REGISTRARS`) and they are not registered yet; refuse in one line if the package is missing."""
+    env_id = env_id.split(":", 1)[-1]
+    namespace = env_id.split("/", 1)[0] if "/" in env_id else None
+    if namespace not in REGISTRARS or env_id in gym.envs.registry:
+        return
+    module, function, extra = REGISTRARS[namespace]
+    import importlib
+
+    try:
+        registrar = getattr(importlib.import_module(module), function)
+    except ImportError:
+        raise ConfigError(
+            f"environment {env_id!r} needs the {extra} package, which is not installed: pip install 'qntrpo[{extra}]'"
+        ) from None
+    registrar()
+
+
+def env_directory(env_id: str) -> str:
+    """The directory name of an env id in a sweep (``DIR/<env>/<label>/seed-<s>``): a namespaced id's
+    ``/`` becomes ``-`` (``MinAtar/Breakout-v1`` → ``MinAtar-Breakout-v1``), so a run is always three levels
+    below the sweep; other ids are their own names."""
+    return env_id.replace("/", "-")
+
 
 def check_env_id(env_id: str) -> None:
     """Raise ConfigError for an id Gymnasium does not know, suggesting close names.
@@ -58,6 +88,7 @@ def check_env_id(env_id: str) -> None:
     if ":" in env_id:  # Gymnasium's "module:EnvId" form: importing the module registers the env
         module, env_id = env_id.split(":", 1)
         _import_env_module(given, module, env_id)
+    register_namespace(env_id)
     if env_id in gym.envs.registry:
         return
     close = difflib.get_close_matches(env_id, list(gym.envs.registry), n=3, cutoff=0.6)
@@ -109,6 +140,7 @@ def make_env(env_id: str, render_mode: str | None = None) -> gym.Env:
     The checker (``PassiveEnvChecker``) inspects every step's output; :func:`inspect_env` checks the spaces
     once instead.
     """
+    register_namespace(env_id)  # in a sampling worker too, which has not checked the id
     if render_mode is None:
         return gym.make(env_id, disable_env_checker=True)
     return gym.make(env_id, disable_env_checker=True, render_mode=render_mode)
