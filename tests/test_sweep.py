@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -388,6 +389,13 @@ def test_a_report_over_several_tasks_draws_them_side_by_side_against_iterations(
         assert main(["train", *args, "--out", str(out), "--no-progress"]) == 0
     text = build_report(tmp_path / "runs", tmp_path / "report", episodes=1).read_text()
     assert "Average batch return against iterations of 256 steps" in text and "![every task](curves.png)" in text
+    # One table of every task first, as rl-baselines3-zoo's benchmark has it, with the tasks' own numbers.
+    metrics = json.loads((tmp_path / "report" / "metrics.json").read_text())
+    summary = text.split("## Summary\n", 1)[1].split("\n## ", 1)[0]
+    assert text.index("## Summary") < text.index("## CartPole-v1")
+    for env in ("CartPole-v1", "Pendulum-v1"):
+        (row,) = [line for line in summary.splitlines() if line.startswith(f"| {env} | trpo |")]
+        assert f"{np.mean(metrics[env]['trpo']['auc']):.0f} ± 0" in row and "| 1 | 768 |" in row
     from PIL import Image
 
     with Image.open(tmp_path / "report" / "curves.png") as figure:  # two panels side by side: wider than tall

@@ -263,6 +263,25 @@ def _heatmaps(
     tmp.replace(path)
 
 
+def summary_section(metrics: dict[str, dict[str, dict[str, Any]]]) -> list[str]:
+    """Every task's algorithms in one table, as rl-baselines3-zoo's benchmark gives them: the final
+    deterministic return and the AUC (mean ± std over seeds), the seeds, the steps and the seconds per 1M
+    steps; the task's sections below hold the rest."""
+    lines = [
+        "## Summary",
+        "",
+        "| task | algorithm | final eval return | AUC (mean return) | seeds | env steps | s / 1M steps |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for env in sorted(metrics):
+        for label, m in sorted(metrics[env].items()):
+            lines.append(
+                f"| {env} | {label} | {_pm(m['final'])} | {_pm(m['auc'])} | {m['seeds']} | {min(m['steps']):,} | "
+                f"{_pm(m['time_per_million'], 0)} |"
+            )
+    return [*lines, ""]
+
+
 def build_report(
     root: str | Path,
     out: str | Path,
@@ -308,6 +327,7 @@ def build_report(
         "",
     ]
     metrics: dict[str, Any] = {}
+    summary_at = len(lines)  # where the summary of every task goes, once the tasks' metrics are known
     for env in sorted(groups):
         plot_runs([r.path for rs in groups[env].values() for r in rs], out / f"{env}.png")
         lines += [f"## {env}", "", f"![{env}]({env}.png)", ""]
@@ -371,6 +391,8 @@ def build_report(
         for base, points in grids.items():
             lines += grid_section(env, base, points, metrics[env], out)
     lines += time_section(groups, progress)
+    if len(groups) > 1:
+        lines[summary_at:summary_at] = summary_section(metrics)
     if len(groups) > 1:  # the paper's Figure 2: a panel per task, in two columns
         every = [r for labels in groups.values() for rs in labels.values() for r in rs]
         batches = {r.read_config().get("hyperparameters", {}).get("batch_size") for r in every}
