@@ -311,3 +311,41 @@ def test_the_zoo_preset_and_the_sb3_peer_take_rl_zoos_own_per_task_exceptions_fo
         assert (ours["max_kl"], ours["gamma"]) == (target_kl, gamma), task
         assert PRESETS["zoo"].resolve("qntrpo", f"{task}-v5")["gamma"] == gamma, task
     assert float(zoo["Swimmer-v4"]["gamma"]) == 0.9999  # the exception this test exists for
+
+
+@pytest.mark.parametrize("algo", ["qntrpo", "trpo"])
+def test_the_critic_fit_beside_the_policy_step_gives_the_sequential_orders_numbers_and_resumes_exactly(algo, tmp_path):
+    import os
+
+    from qntrpo.algos import ALGORITHMS
+
+    if len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("the critic thread runs only where this process may use two cores")
+
+    def make(thread):
+        return ALGORITHMS[algo]("Hopper-v5", seed=2, batch_size=512, n_envs=2, critic_thread=thread)
+
+    def without_times(row):
+        return {k: v for k, v in row.items() if not k.startswith("time_")}
+
+    sequential, side_by_side = make(False), make(True)
+    assert not sequential._overlap() and side_by_side._overlap()
+    rows = [
+        [without_times(agent.train_iteration().row(algo)) for _ in range(3)] for agent in (sequential, side_by_side)
+    ]
+    assert rows[0] == rows[1]
+    for module in ("policy", "value"):
+        for a, b in zip(getattr(sequential, module).parameters(), getattr(side_by_side, module).parameters()):
+            assert torch.equal(a, b), module
+    assert side_by_side._critic_pool is not None  # the fits ran in the second thread
+
+    first = make(True)
+    for _ in range(2):
+        first.train_iteration()
+    first.save(tmp_path / "model.pt")
+    first.close()
+    resumed = ALGORITHMS[algo].load(tmp_path / "model.pt", trusted=True)
+    assert without_times(resumed.train_iteration().row(algo)) == rows[0][2]
+    for agent in (sequential, side_by_side, resumed):
+        agent.close()
+    assert side_by_side._critic_pool is None

@@ -19,11 +19,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import torch
@@ -52,6 +54,8 @@ from .progress import column_names
 from .ray_sampler import connect
 from .sampler import BehaviourPolicy
 from .steps import PolicyStep
+
+T = TypeVar("T")
 
 Callback = Callable[[dict[str, Any]], None]
 
@@ -100,16 +104,21 @@ def machine() -> str:
 
 @dataclass(frozen=True)
 class Timings:
-    """Wall time (s) of the phases of one iteration; ``env`` is the part of sampling spent in the envs."""
+    """Wall time (s) of the phases of one iteration; ``env`` is the part of sampling spent in the envs.
+    ``elapsed`` is the iteration's own wall time where the value fit ran beside the policy step (the phases
+    then add up to more than it)."""
 
     sampling: float
     advantages: float
     value: float
     policy: float
     env: float
+    elapsed: float | None = None
 
     @property
     def total(self) -> float:
+        if self.elapsed is not None:
+            return self.elapsed
         return self.sampling + self.advantages + self.value + self.policy
 
 
@@ -244,6 +253,7 @@ class PolicyOptimizer:
         self.iteration = 0
         self.env_steps = 0
         self._sampler: SamplerBackend | None = None
+        self._critic_pool: ThreadPoolExecutor | None = None  # the critic_thread, started at its first fit
         self.time_physics = False  # benchmarks set it to time mujoco.mj_step inside sampling
         self._sampler_state: list[dict[str, Any]] | None = (
             None  # env states from a checkpoint, applied when sampling starts
@@ -341,11 +351,11 @@ class PolicyOptimizer:
         self.normalizer.update(batch.flat(batch.raw_obs))
         advantaged = time.perf_counter()
 
-        # 4. Value fit on the targets Â + V.
-        value_fit = self.critic.fit(obs, torch.as_tensor(batch.flat(targets), dtype=DTYPE))
-        fitted = time.perf_counter()
-
-        # 5. Policy step on the surrogate problem of this batch.
+        # 4. Value fit on the targets Â + V, and 5. the policy step on the surrogate problem of this batch.
+        # Both start from the batch and the advantages above and neither reads what the other changes (the
+        # critic's network and optimiser, the policy's parameters), so with critic_thread the fit runs in a
+        # second thread beside the step, each timed in its own thread.
+        value_targets = torch.as_tensor(batch.flat(targets), dtype=DTYPE)
         actions = torch.as_tensor(batch.flat(batch.actions), dtype=DTYPE)  # [N] indices or [N, A] vectors
         problem = SurrogateProblem(
             self.policy,
@@ -358,7 +368,14 @@ class PolicyOptimizer:
             entropy_coef=cfg.entropy_coef,
             kl_scale=1.0 / self.env_info.act_dim if cfg.kl_per_action_dim and not self.env_info.discrete else 1.0,
         )
-        step = self.policy_step(problem)
+        fit = None
+        if self._overlap():  # torch's intra-op threads are set per thread: the fit takes this thread's number
+            fit = self._critic_thread().submit(_threaded, torch.get_num_threads(), self.critic.fit, obs, value_targets)
+        if fit is None:
+            value_fit, value_seconds = _timed(self.critic.fit, obs, value_targets)
+        step, policy_seconds = _timed(self.policy_step, problem)
+        if fit is not None:
+            value_fit, value_seconds = fit.result()
         stepped = time.perf_counter()
 
         # 6. Apply it.
@@ -371,9 +388,10 @@ class PolicyOptimizer:
         timings = Timings(
             sampling=sampled - started,
             advantages=advantaged - sampled,
-            value=fitted - advantaged,
-            policy=stepped - fitted,
+            value=value_seconds,
+            policy=policy_seconds,
             env=batch.env_seconds,
+            elapsed=stepped - started,
         )
         return Iteration(
             self.iteration,
@@ -542,10 +560,35 @@ class PolicyOptimizer:
             saved = None  # from elsewhere: never unpickle; training on starts fresh episodes
         self._sampler_state = _from_tensors(saved) if saved else None
 
+    def _overlap(self) -> bool:
+        """Whether the critic fit runs beside the policy step (``critic_thread``, two cores or more)."""
+        return self.config.critic_thread and len(os.sched_getaffinity(0)) >= 2
+
+    def _critic_thread(self) -> ThreadPoolExecutor:
+        if self._critic_pool is None:
+            self._critic_pool = ThreadPoolExecutor(1, thread_name_prefix="qntrpo-critic")
+        return self._critic_pool
+
     def close(self) -> None:
         if self._sampler is not None:
             self._sampler.close()
             self._sampler = None
+        if self._critic_pool is not None:
+            self._critic_pool.shutdown()
+            self._critic_pool = None
+
+
+def _threaded(threads: int, function: Callable[..., T], *args: Any) -> tuple[T, float]:
+    """:func:`_timed` in another thread, with ``threads`` intra-op threads as in the thread that asked (the
+    same arithmetic, so the same numbers)."""
+    torch.set_num_threads(threads)
+    return _timed(function, *args)
+
+
+def _timed(function: Callable[..., T], *args: Any) -> tuple[T, float]:
+    """``function(*args)`` and the seconds it took, measured in the thread that runs it."""
+    started = time.perf_counter()
+    return function(*args), time.perf_counter() - started
 
 
 def _to_tensors(value: Any) -> Any:

@@ -157,6 +157,15 @@ class CommonConfig:
             outcome=False,
         ),
     )
+    critic_thread: bool = field(
+        default=True,
+        metadata=_meta(
+            "where this process may use two or more cores, fit the critic in a second thread while the policy "
+            "step runs (both start from the same batch and advantages; the numbers are the same, bit for bit); "
+            "false = one after the other",
+            outcome=False,
+        ),
+    )
     gamma: float = field(default=0.99, metadata=_meta("discount factor γ ∈ [0, 1]", unit=True))
     gae_lambda: float = field(default=0.95, metadata=_meta("GAE parameter λ ∈ [0, 1]", unit=True))
     hidden_sizes: tuple[int, ...] = field(
