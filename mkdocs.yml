@@ -16,6 +16,8 @@ nav:
       - "Headline: a reading": results/headline/reading.md
       - "The step screen: guards that free the step": results/step-screen/report.md
       - "The step screen: a reading": results/step-screen/reading.md
+      - The quantile guard at 1M: results/step-confirm-1m/report.md
+      - "The quantile guard at 1M: a reading": results/step-confirm-1m/reading.md
       - TRPO at the same KL: results/matched-kl-1m/report.md
       - Parity with sb3-contrib's TRPO: results/parity/report.md
       - Parity, joint KL control: results/parity-jointkl/report.md

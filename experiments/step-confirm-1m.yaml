@@ -8,8 +8,9 @@
 # three archives into runs/parity (the two QNTRPO archives into one label folder), and only
 # qntrpo-quantile99 trains. HalfCheetah-v5 gets the zoo's target KL of 0.04 on every line, as in the
 # headline.
-# Staged by seeds. Stage 1 (seeds: 3, seeds 0-2) ran on 2026-12-22 on a 2-core AMD EPYC. Stage 2 sets
-# seeds: 5 and reruns the same command. Its new runs are packed alone (docs/contributing.md, archives).
+# Staged by seeds. Stage 1 (seeds: 3, seeds 0-2) ran on 2026-12-22 on a 2-core AMD EPYC, 9 runs in about
+# 60 minutes. It rejected the quantile guard (docs/results/step-confirm-1m/reading.md), so stage 2 (seeds: 5)
+# was not run. docs/results/step-confirm-1m/runs.tar.gz holds the nine new runs, packed with --final.
 # Reproduce: qntrpo sweep experiments/step-confirm-1m.yaml --out runs/parity --workers 2 --report docs/results/step-confirm-1m
 envs:
   Hopper-v5: {}
