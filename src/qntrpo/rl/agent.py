@@ -368,14 +368,13 @@ class PolicyOptimizer:
             entropy_coef=cfg.entropy_coef,
             kl_scale=1.0 / self.env_info.act_dim if cfg.kl_per_action_dim and not self.env_info.discrete else 1.0,
         )
-        fit = None
         if self._overlap():  # torch's intra-op threads are set per thread: the fit takes this thread's number
             fit = self._critic_thread().submit(_threaded, torch.get_num_threads(), self.critic.fit, obs, value_targets)
-        if fit is None:
-            value_fit, value_seconds = _timed(self.critic.fit, obs, value_targets)
-        step, policy_seconds = _timed(self.policy_step, problem)
-        if fit is not None:
+            step, policy_seconds = _timed(self.policy_step, problem)
             value_fit, value_seconds = fit.result()
+        else:
+            value_fit, value_seconds = _timed(self.critic.fit, obs, value_targets)
+            step, policy_seconds = _timed(self.policy_step, problem)
         stepped = time.perf_counter()
 
         # 6. Apply it.
