@@ -104,6 +104,27 @@ def test_the_sweep_binary_refuses_a_bad_spec_in_one_line_before_any_work(tmp_pat
     assert not (tmp_path / "out").exists()
 
 
+def test_a_sweep_runs_one_stage_of_tasks_with_env_and_refuses_an_env_the_spec_lacks(tmp_path):
+    path = tmp_path / "two.yaml"
+    path.write_text(
+        "envs: [CartPole-v1, Pendulum-v1]\nalgos: [trpo]\nseeds: [0]\ntotal_steps: 128\nbatch_size: 128\n"
+        "n_envs: 2\nhidden_sizes: [8]\neval_episodes: 1\n"
+    )
+    res = subprocess.run(
+        [QNTRPO_BIN, "sweep", str(path), "--out", str(tmp_path / "out"), "--env", "Hopper-v5"],
+        capture_output=True,
+        text=True,
+    )
+    assert res.returncode == 2 and res.stderr.strip().splitlines() == [
+        f"qntrpo: error: --env Hopper-v5: not a task of {path}; it has CartPole-v1, Pendulum-v1"
+    ]
+    assert not (tmp_path / "out").exists()
+    res = _sweep(path, tmp_path / "out", "--env", "Pendulum-v1")
+    assert "sweep: 1 runs" in res.stdout
+    assert (tmp_path / "out" / "Pendulum-v1" / "trpo" / "seed-0" / "model.pt").exists()
+    assert not (tmp_path / "out" / "CartPole-v1").exists()
+
+
 def check_complete(root, steps=1024, batch=256):
     for env_dir in ("trpo", "qntrpo-kl"):
         for seed in (0, 1):

@@ -185,6 +185,13 @@ def build_parser() -> Parser:
         "fewer (whole iterations, as --total-steps); a later sweep with a larger --until, or none, extends "
         "them from their final checkpoints",
     )
+    sweep.add_argument(
+        "--env",
+        action="append",
+        default=None,
+        metavar="ENV",
+        help="run only this env's cells of the spec (repeatable): one stage of a benchmark, task by task",
+    )
 
     report = sub.add_parser(
         "report",
@@ -440,6 +447,14 @@ def _sweep(args: argparse.Namespace) -> int:
     from .io import atomic_write_text, check_writable_directory, exclusive, remove_stale_temporaries
 
     spec = load_spec(args.spec)
+    if args.env:  # a stage: some of the spec's tasks
+        listed = list(dict.fromkeys(c.env for c in spec.cells))
+        unknown = [e for e in args.env if e not in listed]
+        if unknown:
+            raise ConfigError(
+                f"--env {', '.join(unknown)}: not a task of {args.spec}; it has {', '.join(listed)}", ("env",)
+            )
+        spec.cells = [c for c in spec.cells if c.env in args.env]
     if args.until is not None:  # a stage: every cell to at most --until steps, extended by the next stage
         until = parse_int("until", args.until, 1)
         spec.cells = [dataclasses.replace(c, total_steps=min(c.total_steps, until)) for c in spec.cells]

@@ -1,0 +1,41 @@
+# The benchmark: the eleven Gymnasium MuJoCo v5 tasks at 1M steps, QNTRPO with the library's defaults
+# beside our TRPO with the zoo preset and sb3-contrib's TRPO with rl-baselines3-zoo's MuJoCo settings,
+# the same final evaluation (10 deterministic episodes) and AUC (mean training return over the run) for all.
+# The defaults were frozen on 2026-12-22 (docs/results/step-confirm-1m/reading.md) and are the same on
+# every task. The zoo's own exceptions are given to every algorithm alike: HalfCheetah's target KL 0.04
+# (QNTRPO's final check and inner guard; the zoo preset and the peer set TRPO's) and Swimmer's γ 0.9999
+# (the zoo preset and the peer set TRPO's).
+# Hopper, Walker2d and HalfCheetah are the development tasks every setting was chosen on: 5 seeds, all
+# reused. QNTRPO's are the headline's qntrpo-zoo-guardstop-ratio20-powell, the defaults written out
+# (seeds 0-2 in docs/results/bfgs-1m/runs.tar.gz, 3-4 in docs/results/headline/qntrpo-powell-runs.tar.gz,
+# moved into the qntrpo label folder); trpo-zoo's and sb3-trpo's are the parity study's
+# (docs/results/parity/runs.tar.gz). The other eight tasks are held out: run once, 3 seeds, reported as
+# they come, never retuned on.
+# Run task by task (qntrpo sweep --env), each stage committed with an archive of its new runs, packed
+# with --final, in docs/results/benchmark/. docs/results/benchmark/README.md lists the stages and commands.
+# Reproduce one stage: qntrpo sweep experiments/benchmark.yaml --out runs/benchmark --workers 2 --env Swimmer-v5
+# The report: qntrpo report runs/benchmark --spec experiments/benchmark.yaml --out docs/results/benchmark
+envs:
+  Hopper-v5: {seeds: 5}
+  Walker2d-v5: {seeds: 5}
+  HalfCheetah-v5:
+    seeds: 5
+    qntrpo: {final_kl_limit: 0.04, inner_kl_limit: 0.04}
+  Ant-v5: {}
+  Humanoid-v5: {}
+  HumanoidStandup-v5: {}
+  InvertedDoublePendulum-v5: {}
+  InvertedPendulum-v5: {}
+  Pusher-v5: {}
+  Reacher-v5: {}
+  Swimmer-v5:
+    qntrpo: {gamma: 0.9999}
+algos:
+  qntrpo: {}
+  trpo-zoo: {algo: trpo, preset: zoo}
+  sb3-trpo: {}
+seeds: 3
+total_steps: 1000000
+thresholds: {Hopper-v5: 1500, Walker2d-v5: 1500, HalfCheetah-v5: 1500}
+budgets: [250000, 500000, 1000000]
+eval_episodes: 10
