@@ -30,7 +30,13 @@ import numpy as np
 import torch
 from gymnasium import spaces
 from sb3_contrib import TRPO
-from stable_baselines3.common.distributions import Distribution, kl_divergence
+from stable_baselines3.common.distributions import (
+    CategoricalDistribution,
+    DiagGaussianDistribution,
+    Distribution,
+    kl_divergence,
+)
+from stable_baselines3.common.torch_layers import FlattenExtractor
 from stable_baselines3.common.utils import explained_variance
 from torch import nn
 from torch.func import functional_call
@@ -38,6 +44,7 @@ from torch.nn import functional as F
 
 from .algos.qntrpo import QNTRPO_STEP_SETTINGS, QNTRMDetails, QNTRPOConfig, qntrpo_step
 from .errors import ConfigError
+from .rl.fisher import ACTIVATIONS, mlp_fisher
 from .rl.objective import Surrogate
 from .rl.presets import resolve
 
@@ -54,6 +61,36 @@ class _Distribution(nn.Module):
         return self.policy.get_distribution(obs)  # type: ignore[operator]
 
 
+def _mlp_layout(policy: nn.Module, names: list[str]) -> tuple[list[tuple[int, int]], int | None, str] | None:
+    """The actor of an SB3 MLP policy as :func:`~qntrpo.rl.fisher.mlp_fisher` takes it: the (weight, bias)
+    positions in ``names`` of ``mlp_extractor.policy_net``'s linear layers and ``action_net``, log σ's
+    position (None for a softmax) and the hidden activation. None where the analytic product does not
+    apply (a features extractor with parameters, a state-dependent or squashed distribution, another
+    activation, an actor parameter outside these layers): such a policy keeps double back-propagation."""
+    extractor = getattr(policy, "pi_features_extractor", None)
+    net = getattr(getattr(policy, "mlp_extractor", None), "policy_net", None)
+    action_net = getattr(policy, "action_net", None)
+    dist = getattr(policy, "action_dist", None)
+    if not isinstance(extractor, FlattenExtractor) or not isinstance(net, nn.Sequential):
+        return None
+    if type(dist) not in (DiagGaussianDistribution, CategoricalDistribution) or not isinstance(action_net, nn.Linear):
+        return None
+    modules = list(net)  # SB3's MlpExtractor: Linear, activation, Linear, activation, ...
+    kinds = {ACTIVATIONS.get(type(m)) for m in modules[1::2]}
+    if len(modules) % 2 or not all(isinstance(m, nn.Linear) for m in modules[0::2]) or len(kinds) > 1:
+        return None
+    activation = kinds.pop() if kinds else "tanh"  # no hidden layer: no activation to take
+    if activation is None:
+        return None
+    linears = [f"mlp_extractor.policy_net.{i}" for i in range(0, len(modules), 2)]
+    wanted = [(f"{prefix}.weight", f"{prefix}.bias") for prefix in [*linears, "action_net"]]
+    std = "log_std" if isinstance(dist, DiagGaussianDistribution) else None
+    if sorted([*(n for pair in wanted for n in pair), *([std] if std else [])]) != sorted(names):
+        return None
+    layers = [(names.index(w), names.index(b)) for w, b in wanted]
+    return layers, (names.index(std) if std else None), activation
+
+
 class _RolloutProblem(Surrogate):
     """The surrogate problem of one rollout for :func:`qntrpo_step`, on the flat vector θ of the actor's
     parameters (in float64 for the solver; the policy computes in its own dtype)."""
@@ -66,8 +103,10 @@ class _RolloutProblem(Surrogate):
         actions: torch.Tensor,
         old_log_prob: torch.Tensor,
         advantages: torch.Tensor,
+        fisher_dtype: torch.dtype = torch.float32,
     ):
         self.module, self.names = _Distribution(policy), names
+        self.fisher_dtype = fisher_dtype
         params = dict(policy.named_parameters())
         self.shapes = [params[n].shape for n in names]
         self.dtype = params[names[0]].dtype
@@ -76,6 +115,13 @@ class _RolloutProblem(Surrogate):
         with torch.no_grad():
             self.old = self._distribution(self.theta_old, obs)
         self.n_fun = self.n_fvp = 0
+        self.layout = _mlp_layout(policy, names)
+        if self.layout is not None:  # the extractor has no parameters: its features are fixed
+            with torch.no_grad():
+                self.features = policy.extract_features(obs, policy.pi_features_extractor)  # type: ignore[operator]
+            # sb3-contrib averages a Gaussian's KL over action dimensions too; mlp_fisher sums them.
+            std_index = self.layout[1]
+            self.kl_dims = 1 if std_index is None else int(np.prod(self.shapes[std_index]))  # log σ: one per action
 
     def _distribution(self, theta: torch.Tensor, obs: torch.Tensor) -> Distribution:
         pieces = theta.to(self.dtype).split([int(np.prod(s)) for s in self.shapes])
@@ -103,6 +149,22 @@ class _RolloutProblem(Surrogate):
             return self._distribution(theta, self.obs).log_prob(self.actions) - self.old_log_prob
 
     def fisher_at(self, theta: torch.Tensor) -> Any:
+        """v ↦ ∇²KL(π_θ ‖ π_θ')|θ'=θ · v: for an MLP policy the Gauss-Newton product of
+        :func:`~qntrpo.rl.fisher.mlp_fisher` (four matrix products per layer, in ``fisher_precision``, as the
+        engine's), for any other
+        by double back-propagation from a graph built here at θ. Both are the same Hessian."""
+        if self.layout is not None:
+            layers, std_index, activation = self.layout
+            inner = mlp_fisher(theta, self.shapes, layers, std_index, self.features, self.fisher_dtype, activation)
+
+            def analytic(v: torch.Tensor) -> torch.Tensor:
+                self.n_fvp += 1
+                return inner(v) / self.kl_dims
+
+            return analytic
+        return self.autograd_fisher_at(theta)
+
+    def autograd_fisher_at(self, theta: torch.Tensor) -> Any:
         """v ↦ ∇²KL(π_θ ‖ π_θ')|θ'=θ · v by double back-propagation, from a graph built here at θ."""
         at = theta.detach().clone().requires_grad_(True)
         with torch.no_grad():
@@ -187,7 +249,8 @@ class QNTRPO(TRPO):
         advantages = rollout.advantages[::every]
         if self.normalize_advantage:
             advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
-        problem = _RolloutProblem(self.policy, names, obs, actions, rollout.old_log_prob[::every], advantages)
+        old_log_prob, precision = rollout.old_log_prob[::every], getattr(torch, config.fisher_precision)
+        problem = _RolloutProblem(self.policy, names, obs, actions, old_log_prob, advantages, precision)
         step = qntrpo_step(problem, config.step_options(self.qntrm_radius), **config.step_guards())
         if np.isfinite(step.details.final_radius):
             self.qntrm_radius = step.details.final_radius  # saved with the model, for carry_radius

@@ -122,6 +122,7 @@ def group_metrics(
                 reached.append(int(hit.iloc[0]))
     per_iter = [float(p["time_total"].mean()) for p in progress if "time_total" in p]
     per_million = [float(p["time_total"].sum() / p["env_steps"].max() * 1e6) for p in progress if "time_total" in p]
+    machines = sorted({m for r in runs for m in r.read_config().get("machines", ["not recorded"])})
     return {
         "seeds": len(runs),
         "complete": len(finals),
@@ -132,6 +133,7 @@ def group_metrics(
         "time_per_iteration": per_iter,
         "time_per_million": per_million,
         "steps": totals,
+        "machines": machines,
     }
 
 
@@ -265,19 +267,19 @@ def _heatmaps(
 
 def summary_section(metrics: dict[str, dict[str, dict[str, Any]]]) -> list[str]:
     """Every task's algorithms in one table, as rl-baselines3-zoo's benchmark gives them: the final
-    deterministic return and the AUC (mean ± std over seeds), the seeds, the steps and the seconds per 1M
-    steps; the task's sections below hold the rest."""
+    deterministic return and the AUC (mean ± std over seeds), the seeds, the steps, the seconds per 1M
+    steps and the machines they were timed on; the task's sections below hold the rest."""
     lines = [
         "## Summary",
         "",
-        "| task | algorithm | final eval return | AUC (mean return) | seeds | env steps | s / 1M steps |",
-        "|---|---|---|---|---|---|---|",
+        "| task | algorithm | final eval return | AUC (mean return) | seeds | env steps | s / 1M steps | timed on |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for env in sorted(metrics):
         for label, m in sorted(metrics[env].items()):
             lines.append(
                 f"| {env} | {label} | {_pm(m['final'])} | {_pm(m['auc'])} | {m['seeds']} | {min(m['steps']):,} | "
-                f"{_pm(m['time_per_million'], 0)} |"
+                f"{_pm(m['time_per_million'], 0)} | {'; '.join(m.get('machines', []))} |"
             )
     return [*lines, ""]
 

@@ -8,8 +8,14 @@ h_l = tanh(z_l) (the last layer linear), and activations h_l cached at θ:
 * backward (Jᵀ w), cotangent w on the output:  ∂W_l = g_lᵀh_{l−1},  ∂b_l = Σ g_l,
   g_{l−1} = (g_l W_l)⊙(1 − h_{l−1}²).
 
-A product costs four matrix products per layer, with none of autograd's bookkeeping; it equals the
-``torch.func`` product of :meth:`qntrpo.rl.objective.SurrogateProblem.fisher_at` (tested).
+With ReLU layers, h_l = max(z_l, 0), the derivative 1 − h_l² is the indicator h_l > 0. M is diag(1/σ²) on
+a Gaussian's mean and 2 on each log σ (a state-independent parameter, so its block is 2·I), and
+diag(p) − ppᵀ on a softmax's logits.
+
+A product costs four matrix products per layer, with none of autograd's bookkeeping. :func:`mlp_fisher`
+computes it for any parameter layout: :func:`analytic_fisher` for this library's policies (equal to the
+``torch.func`` product of :meth:`qntrpo.rl.objective.SurrogateProblem.fisher_at`) and ``qntrpo.sb3`` for
+Stable-Baselines3's MLP policies (equal to its double back-propagation; both tested).
 """
 
 from __future__ import annotations
@@ -21,6 +27,8 @@ from torch import nn
 
 from .distributions import Categorical, DiagGaussian
 from .policies import CategoricalPolicy, GaussianPolicy
+
+ACTIVATIONS = {nn.Tanh: "tanh", nn.ReLU: "relu"}  # the hidden layers' nonlinearities mlp_fisher takes
 
 
 def supports_analytic_fisher(policy: nn.Module) -> bool:
@@ -42,36 +50,64 @@ def analytic_fisher(
     ``dtype`` is the precision of the products' arithmetic (activations cached in it); v and the result
     keep θ's dtype. float32 halves the cost; ``tests/test_rl.py`` bounds what it changes in a policy step.
     """
-    out_dtype = theta.dtype
-    theta, obs = theta.to(dtype), obs.to(dtype)
     gaussian = isinstance(policy, GaussianPolicy)
     names = [name for name, _ in policy.named_parameters()]
-    sizes = [p.numel() for p in policy.parameters()]
+    layer_idx = [i for i, name in enumerate(names) if name != "log_std"]  # (weight, bias) pairs in order
+    layers = [(layer_idx[2 * l], layer_idx[2 * l + 1]) for l in range(len(layer_idx) // 2)]
     shapes = [p.shape for p in policy.parameters()]
-    # Positions of the MLP's (weight, bias) pairs and of log_std in the flat vector.
-    layer_idx = [i for i, name in enumerate(names) if name != "log_std"]
-    std_idx = names.index("log_std") if gaussian else -1
+    std_idx = names.index("log_std") if gaussian else None
+    return mlp_fisher(theta, shapes, layers, std_idx, obs, dtype, "tanh")
+
+
+def mlp_fisher(
+    theta: torch.Tensor,
+    shapes: list[torch.Size],
+    layers: list[tuple[int, int]],
+    std_index: int | None,
+    obs: torch.Tensor,
+    dtype: torch.dtype = torch.float64,
+    activation: str = "tanh",
+) -> Callable[[torch.Tensor], torch.Tensor]:
+    """v ↦ F(θ)·v over ``obs`` (undamped) of an MLP's Gaussian (``std_index`` given) or softmax.
+
+    θ is a flat vector of pieces of the given ``shapes``; ``layers`` are the (weight, bias) pieces of each
+    linear layer, input first, with ``activation`` ("tanh" or "relu") after every layer but the last, whose
+    output is the Gaussian's mean or the logits. ``std_index`` is the piece holding the Gaussian's log σ
+    (one per action dimension, the same in every state); every piece is in ``layers`` or is log σ. The
+    KL is summed over action dimensions and averaged over ``obs``. v and the result keep θ's dtype; the
+    arithmetic is in ``dtype``.
+    """
+    out_dtype = theta.dtype
+    theta, obs = theta.to(dtype), obs.to(dtype)
+    sizes = [int(torch.Size(s).numel()) for s in shapes]
     pieces = [t.view(s) for t, s in zip(theta.detach().split(sizes), shapes)]
-    n_layers = len(layer_idx) // 2
-    weights = [pieces[layer_idx[2 * l]] for l in range(n_layers)]
-    biases = [pieces[layer_idx[2 * l + 1]] for l in range(n_layers)]
+    n_layers = len(layers)
+    weights = [pieces[w] for w, _ in layers]
+    biases = [pieces[b] for _, b in layers]
+    gaussian = std_index is not None
+    if activation not in ("tanh", "relu"):
+        raise ValueError(f"activation {activation!r}: mlp_fisher takes 'tanh' or 'relu'")
+    hidden = torch.tanh if activation == "tanh" else torch.relu
 
     # Cache the activations h_0 … h_{L−1} and the output at θ.
     hs = [obs]
     for l, w in enumerate(weights):
         z = torch.addmm(biases[l], hs[-1], w.T)
-        hs.append(torch.tanh(z) if l < n_layers - 1 else z)
+        hs.append(hidden(z) if l < n_layers - 1 else z)
     out = hs.pop()
-    derivs = [1.0 - h * h for h in hs[1:]]  # tanh' at each hidden layer
+    if activation == "tanh":
+        derivs = [1.0 - h * h for h in hs[1:]]  # tanh' at each hidden layer
+    else:
+        derivs = [(h > 0).to(dtype) for h in hs[1:]]
     n = obs.shape[0]
     # M's factor: 1/σ² per action dimension (Gaussian mean) or the softmax probabilities (categorical).
-    out_weight = torch.exp(-2.0 * pieces[std_idx]) / n if gaussian else torch.softmax(out, -1)
+    out_weight = torch.exp(-2.0 * pieces[std_index]) / n if std_index is not None else torch.softmax(out, -1)
 
     def product(v: torch.Tensor) -> torch.Tensor:
         vs = [t.view(s) for t, s in zip(v.to(dtype).split(sizes), shapes)]
         dh = torch.empty(0)
         for l, w in enumerate(weights):
-            dz = torch.addmm(vs[layer_idx[2 * l + 1]], hs[l], vs[layer_idx[2 * l]].T)
+            dz = torch.addmm(vs[layers[l][1]], hs[l], vs[layers[l][0]].T)
             if l > 0:
                 dz = dz.addmm_(dh, w.T)
             dh = dz * derivs[l] if l < n_layers - 1 else dz
@@ -82,12 +118,12 @@ def analytic_fisher(
             g = (pd - out_weight * pd.sum(-1, keepdim=True)) / n
         grads: list[torch.Tensor] = [None] * len(pieces)  # type: ignore[list-item]
         for l in reversed(range(n_layers)):
-            grads[layer_idx[2 * l]] = g.T @ hs[l]
-            grads[layer_idx[2 * l + 1]] = g.sum(0)
+            grads[layers[l][0]] = g.T @ hs[l]
+            grads[layers[l][1]] = g.sum(0)
             if l > 0:
                 g = (g @ weights[l]) * derivs[l - 1]
-        if gaussian:
-            grads[std_idx] = 2.0 * vs[std_idx]
+        if std_index is not None:
+            grads[std_index] = 2.0 * vs[std_index]
         return torch.cat([t.reshape(-1) for t in grads]).to(out_dtype)
 
     return product
