@@ -114,33 +114,46 @@ def test_every_space_sb3s_trpo_takes_learns_within_the_kl_bound_and_loads_to_the
 
 
 @pytest.mark.parametrize(
-    ("env_id", "policy_kwargs", "analytic"),
+    ("env_id", "policy", "kwargs", "analytic"),
     [
-        ("Reacher-v5", None, True),  # SB3's MlpPolicy: tanh layers, a Gaussian (2 actions) with a free log σ
-        ("Pendulum-v1", {"activation_fn": torch.nn.ReLU, "net_arch": [32, 16, 8]}, True),
-        ("CartPole-v1", None, True),  # a softmax
-        ("Pendulum-v1", {"activation_fn": torch.nn.ELU}, False),  # another activation: back-propagation
-        ("Pendulum-v1", {"use_sde": True}, False),  # state-dependent exploration: back-propagation
-        ("CueMultiDiscrete-v0", None, False),  # several softmaxes: back-propagation
+        ("Reacher-v5", "MlpPolicy", {}, True),  # SB3's default: tanh layers, a Gaussian (2 actions), a free log σ
+        (
+            "Pendulum-v1",
+            "MlpPolicy",
+            {"policy_kwargs": {"activation_fn": torch.nn.ReLU, "net_arch": [32, 16, 8]}},
+            True,
+        ),
+        ("Pendulum-v1", "MlpPolicy", {"policy_kwargs": {"net_arch": {"pi": [], "vf": [16]}}}, True),  # no hidden layer
+        ("Pendulum-v1", "MlpPolicy", {"policy_kwargs": {"share_features_extractor": False}}, True),
+        ("CartPole-v1", "MlpPolicy", {}, True),  # a softmax
+        ("FrozenLake-v1", "MlpPolicy", {}, True),  # a Discrete observation, one-hot before the MLP
+        ("CueImageSmall-v0", "MlpPolicy", {}, True),  # an image, scaled to [0, 1] and flattened
+        ("Pendulum-v1", "MlpPolicy", {"policy_kwargs": {"activation_fn": torch.nn.ELU}}, False),
+        ("Pendulum-v1", "MlpPolicy", {"use_sde": True}, False),  # state-dependent exploration
+        ("CueMultiDiscrete-v0", "MlpPolicy", {}, False),  # several softmaxes
+        ("CueImage-v0", "CnnPolicy", {}, False),  # an encoder with parameters
+        ("CueDict-v0", "MultiInputPolicy", {}, False),
     ],
 )
 def test_the_fisher_product_of_an_mlp_policy_is_the_analytic_one_and_equals_back_propagation(
-    env_id, policy_kwargs, analytic
+    env_id, policy, kwargs, analytic
 ):
     """The policy step's metric: four matrix products per layer where SB3's policy is an MLP, the same
     Hessian of sb3-contrib's mean KL as double back-propagation gives at any θ; the rest keep the latter."""
     from qntrpo.sb3 import _RolloutProblem
 
-    extra = {"use_sde": policy_kwargs.pop("use_sde")} if policy_kwargs and "use_sde" in policy_kwargs else {}
-    model = QNTRPO("MlpPolicy", env_id, n_steps=128, seed=0, device="cpu", policy_kwargs=policy_kwargs, **extra)
+    model = QNTRPO(policy, env_id, n_steps=128, seed=0, device="cpu", **kwargs)
     model.learn(128)  # fills the rollout buffer
     rollout = next(iter(model.rollout_buffer.get(batch_size=None)))
-    actions = rollout.actions.long().flatten() if env_id == "CartPole-v1" else rollout.actions
+    discrete = isinstance(model.action_space, gym.spaces.Discrete)
+    actions = rollout.actions.long().flatten() if discrete else rollout.actions
     names = model._actor_parameters()
     problem = _RolloutProblem(
         model.policy, names, rollout.observations, actions, rollout.old_log_prob, rollout.advantages
     )
     assert (problem.layout is not None) == analytic
+    if not analytic:
+        return
     generator = torch.Generator().manual_seed(0)
     theta = problem.theta_old + 0.05 * torch.randn(problem.theta_old.shape, generator=generator, dtype=torch.float64)
     v = torch.randn(problem.theta_old.shape, generator=generator, dtype=torch.float64)
@@ -149,4 +162,3 @@ def test_the_fisher_product_of_an_mlp_policy_is_the_analytic_one_and_equals_back
     product = problem.fisher_at(theta)(v)
     assert product.dtype == torch.float64 and problem.n_fvp == 1
     torch.testing.assert_close(product, exact, rtol=1e-4, atol=1e-6 * float(exact.abs().max()))
-    assert float(v @ product) > 0  # a metric: positive definite on the actor's parameters

@@ -493,7 +493,8 @@ def _sweep(args: argparse.Namespace) -> int:
     if args.report:
         from .experiments.report import build_report
 
-        command = f"qntrpo sweep {args.spec} --out {args.out} --report {args.report}"
+        stage = "".join(f" --env {env}" for env in args.env or []) + (f" --until {args.until}" if args.until else "")
+        command = f"qntrpo sweep {args.spec} --out {args.out}{stage} --report {args.report}"
         written = build_report(
             root,
             args.report,

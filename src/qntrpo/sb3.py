@@ -36,7 +36,9 @@ from stable_baselines3.common.distributions import (
     Distribution,
     kl_divergence,
 )
-from stable_baselines3.common.torch_layers import FlattenExtractor
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.preprocessing import preprocess_obs
+from stable_baselines3.common.torch_layers import FlattenExtractor, MlpExtractor
 from stable_baselines3.common.utils import explained_variance
 from torch import nn
 from torch.func import functional_call
@@ -66,20 +68,26 @@ def _mlp_layout(policy: nn.Module, names: list[str]) -> tuple[list[tuple[int, in
     positions in ``names`` of ``mlp_extractor.policy_net``'s linear layers and ``action_net``, log σ's
     position (None for a softmax) and the hidden activation. None where the analytic product does not
     apply (a features extractor with parameters, a state-dependent or squashed distribution, another
-    activation, an actor parameter outside these layers): such a policy keeps double back-propagation."""
-    extractor = getattr(policy, "pi_features_extractor", None)
-    net = getattr(getattr(policy, "mlp_extractor", None), "policy_net", None)
-    action_net = getattr(policy, "action_net", None)
-    dist = getattr(policy, "action_dist", None)
-    if not isinstance(extractor, FlattenExtractor) or not isinstance(net, nn.Sequential):
+    activation, an actor parameter outside these layers, a policy or extractor class that may compute
+    its distribution otherwise): such a policy keeps double back-propagation."""
+    if not isinstance(policy, ActorCriticPolicy) or any(
+        getattr(type(policy), method) is not getattr(ActorCriticPolicy, method)
+        for method in ("get_distribution", "extract_features", "_get_action_dist_from_latent")
+    ):
         return None
-    if type(dist) not in (DiagGaussianDistribution, CategoricalDistribution) or not isinstance(action_net, nn.Linear):
+    if type(policy.pi_features_extractor) is not FlattenExtractor or type(policy.mlp_extractor) is not MlpExtractor:
         return None
-    modules = list(net)  # SB3's MlpExtractor: Linear, activation, Linear, activation, ...
+    net, dist = policy.mlp_extractor.policy_net, policy.action_dist
+    if (
+        type(dist) not in (DiagGaussianDistribution, CategoricalDistribution)
+        or type(policy.action_net) is not nn.Linear
+    ):
+        return None
+    modules = list(net)  # MlpExtractor's: Linear, activation, Linear, activation, ...
     kinds = {ACTIVATIONS.get(type(m)) for m in modules[1::2]}
-    if len(modules) % 2 or not all(isinstance(m, nn.Linear) for m in modules[0::2]) or len(kinds) > 1:
+    if len(modules) % 2 or not all(type(m) is nn.Linear for m in modules[0::2]) or len(kinds) > 1:
         return None
-    activation = kinds.pop() if kinds else "tanh"  # no hidden layer: no activation to take
+    activation = kinds.pop() if kinds else "tanh"  # without a hidden layer the activation is never used
     if activation is None:
         return None
     linears = [f"mlp_extractor.policy_net.{i}" for i in range(0, len(modules), 2)]
@@ -117,11 +125,13 @@ class _RolloutProblem(Surrogate):
         self.n_fun = self.n_fvp = 0
         self.layout = _mlp_layout(policy, names)
         if self.layout is not None:  # the extractor has no parameters: its features are fixed
+            assert isinstance(policy, ActorCriticPolicy)  # as _mlp_layout checked
             with torch.no_grad():
-                self.features = policy.extract_features(obs, policy.pi_features_extractor)  # type: ignore[operator]
-            # sb3-contrib averages a Gaussian's KL over action dimensions too; mlp_fisher sums them.
+                prepared = preprocess_obs(obs, policy.observation_space, normalize_images=policy.normalize_images)
+                self.features = policy.pi_features_extractor(prepared)
+            # sb3-contrib averages a Gaussian's KL over the action dimensions too, where mlp_fisher sums them.
             std_index = self.layout[1]
-            self.kl_dims = 1 if std_index is None else int(np.prod(self.shapes[std_index]))  # log σ: one per action
+            self.kl_dims = 1 if std_index is None else int(np.prod(self.shapes[std_index]))
 
     def _distribution(self, theta: torch.Tensor, obs: torch.Tensor) -> Distribution:
         pieces = theta.to(self.dtype).split([int(np.prod(s)) for s in self.shapes])
@@ -149,10 +159,10 @@ class _RolloutProblem(Surrogate):
             return self._distribution(theta, self.obs).log_prob(self.actions) - self.old_log_prob
 
     def fisher_at(self, theta: torch.Tensor) -> Any:
-        """v ↦ ∇²KL(π_θ ‖ π_θ')|θ'=θ · v: for an MLP policy the Gauss-Newton product of
-        :func:`~qntrpo.rl.fisher.mlp_fisher` (four matrix products per layer, in ``fisher_precision``, as the
-        engine's), for any other
-        by double back-propagation from a graph built here at θ. Both are the same Hessian."""
+        """v ↦ ∇²KL(π_θ ‖ π_θ')|θ'=θ · v. For an MLP policy, the Gauss-Newton product of
+        :func:`~qntrpo.rl.fisher.mlp_fisher`: four matrix products per layer, in the engine's default
+        ``fisher_precision`` (float32). For any other policy, double back-propagation
+        (:meth:`autograd_fisher_at`). Both give the same Hessian."""
         if self.layout is not None:
             layers, std_index, activation = self.layout
             inner = mlp_fisher(theta, self.shapes, layers, std_index, self.features, self.fisher_dtype, activation)
@@ -249,8 +259,7 @@ class QNTRPO(TRPO):
         advantages = rollout.advantages[::every]
         if self.normalize_advantage:
             advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
-        old_log_prob, precision = rollout.old_log_prob[::every], getattr(torch, config.fisher_precision)
-        problem = _RolloutProblem(self.policy, names, obs, actions, old_log_prob, advantages, precision)
+        problem = _RolloutProblem(self.policy, names, obs, actions, rollout.old_log_prob[::every], advantages)
         step = qntrpo_step(problem, config.step_options(self.qntrm_radius), **config.step_guards())
         if np.isfinite(step.details.final_radius):
             self.qntrm_radius = step.details.final_radius  # saved with the model, for carry_radius

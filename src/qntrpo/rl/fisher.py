@@ -8,7 +8,7 @@ h_l = tanh(z_l) (the last layer linear), and activations h_l cached at θ:
 * backward (Jᵀ w), cotangent w on the output:  ∂W_l = g_lᵀh_{l−1},  ∂b_l = Σ g_l,
   g_{l−1} = (g_l W_l)⊙(1 − h_{l−1}²).
 
-With ReLU layers, h_l = max(z_l, 0), the derivative 1 − h_l² is the indicator h_l > 0. M is diag(1/σ²) on
+With ReLU layers, h_l = max(z_l, 0), the derivative (1 − h_l² for tanh) is the indicator h_l > 0. M is diag(1/σ²) on
 a Gaussian's mean and 2 on each log σ (a state-independent parameter, so its block is 2·I), and
 diag(p) − ppᵀ on a softmax's logits.
 
@@ -77,6 +77,8 @@ def mlp_fisher(
     KL is summed over action dimensions and averaged over ``obs``. v and the result keep θ's dtype; the
     arithmetic is in ``dtype``.
     """
+    if activation not in ACTIVATIONS.values():
+        raise ValueError(f"activation {activation!r}: mlp_fisher takes one of {sorted(ACTIVATIONS.values())}")
     out_dtype = theta.dtype
     theta, obs = theta.to(dtype), obs.to(dtype)
     sizes = [int(torch.Size(s).numel()) for s in shapes]
@@ -84,9 +86,6 @@ def mlp_fisher(
     n_layers = len(layers)
     weights = [pieces[w] for w, _ in layers]
     biases = [pieces[b] for _, b in layers]
-    gaussian = std_index is not None
-    if activation not in ("tanh", "relu"):
-        raise ValueError(f"activation {activation!r}: mlp_fisher takes 'tanh' or 'relu'")
     hidden = torch.tanh if activation == "tanh" else torch.relu
 
     # Cache the activations h_0 … h_{L−1} and the output at θ.
@@ -102,6 +101,7 @@ def mlp_fisher(
     n = obs.shape[0]
     # M's factor: 1/σ² per action dimension (Gaussian mean) or the softmax probabilities (categorical).
     out_weight = torch.exp(-2.0 * pieces[std_index]) / n if std_index is not None else torch.softmax(out, -1)
+    gaussian = std_index is not None
 
     def product(v: torch.Tensor) -> torch.Tensor:
         vs = [t.view(s) for t, s in zip(v.to(dtype).split(sizes), shapes)]
