@@ -140,20 +140,20 @@ def test_the_fisher_product_of_an_mlp_policy_is_the_analytic_one_and_equals_back
 ):
     """The policy step's metric: four matrix products per layer where SB3's policy is an MLP, the same
     Hessian of sb3-contrib's mean KL as double back-propagation gives at any θ; the rest keep the latter."""
-    from qntrpo.sb3 import _RolloutProblem
+    from qntrpo.sb3 import _mlp_layout, _RolloutProblem
 
-    model = QNTRPO(policy, env_id, n_steps=128, seed=0, device="cpu", **kwargs)
-    model.learn(128)  # fills the rollout buffer
+    model = QNTRPO(policy, env_id, n_steps=64, n_critic_updates=1, seed=0, device="cpu", **kwargs)
+    names = model._actor_parameters()
+    assert (_mlp_layout(model.policy, names) is not None) == analytic
+    if not analytic:
+        return
+    model.learn(64)  # fills the rollout buffer
     rollout = next(iter(model.rollout_buffer.get(batch_size=None)))
     discrete = isinstance(model.action_space, gym.spaces.Discrete)
     actions = rollout.actions.long().flatten() if discrete else rollout.actions
-    names = model._actor_parameters()
     problem = _RolloutProblem(
         model.policy, names, rollout.observations, actions, rollout.old_log_prob, rollout.advantages
     )
-    assert (problem.layout is not None) == analytic
-    if not analytic:
-        return
     generator = torch.Generator().manual_seed(0)
     theta = problem.theta_old + 0.05 * torch.randn(problem.theta_old.shape, generator=generator, dtype=torch.float64)
     v = torch.randn(problem.theta_old.shape, generator=generator, dtype=torch.float64)
