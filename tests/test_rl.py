@@ -383,6 +383,23 @@ def test_the_ratio_guard_on_a_quantile_lets_the_furthest_samples_past_c_and_boun
         QNTRPOConfig.from_dict({"ratio_quantile": 0.0})
 
 
+def test_a_cg_tolerance_stops_the_warm_started_inner_solves_early_with_nearly_the_same_step():
+    from qntrpo.algos.qntrpo import QNTRPOConfig
+
+    problem = gaussian_problem(n=500)
+    config = QNTRPOConfig()
+    assert config.cg_tol == 1e-10 and config.qntrm_options().cg_tol == 1e-10  # the budget decides, as before
+    full = qntrpo_step(problem.twin(), config.step_options(None), **config.step_guards())
+    loose = QNTRPOConfig.from_dict({"cg_tol": 1e-2})
+    early = qntrpo_step(problem.twin(), loose.step_options(None), **loose.step_guards())
+    assert early.cg_iterations < 0.7 * full.cg_iterations
+    change = torch.linalg.vector_norm(early.theta - full.theta) / torch.linalg.vector_norm(
+        full.theta - problem.theta_old
+    )
+    assert 0 < float(change) < 0.05
+    assert early.kl <= config.final_kl_limit and problem.loss(early.theta) < problem.loss(problem.theta_old)
+
+
 def test_the_per_state_kl_guard_bounds_every_states_kl_not_only_their_mean():
     problem = gaussian_problem(n=500)
     opts = QNTRMOptions(initial_radius=0.05, max_radius=0.4)

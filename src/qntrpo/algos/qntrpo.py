@@ -59,6 +59,7 @@ QNTRM_NAMES: dict[str, str] = {  # QNTRPOConfig field → QNTRMOptions field
     "cg_damping": "damping",
     "cg_iterations": "cg_max_iter",
     "bfgs_cg_iterations": "bfgs_cg_max_iter",
+    "cg_tol": "cg_tol",
 }
 INITIAL_HESSIANS: dict[str, str | float] = {"identity": 1.0, "fisher": "metric"}  # config value → QNTRMOptions value
 
@@ -140,6 +141,14 @@ class QNTRPOConfig(CommonConfig):
     )
     bfgs_cg_iterations: int = field(
         default=50, metadata=_qntrm_meta("CG iterations for B⁻¹g when B₀ is the Fisher", "bfgs_cg_iterations")
+    )
+    cg_tol: float = field(
+        default=1e-10,
+        metadata=_qntrm_meta(
+            "CG stops once ‖F x − g‖ ≤ cg_tol·‖g‖ in the inner solves, warm-started from the last one "
+            "(1e-10: the iteration budget decides, as in TRPO; bench/inner_solve.py measures larger ones)",
+            "cg_tol",
+        ),
     )
     final_kl_limit: float | None = field(
         default=0.01,
