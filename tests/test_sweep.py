@@ -416,7 +416,9 @@ def test_a_report_over_several_tasks_draws_them_side_by_side_against_iterations(
     assert text.index("## Summary") < text.index("## CartPole-v1")
     for env in ("CartPole-v1", "Pendulum-v1"):
         (row,) = [line for line in summary.splitlines() if line.startswith(f"| {env} | trpo |")]
-        assert f"{np.mean(metrics[env]['trpo']['auc']):.0f} ± 0" in row and "| 1 | 768 |" in row
+        auc = np.mean(metrics[env]["trpo"]["auc"])  # three significant digits or more: -1234, 21.3
+        digits = 0 if abs(auc) >= 100 else 1 if abs(auc) >= 10 else 2
+        assert f"| {auc:.{digits}f} ± {0:.{digits}f} |" in row and "| 1 | 768 |" in row
         (machine,) = json.loads((tmp_path / "runs" / env / "trpo" / "seed-0" / "config.json").read_text())["machines"]
         assert row.endswith(f"| {machine} |")  # the seconds per 1M steps name the machine they were timed on
     from PIL import Image

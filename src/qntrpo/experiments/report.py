@@ -94,6 +94,14 @@ def _pm(values: list[float], digits: int = 0) -> str:
     return f"{np.mean(values):.{digits}f} ± {np.std(values):.{digits}f}"
 
 
+def _returns(values: list[float]) -> str:
+    """Returns' mean ± std to three significant digits or more: whole numbers from 100 on, one decimal from
+    10, two below (Reacher's −4.1 and −3.8 are not both −4)."""
+    values = [v for v in values if not math.isnan(v)]
+    size = abs(float(np.mean(values))) if values else 0.0
+    return _pm(values, 0 if size >= 100 else 1 if size >= 10 else 2)
+
+
 def group_metrics(
     runs: list[RunDirectory],
     progress: list[pd.DataFrame],
@@ -218,7 +226,9 @@ def grid_section(
         m = metrics[label]
         lines.append(
             "| "
-            + " | ".join([*(str(points[label][k]) for k in keys), str(m["seeds"]), _pm(m["final"]), _pm(m["auc"])])
+            + " | ".join(
+                [*(str(points[label][k]) for k in keys), str(m["seeds"]), _returns(m["final"]), _returns(m["auc"])]
+            )
             + " |"
         )
     lines.append("")
@@ -278,8 +288,8 @@ def summary_section(metrics: dict[str, dict[str, dict[str, Any]]]) -> list[str]:
     for env in sorted(metrics):
         for label, m in sorted(metrics[env].items()):
             lines.append(
-                f"| {env} | {label} | {_pm(m['final'])} | {_pm(m['auc'])} | {m['seeds']} | {min(m['steps']):,} | "
-                f"{_pm(m['time_per_million'], 0)} | {'; '.join(m.get('machines', []))} |"
+                f"| {env} | {label} | {_returns(m['final'])} | {_returns(m['auc'])} | {m['seeds']} | "
+                f"{min(m['steps']):,} | {_pm(m['time_per_million'], 0)} | {'; '.join(m['machines'])} |"
             )
     return [*lines, ""]
 
@@ -359,9 +369,9 @@ def build_report(
                 label,
                 f"{m['complete']}/{m['seeds']}",
                 f"{min(m['steps']):,}",
-                _pm(m["final"]),
-                *[_pm(m["at_budget"].get(b, [])) for b in budgets],
-                _pm(m["auc"]),
+                _returns(m["final"]),
+                *[_returns(m["at_budget"].get(b, [])) for b in budgets],
+                _returns(m["auc"]),
                 reached,
                 _pm(m["time_per_iteration"], 2),
                 _pm(m["time_per_million"], 0),
