@@ -12,6 +12,8 @@ nav:
   - Results:
       - Every study: results/index.md
       - Findings, study by study: results/findings.md
+      - "The benchmark: the MuJoCo v5 suite": results/benchmark/report.md
+      - "The benchmark: a reading": results/benchmark/reading.md
       - "Headline: QNTRPO against both TRPOs": results/headline/report.md
       - "Headline: a reading": results/headline/reading.md
       - "The step screen: guards that free the step": results/step-screen/report.md

@@ -12,7 +12,9 @@
 # (docs/results/parity/runs.tar.gz). The other eight tasks are held out: run once, 3 seeds, reported as
 # they come, never retuned on.
 # Run task by task (qntrpo sweep --env), each stage committed with an archive of its new runs, packed
-# with --final, in docs/results/benchmark/. docs/results/benchmark/README.md lists the stages and commands.
+# with --final, in docs/results/benchmark/; docs/results/benchmark/reading.md lists the stages.
+# Stage 1 (InvertedDoublePendulum-v5, Reacher-v5; 18 runs) ran on 2026-12-22 on a 2-core AMD EPYC in about
+# 100 minutes: docs/results/benchmark/stage1-runs.tar.gz.
 # Reproduce one stage: qntrpo sweep experiments/benchmark.yaml --out runs/benchmark --workers 2 --env Swimmer-v5
 # The report: qntrpo report runs/benchmark --spec experiments/benchmark.yaml --out docs/results/benchmark
 envs:
