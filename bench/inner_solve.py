@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     own_step = agent.policy_step
 
     def measured(problem):
-        options = config.step_options(agent.radius)
+        options = config.qntrm_options()
         steps = {}
         for tol in tols:
             twin = problem.twin()

@@ -21,9 +21,21 @@ def test_no_retired_setting_is_an_option_any_more():
     with pytest.raises(ConfigError, match=re.escape("holdout_fraction=0.2 (retired: docs/results/fair-screen")):
         QNTRPO("CartPole-v1", holdout_fraction=0.2)
     QNTRPO("CartPole-v1", holdout_fraction=0.0, trust_region="norm").close()  # at their off values: as if unset
+    with pytest.raises(ConfigError, match=r"ratio_quantile=0\.99 \(retired: .*step-confirm-1m.* commit 6f196ce"):
+        QNTRPO("CartPole-v1", ratio_quantile=0.99)
+    QNTRPO("CartPole-v1", ratio_quantile=1.0, state_kl_limit=None, carry_radius=False).close()
 
 
-def test_a_run_trained_with_a_retired_setting_evaluates_and_reports_but_does_not_resume(tmp_path, capsys):
+@pytest.mark.parametrize(
+    "retired",
+    [
+        {"entropy_drop_limit": 0.002},
+        # the per-state guard was this run's only guard: without it, guard_stop would have none to stop at
+        {"state_kl_limit": 0.2, "ratio_limit": None},
+    ],
+    ids=["entropy-bound", "per-state-guard"],
+)
+def test_a_run_trained_with_a_retired_setting_evaluates_and_reports_but_does_not_resume(tmp_path, capsys, retired):
     out = tmp_path / "run"
     args = ["--env", "CartPole-v1", "--algo", "qntrpo", "--batch-size", "128", "--n-envs", "2", "--out", str(out)]
     assert main(["train", *args, "--total-steps", "128", "--no-progress", "--checkpoint-every", "1"]) == 0
@@ -31,30 +43,41 @@ def test_a_run_trained_with_a_retired_setting_evaluates_and_reports_but_does_not
     import json
 
     config = json.loads((out / "config.json").read_text())
-    config["hyperparameters"]["entropy_drop_limit"] = 0.002
+    config["hyperparameters"].update(retired)
     (out / "config.json").write_text(json.dumps(config))
     for model in (out / "model.pt", out / "checkpoints" / "iter-000001.pt"):
         state = load_checkpoint(model)
-        state["config"]["entropy_drop_limit"] = 0.002
+        state["config"].update(retired)
         save_checkpoint(model, state)
     capsys.readouterr()
     assert main(["evaluate", str(out), "--episodes", "1"]) == 0
     assert main(["train", *args, "--total-steps", "256", "--no-progress", "--resume"]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
-    assert len(lines) == 1 and "entropy_drop_limit=0.002" in lines[0] and "entropy-bound-1m" in lines[0], lines
+    (key,) = [key for key in retired if key in RETIRED]
+    setting, study = f"{key}={retired[key]!r}", RETIRED[key].study.split()[0]
+    assert len(lines) == 1 and setting in lines[0] and study in lines[0], lines
     loaded = QNTRPO.load(out)
-    assert loaded.retired_settings == {"entropy_drop_limit": 0.002}
+    assert loaded.retired_settings == {key: retired[key]}
     loaded.evaluate(1)
-    with pytest.raises(ConfigError, match="cannot train this model on: entropy_drop_limit"):
+    with pytest.raises(ConfigError, match=f"cannot train this model on: {key}"):
         loaded.learn(256)
     loaded.close()
 
 
-def test_a_spec_of_a_retired_study_reports_but_does_not_sweep(tmp_path, capsys):
-    spec = EXPERIMENTS / "entropy-bound-1m.yaml"
-    assert any("entropy_drop_limit" in line for line in spec.read_text().splitlines() if not line.startswith("#"))
+@pytest.mark.parametrize(
+    "name, setting, study",
+    [
+        ("entropy-bound-1m", "entropy_drop_limit=0.002", "entropy-bound-1m"),
+        # a line whose only guard was the per-state one: read without it, its guard_stop has none
+        ("step-screen", "state_kl_limit=0.2", "step-screen"),
+    ],
+)
+def test_a_spec_of_a_retired_study_reports_but_does_not_sweep(tmp_path, capsys, name, setting, study):
+    spec = EXPERIMENTS / f"{name}.yaml"
+    key = setting.split("=")[0]
+    assert any(key in line for line in spec.read_text().splitlines() if not line.startswith("#"))
     assert load_spec(spec, to_run=False).cells  # its report reads it
-    retired = re.escape("entropy_drop_limit=0.002 (retired: docs/results/entropy-bound-1m")
+    retired = re.escape(f"{setting} (retired: docs/results/{study}")
     with pytest.raises(ConfigError, match=retired):
         load_spec(spec)
     assert main(["sweep", str(spec), "--out", str(tmp_path / "sweep")]) == 2

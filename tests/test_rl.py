@@ -364,80 +364,21 @@ def test_the_guard_stop_ends_the_inner_loop_on_the_kl_boundary_at_the_first_refu
     assert problem.loss(stopped.theta) < problem.loss(problem.theta_old)
 
 
-def test_the_ratio_guard_on_a_quantile_lets_the_furthest_samples_past_c_and_bounds_the_rest():
-    problem = gaussian_problem(n=500)
-    opts = QNTRMOptions(initial_radius=0.05, max_radius=0.4)
-    by_max = qntrpo_step(problem, opts, ratio_limit=1.5, guard_stop=True)
-    by_quantile = qntrpo_step(problem, opts, ratio_limit=1.5, ratio_quantile=0.9, guard_stop=True)
-    distance = problem.log_ratio(by_quantile.theta).abs()
-    assert float(torch.quantile(distance.double(), 0.9)) <= math.log(1.5)  # nine in ten within [1/c, c]
-    assert float(distance.max()) > math.log(1.5)  # the furthest tenth past it: what the maximum refuses
-    assert by_quantile.kl > by_max.kl and problem.loss(by_quantile.theta) < problem.loss(by_max.theta)
-    assert "inner ratio guard" in by_quantile.reason
-    from qntrpo.algos.qntrpo import QNTRPOConfig
-    from qntrpo.errors import ConfigError
-
-    with pytest.raises(ConfigError, match=r"ratio_quantile=0\.9 .* the ratio guard is off: set ratio_limit"):
-        QNTRPOConfig.from_dict({"ratio_limit": None, "ratio_quantile": 0.9})
-    with pytest.raises(ConfigError, match=re.escape("ratio_quantile must be in (0, 1], got 0")):
-        QNTRPOConfig.from_dict({"ratio_quantile": 0.0})
-
-
 def test_a_cg_tolerance_stops_the_warm_started_inner_solves_early_with_nearly_the_same_step():
     from qntrpo.algos.qntrpo import QNTRPOConfig
 
     problem = gaussian_problem(n=500)
     config = QNTRPOConfig()
     assert config.cg_tol == 1e-10 and config.qntrm_options().cg_tol == 1e-10  # the budget decides, as before
-    full = qntrpo_step(problem.twin(), config.step_options(None), **config.step_guards())
+    full = qntrpo_step(problem.twin(), config.qntrm_options(), **config.step_guards())
     loose = QNTRPOConfig.from_dict({"cg_tol": 1e-2})
-    early = qntrpo_step(problem.twin(), loose.step_options(None), **loose.step_guards())
+    early = qntrpo_step(problem.twin(), loose.qntrm_options(), **loose.step_guards())
     assert early.cg_iterations < 0.7 * full.cg_iterations
     change = torch.linalg.vector_norm(early.theta - full.theta) / torch.linalg.vector_norm(
         full.theta - problem.theta_old
     )
     assert 0 < float(change) < 0.05
     assert early.kl <= config.final_kl_limit and problem.loss(early.theta) < problem.loss(problem.theta_old)
-
-
-def test_the_per_state_kl_guard_bounds_every_states_kl_not_only_their_mean():
-    problem = gaussian_problem(n=500)
-    opts = QNTRMOptions(initial_radius=0.05, max_radius=0.4)
-    free = qntrpo_step(problem, opts)
-    assert float(problem.state_kl(free.theta).max()) > 0.05
-    torch.testing.assert_close(problem.state_kl(free.theta).mean().item(), problem.kl(free.theta))
-    guarded = qntrpo_step(problem, opts, state_kl_limit=0.05, guard_stop=True)
-    assert float(problem.state_kl(guarded.theta).max()) <= 0.05
-    assert guarded.accepted and guarded.details.inner_guarded == 1 and "per-state KL guard" in guarded.reason
-    assert problem.loss(guarded.theta) < problem.loss(problem.theta_old)
-    # the mean bound at the same value lets single states past it
-    by_mean = qntrpo_step(problem, opts, inner_kl_limit=0.05, guard_stop=True)
-    assert by_mean.kl <= 0.05 < float(problem.state_kl(by_mean.theta).max())
-    assert guarded.kl < by_mean.kl
-
-
-def test_a_carried_radius_starts_the_next_step_where_the_last_ended_within_its_bounds(tmp_path):
-    from qntrpo.algos.qntrpo import QNTRPOConfig
-
-    config = QNTRPOConfig(carry_radius=True, initial_radius=0.01, max_radius=0.4)
-    assert config.step_options(None).initial_radius == 0.01  # the first step: δ₀
-    assert config.step_options(0.05).initial_radius == 0.05
-    assert config.step_options(0.001).initial_radius == 0.01  # never below δ₀
-    assert config.step_options(3.0).initial_radius == 0.4  # never above δ̄
-    assert QNTRPOConfig(carry_radius=False).step_options(0.05).initial_radius == 0.01
-
-    agent = QNTRPO("Pendulum-v1", seed=1, batch_size=128, n_envs=2, carry_radius=True)
-    agent.learn(256)
-    assert agent.radius is not None and agent.radius != 0.01
-    path = tmp_path / "m.pt"
-    agent.save(path)
-    loaded = QNTRPO.load(path, trusted=True)
-    assert loaded.radius == agent.radius  # resumed, the next step starts where this one would
-    first, second = agent.train_iteration(), loaded.train_iteration()
-    assert first.row("qntrpo")["final_radius"] == second.row("qntrpo")["final_radius"]
-    torch.testing.assert_close(agent.policy.state_dict(), loaded.policy.state_dict(), rtol=0, atol=0)
-    agent.close()
-    loaded.close()
 
 
 def test_predict_save_load_round_trip(tmp_path):

@@ -146,12 +146,8 @@ class _RolloutProblem(Surrogate):
 
     def kl(self, theta: torch.Tensor) -> float:
         """KL(π_old ‖ π_θ), averaged as sb3-contrib's TRPO averages it."""
-        return float(self.state_kl(theta).mean())
-
-    def state_kl(self, theta: torch.Tensor) -> torch.Tensor:
-        """KL(π_old(·|s) ‖ π_θ(·|s)) of every state."""
         with torch.no_grad():
-            return kl_divergence(self.old, self._distribution(theta, self.obs))
+            return float(kl_divergence(self.old, self._distribution(theta, self.obs)).mean())
 
     def log_ratio(self, theta: torch.Tensor) -> torch.Tensor:
         """log π_θ(a_i|s_i) − log π_old(a_i|s_i) for every sample."""
@@ -222,8 +218,6 @@ class QNTRPO(TRPO):
         checked them before SB3 built anything; ``load`` sets up here after restoring ``qntrm_settings``)."""
         super()._setup_model()
         self.qntrm_config = self._config(self.cg_damping, self.cg_max_steps)
-        if not hasattr(self, "qntrm_radius"):  # load restores it before setting up
-            self.qntrm_radius: float | None = None
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "qntrm_config"]  # saved as qntrm_settings, rebuilt on load
@@ -260,9 +254,7 @@ class QNTRPO(TRPO):
         if self.normalize_advantage:
             advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
         problem = _RolloutProblem(self.policy, names, obs, actions, rollout.old_log_prob[::every], advantages)
-        step = qntrpo_step(problem, config.step_options(self.qntrm_radius), **config.step_guards())
-        if np.isfinite(step.details.final_radius):
-            self.qntrm_radius = step.details.final_radius  # saved with the model, for carry_radius
+        step = qntrpo_step(problem, config.qntrm_options(), **config.step_guards())
         with torch.no_grad():
             params = dict(self.policy.named_parameters())
             pieces = step.theta.split([params[n].numel() for n in names])

@@ -15,12 +15,6 @@ the inner loop ends at the first trial point a guard refuses instead, that last 
 bisection to the guards' boundary: QNTRM's steps grow toward the region's edge and stop there, as
 TRPO's single step does, instead of going on with smaller steps inside it.
 
-Two variants bound single samples or states more loosely or more smoothly: with ``ratio_quantile`` q < 1 the
-ratio guard bounds the q-quantile of |log π_θ/π_old| instead of its largest value, and ``state_kl_limit``
-bounds every state's KL(π_old(·|s) ‖ π_θ(·|s)), a per-state trust region kept by the same rejection. With
-``carry_radius`` each policy step's QNTRM starts at the radius the previous one ended with (within
-[δ₀, δ̄]) instead of at δ₀, as a classical trust-region method keeps δ from one call to the next.
-
 This module is the whole algorithm: its settings (:class:`QNTRPOConfig`, whose solver fields take their
 range rules from :class:`~qntrpo.optim.QNTRMOptions` through :data:`QNTRM_NAMES`), its step
 (:func:`qntrpo_step`), its optimizer (:class:`QNTRPO`) and its ``progress.csv`` columns (:data:`ALGORITHM`).
@@ -28,7 +22,6 @@ range rules from :class:`~qntrpo.optim.QNTRMOptions` through :data:`QNTRM_NAMES`
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -70,14 +63,11 @@ QNTRPO_STEP_GUARDS = (
     "final_kl_limit",
     "inner_kl_limit",
     "ratio_limit",
-    "ratio_quantile",
-    "state_kl_limit",
     "guard_stop",
 )
 QNTRPO_STEP_SETTINGS = (
     *[name for name in QNTRM_NAMES if name not in ("cg_damping", "cg_iterations")],
     *QNTRPO_STEP_GUARDS,
-    "carry_radius",
 )
 
 
@@ -176,30 +166,6 @@ class QNTRPOConfig(CommonConfig):
             optional=True,
         ),
     )
-    ratio_quantile: float = field(
-        default=1.0,
-        metadata=_meta(
-            "the ratio guard bounds this quantile of the samples' |log π/π_old| (1 = the largest, every "
-            "sample; 0.99 lets the furthest hundredth of the samples past c)",
-            fraction=True,
-        ),
-    )
-    state_kl_limit: float | None = field(
-        default=None,
-        metadata=_meta(
-            "if set, reject an inner step that moves any state's KL(π_old‖π) above it (a per-state trust "
-            "region, in the unit of the mean KL: per action dimension with kl_per_action_dim); none = off",
-            positive=True,
-            optional=True,
-        ),
-    )
-    carry_radius: bool = field(
-        default=False,
-        metadata=_meta(
-            "start each policy step's QNTRM at the radius the last one ended with, within [δ₀, δ̄], as a "
-            "classical trust-region method keeps δ between calls; false = δ₀ at every step (the paper)"
-        ),
-    )
     guard_stop: bool = field(
         default=True,
         metadata=_meta(
@@ -212,31 +178,17 @@ class QNTRPOConfig(CommonConfig):
     def algo(self) -> str:
         return "qntrpo"
 
-    def step_options(self, last_radius: float | None) -> QNTRMOptions:
-        """QNTRM's options for a policy step after one that ended at ``last_radius`` (None: the first):
-        with ``carry_radius``, δ₀ is that radius within [δ₀, δ̄]."""
-        opts = self.qntrm_options()
-        if self.carry_radius and last_radius is not None and math.isfinite(last_radius):
-            opts = dataclasses.replace(opts, initial_radius=min(opts.max_radius, max(opts.initial_radius, last_radius)))
-        return opts
-
     def step_guards(self) -> dict[str, Any]:
         """The keyword arguments of :func:`~qntrpo.algos.qntrpo.qntrpo_step` besides QNTRM's options."""
         return {name: getattr(self, name) for name in QNTRPO_STEP_GUARDS}
 
     def _check_relations(self) -> None:
         super()._check_relations()
-        if self.guard_stop and self.inner_kl_limit is None and self.ratio_limit is None and self.state_kl_limit is None:
+        if self.guard_stop and self.inner_kl_limit is None and self.ratio_limit is None:
             raise ConfigError(
                 "guard_stop ends the inner loop at a guard's boundary, and no guard is set: "
-                "set inner_kl_limit (e.g. 0.01), ratio_limit or state_kl_limit, or set guard_stop=False",
-                ("guard_stop", "inner_kl_limit", "ratio_limit", "state_kl_limit"),
-            )
-        if self.ratio_quantile != 1.0 and self.ratio_limit is None:
-            raise ConfigError(
-                f"ratio_quantile={self.ratio_quantile} says which samples the ratio guard bounds, and the ratio "
-                "guard is off: set ratio_limit (e.g. 20) or leave ratio_quantile at 1",
-                ("ratio_quantile", "ratio_limit"),
+                "set inner_kl_limit (e.g. 0.01) or ratio_limit, or set guard_stop=False",
+                ("guard_stop", "inner_kl_limit", "ratio_limit"),
             )
         self.qntrm_options()
 
@@ -294,8 +246,6 @@ def qntrpo_step(
     *,
     inner_kl_limit: float | None = None,
     ratio_limit: float | None = None,
-    ratio_quantile: float = 1.0,
-    state_kl_limit: float | None = None,
     guard_stop: bool = False,
 ) -> PolicyStep:
     """QNTRPO's policy step: QNTRM with ``opts`` on ``problem`` from θ_old (the module docstring).
@@ -306,13 +256,11 @@ def qntrpo_step(
         final_kl_limit: if set, a step whose actual KL exceeds it is scaled back until it does not.
         inner_kl_limit: if set, the inner KL guard: no trial point further than this KL from θ_old.
         ratio_limit: if set (c > 1), the ratio guard: every sample's π_θ/π_old within [1/c, c].
-        ratio_quantile: q ∈ (0, 1]: the ratio guard bounds the q-quantile of |log π_θ/π_old| (1: all samples).
-        state_kl_limit: if set, the per-state guard: every state's KL(π_old ‖ π_θ) within it.
         guard_stop: end the inner loop at the first trial point a guard refuses, landing on the boundary.
     """
     theta0 = problem.theta_old
     landing = ""
-    guard = _guard(problem, inner_kl_limit, ratio_limit, ratio_quantile, state_kl_limit)
+    guard = _guard(problem, inner_kl_limit, ratio_limit)
     stop = _stop_at_guard if guard_stop else None
     result = minimize_qntrm(problem.loss_and_grad, theta0, problem.fisher_at, opts, stop, guard)
     theta, f = result.x, result.fun
@@ -349,39 +297,22 @@ def qntrpo_step(
     return PolicyStep(theta, -f0, -f, kl, accepted, "; ".join(reasons), result.n_cg_iterations, details)
 
 
-KL_GUARD, RATIO_GUARD, STATE_KL_GUARD = "inner KL guard", "inner ratio guard", "per-state KL guard"
-GUARDS = (KL_GUARD, RATIO_GUARD, STATE_KL_GUARD)
+KL_GUARD, RATIO_GUARD = "inner KL guard", "inner ratio guard"
+GUARDS = (KL_GUARD, RATIO_GUARD)
 
 
 class _Guard:
     """QNTRM's guard for the bounds on the distance of a trial point θ from θ_old (module docstring); it
     keeps the last point it refused."""
 
-    def __init__(
-        self,
-        problem: PolicyProblem,
-        inner_kl_limit: float | None,
-        ratio_limit: float | None,
-        ratio_quantile: float = 1.0,
-        state_kl_limit: float | None = None,
-    ):
-        self.problem, self.inner_kl_limit, self.state_kl_limit = problem, inner_kl_limit, state_kl_limit
+    def __init__(self, problem: PolicyProblem, inner_kl_limit: float | None, ratio_limit: float | None):
+        self.problem, self.inner_kl_limit = problem, inner_kl_limit
         self.log_limit = math.inf if ratio_limit is None else math.log(ratio_limit)
-        self.ratio_quantile = ratio_quantile
         self.refused: torch.Tensor | None = None
 
-    def _log_ratio_bound(self, theta: torch.Tensor) -> float:
-        """The largest |log π_θ/π_old| of the samples, or its ``ratio_quantile``-quantile."""
-        distance = self.problem.log_ratio(theta).abs()
-        if self.ratio_quantile >= 1.0:
-            return float(distance.max())
-        return float(torch.quantile(distance.to(torch.float64), self.ratio_quantile))
-
     def reason(self, theta: torch.Tensor) -> str:
-        if self.log_limit < math.inf and not self._log_ratio_bound(theta) <= self.log_limit:
+        if self.log_limit < math.inf and not float(self.problem.log_ratio(theta).abs().max()) <= self.log_limit:
             return RATIO_GUARD
-        if self.state_kl_limit is not None and not float(self.problem.state_kl(theta).max()) <= self.state_kl_limit:
-            return STATE_KL_GUARD
         if self.inner_kl_limit is not None and not self.problem.kl(theta) <= self.inner_kl_limit:
             return KL_GUARD
         return ""
@@ -393,16 +324,10 @@ class _Guard:
         return reason
 
 
-def _guard(
-    problem: PolicyProblem,
-    inner_kl_limit: float | None,
-    ratio_limit: float | None,
-    ratio_quantile: float = 1.0,
-    state_kl_limit: float | None = None,
-) -> _Guard | None:
-    if inner_kl_limit is None and ratio_limit is None and state_kl_limit is None:
+def _guard(problem: PolicyProblem, inner_kl_limit: float | None, ratio_limit: float | None) -> _Guard | None:
+    if inner_kl_limit is None and ratio_limit is None:
         return None
-    return _Guard(problem, inner_kl_limit, ratio_limit, ratio_quantile, state_kl_limit)
+    return _Guard(problem, inner_kl_limit, ratio_limit)
 
 
 def _stop_at_guard(x: torch.Tensor, record: IterationRecord) -> bool:
@@ -463,24 +388,9 @@ class QNTRPO(PolicyOptimizer):
     details_class = QNTRMDetails
     config: QNTRPOConfig
 
-    def __init__(self, *args: Any, **kwargs: Any):
-        super().__init__(*args, **kwargs)
-        self.radius: float | None = None  # where the last policy step's QNTRM ended (for carry_radius)
-
     def policy_step(self, problem: SurrogateProblem) -> PolicyStep:
         cfg = self.config
-        step = qntrpo_step(problem, cfg.step_options(self.radius), **cfg.step_guards())
-        if math.isfinite(step.details.final_radius):
-            self.radius = step.details.final_radius
-        return step
-
-    def state_dict(self) -> dict[str, Any]:
-        return {**super().state_dict(), "radius": self.radius}
-
-    def load_state_dict(self, state: dict[str, Any], trusted: bool = False) -> None:
-        super().load_state_dict(state, trusted)
-        radius = state.get("radius")
-        self.radius = None if radius is None else float(radius)
+        return qntrpo_step(problem, cfg.qntrm_options(), **cfg.step_guards())
 
 
 ALGORITHM = Algorithm(

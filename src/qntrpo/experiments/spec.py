@@ -271,9 +271,9 @@ def _expand_grids(algos: dict[str, dict[str, Any]], hyper: set[str]) -> dict[str
     return out
 
 
-def _strip_retired(raw: dict[str, Any], path: Path, to_run: bool) -> None:
+def _strip_retired(raw: dict[str, Any], path: Path, to_run: bool) -> dict[str, Any]:
     """Remove the retired settings (:data:`~qntrpo.rl.config.RETIRED`) from every level of ``raw``, refusing
-    them first if the spec is to run and one is not at its off value."""
+    them first if the spec is to run and one is not at its off value; those that were not, to read it."""
     mappings = [raw]
     for key in ("envs", "algos"):
         if isinstance(raw.get(key), dict):
@@ -291,6 +291,7 @@ def _strip_retired(raw: dict[str, Any], path: Path, to_run: bool) -> None:
     for mapping in mappings:
         for key in RETIRED:
             mapping.pop(key, None)
+    return in_use
 
 
 def _seeds(value: Any, where: str) -> list[int]:
@@ -329,7 +330,7 @@ def load_spec(path: str | Path, to_run: bool = True) -> Spec:
         raise ConfigError(f"spec {path} is not valid YAML: {str(exc).splitlines()[0]}") from None
     if not isinstance(raw, dict):
         raise ConfigError(f"spec {path} must be a YAML mapping with keys envs, algos, seeds")
-    _strip_retired(raw, path, to_run)
+    retired = _strip_retired(raw, path, to_run)  # only a spec read, never run, may carry them
     hyper = _all_hyperparameters()
     _check_keys(raw, f"spec {path}", {"envs", "algos", "seeds"} | REPORT_KEYS | CELL_KEYS | SWEEP_KEYS | hyper)
     envs = _as_mapping(raw.get("envs"), "envs")
@@ -401,7 +402,7 @@ def load_spec(path: str | Path, to_run: bool = True) -> Spec:
                 given = {k: v for k, v in merged.items() if k in accepted}
                 try:
                     params = resolve(preset, algo, env, given)
-                    CONFIGS[algo].from_dict(params)
+                    CONFIGS[algo].from_dict({**params, **retired}, retired="ignore" if retired else "refuse")
                 except ConfigError as exc:  # a spec names its settings by their keys, not by their flags
                     raise ConfigError(f"spec {path}, {env}/{label}: {exc}") from None
             else:  # a peer keeps its own (rl-zoo) settings; only its label's own keys override them

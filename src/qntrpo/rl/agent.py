@@ -517,10 +517,12 @@ class PolicyOptimizer:
             # Where the saved run sampled (n_workers, ray_address) is not the model's: loaded, it samples here.
             outcome = set(target.config_class.outcome_fields())
             saved = saved_hyperparameters(algo, state["config"])
-            config = {key: value for key, value in saved.items() if key in outcome}
-            agent = target(state["env_id"], seed=int(state["seed"]), **config)
+            retired = retired_settings(state["config"])  # such a model evaluates; it refuses to train on
+            values = {key: value for key, value in saved.items() if key in outcome}
+            config = target.config_class.from_dict({**values, **retired}, retired="ignore")
+            agent = target(state["env_id"], seed=int(state["seed"]), config=config)
             agent.load_state_dict(state, trusted)
-            agent.retired_settings = retired_settings(state["config"])  # evaluates; refuses to train on
+            agent.retired_settings = retired
             agent.final_only = bool(state.get("final_only"))  # a final policy (pack --final): no training state
         except (KeyError, RuntimeError, TypeError, ValueError) as exc:
             if isinstance(exc, ConfigError):

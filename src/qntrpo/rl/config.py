@@ -34,25 +34,29 @@ from ..validation import range_problem
 
 @dataclass(frozen=True)
 class Retired:
-    """A setting this qntrpo no longer has: the value at which it changed nothing, and the study whose
-    result retired it (its report stays as the record)."""
+    """A setting this qntrpo no longer has: the value at which it changed nothing, the study whose result
+    retired it (its report stays as the record), and the last commit that has it (and reruns that study)."""
 
     off: Any
     study: str
+    commit: str
 
 
-# The options of experiments the project's own results rejected. They came and went before 0.2.0 was
-# released; commit 2b650ba is the last that has them (and reruns those studies). A saved run or spec that
-# sets one at its ``off`` value loads as if it did not; any other value is refused where it would change
-# what runs (resume, a sweep), and ignored where it cannot (evaluating or reporting a finished run). See
+# The options of experiments the project's own results rejected. A saved run or spec that sets one at its
+# ``off`` value loads as if it did not; any other value is refused where it would change what runs (resume,
+# a sweep), and ignored where it cannot (evaluating or reporting a finished run). See
 # :meth:`CommonConfig.from_dict`.
-LAST_COMMIT_WITH_RETIRED = "2b650ba"
 RETIRED: dict[str, Retired] = {
-    "surrogate_clip": Retired(None, "docs/results/ablation-clip-1m (the clipped surrogate: no gain)"),
-    "trust_region": Retired("norm", "docs/design.md (the appendix's ΔᵀFΔ ≤ δ and ½ΔᵀFΔ ≤ δ, never better)"),
-    "holdout_fraction": Retired(0.0, "docs/results/fair-screen (the held-out stop lost to the guard stop)"),
-    "log_std_step": Retired("qntrm", "docs/results/log-std-trpo-1m (TRPO's log-std step: no gain)"),
-    "entropy_drop_limit": Retired(None, "docs/results/entropy-bound-1m (the entropy bound: no gain)"),
+    "surrogate_clip": Retired(None, "docs/results/ablation-clip-1m (the clipped surrogate: no gain)", "2b650ba"),
+    "trust_region": Retired("norm", "docs/design.md (the appendix's ΔᵀFΔ ≤ δ and ½ΔᵀFΔ ≤ δ, never better)", "2b650ba"),
+    "holdout_fraction": Retired(0.0, "docs/results/fair-screen (the held-out stop lost to the guard stop)", "2b650ba"),
+    "log_std_step": Retired("qntrm", "docs/results/log-std-trpo-1m (TRPO's log-std step: no gain)", "2b650ba"),
+    "entropy_drop_limit": Retired(None, "docs/results/entropy-bound-1m (the entropy bound: no gain)", "2b650ba"),
+    "ratio_quantile": Retired(
+        1.0, "docs/results/step-confirm-1m (the ratio guard on the 99th percentile: rejected)", "6f196ce"
+    ),
+    "state_kl_limit": Retired(None, "docs/results/step-screen (the per-state KL guard: no gain)", "6f196ce"),
+    "carry_radius": Retired(False, "docs/results/step-screen (the radius carried between steps: no gain)", "6f196ce"),
 }
 
 
@@ -72,10 +76,13 @@ def retired_settings(values: dict[str, Any]) -> dict[str, Any]:
 
 def retired_message(settings: dict[str, Any]) -> str:
     """One line naming each retired setting in use, the study that retired it, and what still works."""
-    named = "; ".join(f"{key}={value!r} (retired: {RETIRED[key].study})" for key, value in settings.items())
+    named = "; ".join(
+        f"{key}={value!r} (retired: {RETIRED[key].study}; qntrpo at commit {RETIRED[key].commit} has it)"
+        for key, value in settings.items()
+    )
     return (
         f"{named}: this qntrpo no longer has that option, so it cannot train with it; such a run still "
-        f"evaluates and reports, and qntrpo at commit {LAST_COMMIT_WITH_RETIRED} reruns it"
+        "evaluates and reports, and the commit named reruns it"
     )
 
 
@@ -252,11 +259,13 @@ class CommonConfig:
     def algo(self) -> str:
         raise NotImplementedError
 
-    def validate(self) -> None:
-        """Raise :class:`ConfigError` for the first invalid field."""
+    def validate(self, relations: bool = True) -> None:
+        """Raise :class:`ConfigError` for the first invalid field, then (``relations``) for the first
+        combination of fields that cannot run together."""
         for f in fields(self):
             _check_field(f, getattr(self, f.name))
-        self._check_relations()
+        if relations:
+            self._check_relations()
 
     def _check_relations(self) -> None:
         if self.batch_size < self.n_envs:
@@ -312,7 +321,9 @@ class CommonConfig:
 
         A retired setting (:data:`RETIRED`) at its ``off`` value is dropped; at another value it is refused
         (``retired="refuse"``: it would change what runs) or dropped too (``retired="ignore"``: to read a
-        finished run's settings, which evaluating or reporting it does not need)."""
+        finished run's settings, which evaluating or reporting it does not need). Dropped at another value,
+        it may have been what the other settings' relations relied on (the guard that ``guard_stop``
+        stops at), so those are not checked then: such a config reads a run, it never trains one."""
         in_use = retired_settings(values)
         if in_use and retired == "refuse":
             raise ConfigError(retired_message(in_use))
@@ -325,7 +336,7 @@ class CommonConfig:
                 raise ConfigError(_unknown_key_message(key, cls))
             kwargs[key] = coerce(known[key], raw)
         config = cls(**kwargs)
-        config.validate()
+        config.validate(relations=not in_use)
         return config
 
 

@@ -167,11 +167,6 @@ class SurrogateProblem(Surrogate):
             kl = self.dist.kl(self.old_params, self._batch_params(theta)).mean()
             return float(kl) * self.kl_scale
 
-    def state_kl(self, theta: torch.Tensor) -> torch.Tensor:
-        """KL(π_old(·|s) ‖ π_θ(·|s)) of every state of the batch (times ``kl_scale``, as :meth:`kl`)."""
-        with torch.no_grad():
-            return self.dist.kl(self.old_params, self._batch_params(theta)) * self.kl_scale
-
     def log_ratio(self, theta: torch.Tensor) -> torch.Tensor:
         """log π_θ(a_i|s_i) − log π_old(a_i|s_i) for every sample."""
         with torch.no_grad():
