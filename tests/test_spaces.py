@@ -127,6 +127,31 @@ def test_qntrpo_steps_within_its_kl_bound_and_resumes_exactly_on_images_dicts_an
     resumed.close()
 
 
+def test_float32_fisher_products_of_a_convolutional_policy_change_its_step_by_less_than_1e_4():
+    """--fisher-precision float32 holds for torch.func's products as for the analytic ones: the encoder, its
+    observations and the product's arithmetic in float32, the step within 1e-4 of the float64 one."""
+    from qntrpo.algos.qntrpo import QNTRPOConfig, qntrpo_step
+
+    layout = ObservationLayout(gym.make("CueImageSmall-v0").observation_space)
+    torch.manual_seed(0)
+    policy = CategoricalPolicy(layout.dim, 3, (16,), head_gain=1.0, encoder=Encoder(layout))
+    obs = (torch.rand(400, layout.dim) < 0.2).double()  # MinAtar's planes: 0 or 1
+    with torch.no_grad():
+        actions = torch.distributions.Categorical(logits=policy(obs)[0]).sample().double()
+    advantages = torch.randn(400, dtype=torch.float64)
+    p64, p32 = (
+        SurrogateProblem(policy, obs, actions, advantages, fisher_dtype=d) for d in (torch.float64, torch.float32)
+    )
+    assert not p32.analytic  # an encoder: torch.func's products
+    theta = p64.theta_old + 0.01 * torch.randn_like(p64.theta_old)
+    v = torch.randn_like(theta)
+    f64, f32 = p64.fisher_at(theta)(v), p32.fisher_at(theta)(v)
+    assert f32.dtype == torch.float64 and 0 < (f32 - f64).norm() <= 1e-5 * f64.norm()
+    config = QNTRPOConfig()
+    a, b = (qntrpo_step(p, config.qntrm_options(), **config.step_guards()).theta for p in (p64, p32))
+    assert (a - b).norm() <= 1e-4 * (a - p64.theta_old).norm()
+
+
 def test_worker_processes_give_the_in_process_samplers_transitions_with_a_convolutional_policy():
     layout = ObservationLayout(gym.make("CueImageSmall-v0").observation_space)
     torch.manual_seed(0)

@@ -88,7 +88,7 @@ class SurrogateProblem(Surrogate):
         fisher_fraction: fraction of the batch used for F·v (1.0 = all; e.g. 0.2 for a cheaper product).
         generator: RNG for the Fisher sub-sample.
         analytic: use the hand-written Fisher product when the policy supports it (default True).
-        fisher_dtype: arithmetic precision of the analytic Fisher product (default float64).
+        fisher_dtype: arithmetic precision of the Fisher product (default float64).
         entropy_coef: c ≥ 0 of an entropy bonus: f = −(L + c·H̄(π_θ)), H̄ the batch-mean entropy. 0 (default):
             the paper's f = −L.
         kl_scale: a factor on the KL and its Fisher: 1/A (with A action dimensions) makes D̄_KL the mean KL
@@ -200,22 +200,24 @@ class SurrogateProblem(Surrogate):
         return lambda v: scale * product(v)
 
     def fisher_autodiff(self, theta: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
-        """v ↦ F(θ)·v by ``torch.func`` Jacobian products (any policy module)."""
-        theta = theta.detach()
-        obs = self.fisher_obs
+        """v ↦ F(θ)·v by ``torch.func`` Jacobian products (any policy module), in ``fisher_dtype``: the
+        parameters, the observations and the product's arithmetic in that precision, the result in θ's."""
+        dtype = self.fisher_dtype
+        point = theta.detach().to(dtype)
+        obs = self.fisher_obs.to(dtype)
         n = obs.shape[0]
 
         def params_of(t: torch.Tensor) -> tuple[torch.Tensor, ...]:
             return self._dist_params(t, obs)
 
-        outputs, pullback = vjp(params_of, theta)[:2]  # no auxiliary output: (outputs, pullback)
+        outputs, pullback = vjp(params_of, point)[:2]  # no auxiliary output: (outputs, pullback)
         params = tuple(p.detach() for p in outputs)
 
         def product(v: torch.Tensor) -> torch.Tensor:
             self.n_fvp += 1
-            tangent = jvp(params_of, (theta,), (v,))[1]
+            tangent = jvp(params_of, (point,), (v.to(dtype),))[1]
             (out,) = pullback(self.dist.fisher_weight(params, tangent, n))
-            return out
+            return out.to(theta.dtype)
 
         return product
 
