@@ -1,7 +1,6 @@
 """The RL engine: distributions, Fisher products, GAE, the sampler's episode edges, and the two policy steps."""
 
 import math
-import re
 
 import numpy as np
 import pytest

@@ -162,3 +162,32 @@ def test_the_fisher_product_of_an_mlp_policy_is_the_analytic_one_and_equals_back
     product = problem.fisher_at(theta)(v)
     assert product.dtype == torch.float64 and problem.n_fvp == 1
     torch.testing.assert_close(product, exact, rtol=1e-4, atol=1e-6 * float(exact.abs().max()))
+
+
+@pytest.mark.parametrize("algorithm", ["sb3-trpo", "sb3-qntrpo"])
+def test_the_peers_read_a_small_image_through_the_engines_encoder_and_learn_its_cue(algorithm):
+    """SB3's NatureCNN cannot read a 10×10 image: the peers take the engine's encoder, one for the actor and
+    one for the critic, and learn the cue task from it."""
+    from qntrpo.experiments.peer import peer_class, policy_for
+
+    policy, kwargs, normalized = policy_for("CueImageSmall-v0")
+    assert (policy, normalized) == ("CnnPolicy", False)  # pixels scaled, not running-normalised
+    model = peer_class(algorithm)(policy, "CueImageSmall-v0", n_steps=256, seed=0, device="cpu", policy_kwargs=kwargs)
+    actor, critic = model.policy.pi_features_extractor, model.policy.vf_features_extractor
+    assert actor is not critic
+    assert [tuple(p.shape) for p in actor.parameters()] == [(16, 4, 3, 3), (16,)]  # the engine's 16 3×3 filters
+    assert [tuple(p.shape) for p in model.policy.mlp_extractor.policy_net.parameters()][::2] == [(64, 1024), (64, 64)]
+    model.learn(2048)
+    mean, _ = evaluate_policy(model, gym.make("CueImageSmall-v0"), n_eval_episodes=10, deterministic=True)
+    assert mean >= 0.9 * 8, mean
+
+
+def test_the_peers_take_minatar_images_and_refuse_what_they_cannot_read_in_one_line():
+    from qntrpo.experiments.peer import policy_for
+
+    assert policy_for("Hopper-v5")[:1] + policy_for("Hopper-v5")[2:] == ("MlpPolicy", True)
+    with pytest.raises(ConfigError, match=r"CueDict-v0 observes Dict.*MultiInputPolicy") as raised:
+        policy_for("CueDict-v0")
+    assert "\n" not in str(raised.value)
+    pytest.importorskip("minatar")
+    assert policy_for("MinAtar/Breakout-v1")[0] == "CnnPolicy"  # 10×10×4 bool planes, stored channels last

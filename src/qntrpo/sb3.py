@@ -38,7 +38,7 @@ from stable_baselines3.common.distributions import (
 )
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.preprocessing import preprocess_obs
-from stable_baselines3.common.torch_layers import FlattenExtractor, MlpExtractor
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor, MlpExtractor
 from stable_baselines3.common.utils import explained_variance
 from torch import nn
 from torch.func import functional_call
@@ -48,7 +48,46 @@ from .algos.qntrpo import QNTRPO_STEP_SETTINGS, QNTRMDetails, QNTRPOConfig, qntr
 from .errors import ConfigError
 from .rl.fisher import ACTIVATIONS, mlp_fisher
 from .rl.objective import Surrogate
+from .rl.policies import cnn
 from .rl.presets import resolve
+from .rl.spaces import ImagePart, channels_last, is_image
+
+
+class ImageEncoder(BaseFeaturesExtractor):
+    """The engine's convolutional encoder (:func:`qntrpo.rl.policies.cnn`) as an SB3 features extractor, in
+    float32: SB3's Nature-CNN from 36 pixels a side, one layer of 16 3×3 filters below, where SB3's own
+    ``NatureCNN`` cannot read the image (MinAtar's 10×10 planes). An image stored height × width × channels
+    is read as such (SB3 transposes only ``uint8`` images); SB3 has already scaled ``uint8`` pixels to [0, 1].
+    Pass it as ``policy_kwargs=image_policy_kwargs()`` with ``CnnPolicy``."""
+
+    def __init__(self, observation_space: spaces.Box):
+        if not is_image(observation_space):
+            raise ConfigError(
+                f"ImageEncoder reads a 3-D uint8 or bool Box, not {observation_space}: "
+                "use MlpPolicy or MultiInputPolicy"
+            )
+        shape = tuple(int(n) for n in observation_space.shape)
+        part = ImagePart(0, shape, channels_last(shape), 1.0)  # type: ignore[arg-type]  # a 3-D Box: 3 entries
+        net, features = cnn(part)
+        super().__init__(observation_space, features)
+        self.channels_last = part.channels_last
+        self.cnn = net.float()
+
+    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+        if self.channels_last:
+            observations = observations.permute(0, 3, 1, 2)
+        return self.cnn(observations)
+
+
+def image_policy_kwargs() -> dict[str, Any]:
+    """``CnnPolicy``'s ``policy_kwargs`` for the engine's image policy: its encoder (:class:`ImageEncoder`), one
+    for the actor and one for the critic, each followed by the engine's two tanh layers of 64."""
+    return {
+        "features_extractor_class": ImageEncoder,
+        "share_features_extractor": False,
+        "net_arch": {"pi": [64, 64], "vf": [64, 64]},
+        "activation_fn": nn.Tanh,
+    }
 
 
 class _Distribution(nn.Module):

@@ -91,6 +91,33 @@ def _vec_env(env_id: str, n_envs: int, seed: int):
     return make_vec_env(env_id, n_envs=n_envs, seed=seed)
 
 
+def policy_for(env_id: str) -> tuple[str, dict[str, Any], bool]:
+    """The SB3 policy a peer trains on ``env_id``, its ``policy_kwargs`` and whether VecNormalize normalises
+    the observations: ``MlpPolicy`` on a flat Box, normalised; on an image (a 3-D ``uint8`` or ``bool``
+    Box), ``CnnPolicy`` with the engine's encoder (:func:`qntrpo.sb3.image_policy_kwargs`), the pixels scaled
+    and not normalised, as the engine reads them. Any other space is refused in one line, before any work."""
+    import gymnasium as gym
+
+    from ..rl.envs import check_env_id
+    from ..rl.spaces import is_image
+
+    check_env_id(env_id)  # a namespaced id (MinAtar/Breakout-v1) registers its package's envs
+    env = gym.make(env_id)
+    space = env.observation_space
+    env.close()
+    if is_image(space):
+        from ..sb3 import image_policy_kwargs
+
+        return "CnnPolicy", image_policy_kwargs(), False
+    if isinstance(space, gym.spaces.Box) and len(space.shape) == 1:
+        return "MlpPolicy", {}, True
+    raise ConfigError(
+        f"the sb3 peers train on a flat Box or an image observation, and {env_id} observes {space}: "
+        "train qntrpo.sb3.QNTRPO with MultiInputPolicy yourself, or wrap the env "
+        "(gymnasium.wrappers.FlattenObservation)"
+    )
+
+
 def _save_state(model, vecnorm, directory: Path, stem: str) -> None:
     import io as _io
     import pickle
@@ -203,13 +230,18 @@ def main(argv: list[str] | None = None) -> int:
     from ..rl.agent import machine, versions
 
     torch.set_num_threads(1)
+    try:
+        policy, policy_kwargs, norm_obs = policy_for(args.env)
+    except ConfigError as exc:
+        print(f"error: {exc.for_cli()}", file=sys.stderr)
+        return 2
     params = zoo_hyperparameters(args.env)
     params.update({k: v for k, v in vars(args).items() if k in ZOO_MUJOCO and v is not None})
     params.update(step)
     checkpoints = run.checkpoint_dir
     rows: list[dict[str, Any]] = []
     n_envs = params.pop("n_envs")
-    train_env = VecNormalize(_vec_env(args.env, n_envs, args.seed), gamma=params["gamma"])
+    train_env = VecNormalize(_vec_env(args.env, n_envs, args.seed), norm_obs=norm_obs, gamma=params["gamma"])
     latest = checkpoints / "latest.zip"
     if args.resume and latest.exists():
         import pickle
@@ -224,7 +256,9 @@ def main(argv: list[str] | None = None) -> int:
         run.path.mkdir(parents=True, exist_ok=True)
         # sb3-qntrpo's step: the paper's, with the spec's settings on top, as experiments/sb3.yaml measured it
         preset = {"preset": "paper"} if args.algo == "sb3-qntrpo" else {}
-        model = peer_class(args.algo)("MlpPolicy", train_env, seed=args.seed, device="cpu", **preset, **params)
+        model = peer_class(args.algo)(
+            policy, train_env, seed=args.seed, device="cpu", policy_kwargs=policy_kwargs, **preset, **params
+        )
         params.update(getattr(model, "qntrm_settings", {}))  # sb3-qntrpo records every step setting
         atomic_write_json(
             run.config_path,
@@ -234,7 +268,13 @@ def main(argv: list[str] | None = None) -> int:
                 "env_id": args.env,
                 "seed": args.seed,
                 "total_steps": args.total_steps,
-                "hyperparameters": {"n_envs": n_envs, **params, "normalize": True},
+                "hyperparameters": {
+                    "n_envs": n_envs,
+                    **params,
+                    "policy": policy,
+                    "normalize": True,  # VecNormalize: the rewards scaled, and the observations unless images
+                    "normalize_obs": norm_obs,
+                },
                 "versions": {**versions(), "sb3_contrib": sys.modules["sb3_contrib"].__version__},
                 "machines": [machine()],
                 "command": sys.argv,

@@ -47,7 +47,7 @@ def is_image(space: gym.Space[Any]) -> bool:
     return isinstance(space, gym.spaces.Box) and len(space.shape) == 3 and space.dtype in (np.uint8, np.bool_)
 
 
-def _channels_last(shape: tuple[int, ...]) -> bool:
+def channels_last(shape: tuple[int, ...]) -> bool:
     """HWC unless the first axis is the short one (CHW, as PyTorch and SB3's transposed images store it)."""
     return not (shape[0] <= 4 < shape[-1])
 
@@ -86,7 +86,7 @@ class ObservationLayout:
                 scale = 1.0 / 255.0 if part.dtype == np.uint8 else 1.0
                 assert isinstance(part, gym.spaces.Box)
                 h, w, c = (int(n) for n in part.shape)
-                images.append(ImagePart(offset, (h, w, c), _channels_last((h, w, c)), scale))
+                images.append(ImagePart(offset, (h, w, c), channels_last((h, w, c)), scale))
             offset += int(gym.spaces.flatdim(part))
         self.images: tuple[ImagePart, ...] = tuple(images)
         self.scale = np.ones(self.dim)  # the fixed scale of each entry; running normalisation where it is NaN
