@@ -182,7 +182,7 @@ def test_the_peers_read_a_small_image_through_the_engines_encoder_and_learn_its_
     assert mean >= 0.9 * 8, mean
 
 
-def test_the_peers_take_minatar_images_and_refuse_what_they_cannot_read_in_one_line():
+def test_minatar_ids_take_cnnpolicy_in_the_peers_and_the_class_and_other_spaces_are_refused_in_one_line():
     from qntrpo.experiments.peer import policy_for
 
     assert policy_for("Hopper-v5")[:1] + policy_for("Hopper-v5")[2:] == ("MlpPolicy", True)
@@ -191,3 +191,7 @@ def test_the_peers_take_minatar_images_and_refuse_what_they_cannot_read_in_one_l
     assert "\n" not in str(raised.value)
     pytest.importorskip("minatar")
     assert policy_for("MinAtar/Breakout-v1")[0] == "CnnPolicy"  # 10×10×4 bool planes, stored channels last
+    from qntrpo.sb3 import image_policy_kwargs
+
+    model = QNTRPO("CnnPolicy", "MinAtar/Breakout-v1", policy_kwargs=image_policy_kwargs(), device="cpu")
+    assert model.observation_space.shape == (10, 10, 4)  # the class registers MinAtar's ids, as the engine does

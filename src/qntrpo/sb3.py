@@ -46,6 +46,7 @@ from torch.nn import functional as F
 
 from .algos.qntrpo import QNTRPO_STEP_SETTINGS, QNTRMDetails, QNTRPOConfig, qntrpo_step
 from .errors import ConfigError
+from .rl.envs import check_env_id
 from .rl.fisher import ACTIVATIONS, mlp_fisher
 from .rl.objective import Surrogate
 from .rl.policies import cnn
@@ -250,6 +251,8 @@ class QNTRPO(TRPO):
         self.qntrm_settings = {name: value for name, value in resolved.items() if name in QNTRPO_STEP_SETTINGS}
         config = self._config(kwargs.get("cg_damping", 0.1), kwargs.get("cg_max_steps", 15))  # bad input first
         self.qntrm_settings = {name: getattr(config, name) for name in QNTRPO_STEP_SETTINGS}  # every one, resolved
+        if isinstance(env, str):  # a namespaced id (MinAtar/Breakout-v1) registers its package's envs first
+            check_env_id(env)
         super().__init__(policy, env, **kwargs)
 
     def _setup_model(self) -> None:
