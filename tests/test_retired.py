@@ -31,7 +31,7 @@ def test_no_retired_setting_is_an_option_any_more():
     [
         {"entropy_drop_limit": 0.002},
         # the per-state guard was this run's only guard: without it, guard_stop would have none to stop at
-        {"state_kl_limit": 0.2, "ratio_limit": None},
+        {"state_kl_limit": 0.2, "ratio_limit": None, "inner_kl_limit": None},
     ],
     ids=["entropy-bound", "per-state-guard"],
 )
@@ -65,17 +65,24 @@ def test_a_run_trained_with_a_retired_setting_evaluates_and_reports_but_does_not
 
 
 @pytest.mark.parametrize(
-    "name, setting, study",
+    "text, setting, study",
     [
-        ("entropy-bound-1m", "entropy_drop_limit=0.002", "entropy-bound-1m"),
-        # a line whose only guard was the per-state one: read without it, its guard_stop has none
-        ("step-screen", "state_kl_limit=0.2", "step-screen"),
+        ((EXPERIMENTS / "entropy-bound-1m.yaml").read_text(), "entropy_drop_limit=0.002", "entropy-bound-1m"),
+        # a line whose only guard was the per-state one: read without it, its guard_stop has none to stop at
+        (
+            "envs: [CartPole-v1]\nalgos: {statekl: {algo: qntrpo, state_kl_limit: 0.2, ratio_limit: null, "
+            "inner_kl_limit: null}}\nseeds: 1\ntotal_steps: 256\n",
+            "state_kl_limit=0.2",
+            "step-screen",
+        ),
     ],
+    ids=["entropy-bound-1m", "per-state-guard"],
 )
-def test_a_spec_of_a_retired_study_reports_but_does_not_sweep(tmp_path, capsys, name, setting, study):
-    spec = EXPERIMENTS / f"{name}.yaml"
+def test_a_spec_of_a_retired_study_reports_but_does_not_sweep(tmp_path, capsys, text, setting, study):
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(text)
     key = setting.split("=")[0]
-    assert any(key in line for line in spec.read_text().splitlines() if not line.startswith("#"))
+    assert any(key in line for line in text.splitlines() if not line.startswith("#"))
     assert load_spec(spec, to_run=False).cells  # its report reads it
     retired = re.escape(f"{setting} (retired: docs/results/{study}")
     with pytest.raises(ConfigError, match=retired):

@@ -183,6 +183,9 @@ def test_the_peers_read_a_small_image_through_the_engines_encoder_and_learn_its_
 
 
 def test_minatar_ids_take_cnnpolicy_in_the_peers_and_the_class_and_other_spaces_are_refused_in_one_line():
+    import subprocess
+    import sys
+
     from qntrpo.experiments.peer import policy_for
 
     assert policy_for("Hopper-v5")[:1] + policy_for("Hopper-v5")[2:] == ("MlpPolicy", True)
@@ -190,8 +193,41 @@ def test_minatar_ids_take_cnnpolicy_in_the_peers_and_the_class_and_other_spaces_
         policy_for("CueDict-v0")
     assert "\n" not in str(raised.value)
     pytest.importorskip("minatar")
+    # In a fresh process, where nothing has registered MinAtar's ids yet: the class does, as the engine does.
+    code = (
+        "from qntrpo.sb3 import QNTRPO, image_policy_kwargs\n"
+        "model = QNTRPO('CnnPolicy', 'MinAtar/Breakout-v1', policy_kwargs=image_policy_kwargs(), device='cpu')\n"
+        "print(model.observation_space.shape, model.policy.pi_features_extractor.cnn[0].in_channels)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0 and out.stdout.split() == ["(10,", "10,", "4)", "4"], out.stdout + out.stderr
     assert policy_for("MinAtar/Breakout-v1")[0] == "CnnPolicy"  # 10×10×4 bool planes, stored channels last
-    from qntrpo.sb3 import image_policy_kwargs
 
-    model = QNTRPO("CnnPolicy", "MinAtar/Breakout-v1", policy_kwargs=image_policy_kwargs(), device="cpu")
-    assert model.observation_space.shape == (10, 10, 4)  # the class registers MinAtar's ids, as the engine does
+
+def test_the_image_encoder_reads_sb3s_transposed_pixels_channels_first():
+    """SB3 turns a uint8 image of height × width × channels into channels first before the extractor sees it;
+    with 6 channels the engine's own rule (the short axis first means channels first) would misread it."""
+    from qntrpo.sb3 import image_policy_kwargs
+    from qntrpo_test_envs import _CueEnv
+
+    env = _CueEnv("image", size=10, channels=6)
+    model = QNTRPO("CnnPolicy", env, policy_kwargs=image_policy_kwargs(), device="cpu")
+    assert model.observation_space.shape == (6, 10, 10)  # VecTransposeImage's
+    assert model.policy.pi_features_extractor.cnn[0].in_channels == 6
+
+
+def test_a_model_saved_with_a_retired_setting_loads_and_predicts_but_does_not_train(tmp_path):
+    QNTRPO("MlpPolicy", "Pendulum-v1", device="cpu", carry_radius=False)  # at its off value: as if unset
+    with pytest.raises(ConfigError, match=r"carry_radius=True \(retired: docs/results/step-screen") as raised:
+        QNTRPO("MlpPolicy", "Pendulum-v1", device="cpu", carry_radius=True)
+    assert "\n" not in str(raised.value)
+    model = QNTRPO("MlpPolicy", "Pendulum-v1", n_steps=256, device="cpu", seed=0)
+    # As a model saved before the per-state guard was retired, with it as its only guard.
+    model.qntrm_settings.update(state_kl_limit=0.2, ratio_limit=None, inner_kl_limit=None)
+    model.save(tmp_path / "old.zip")
+    loaded = QNTRPO.load(tmp_path / "old.zip", env=gym.make("Pendulum-v1"), device="cpu")
+    assert loaded.retired_settings == {"state_kl_limit": 0.2}
+    obs = np.zeros((1, 3), dtype=np.float32)
+    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
+    with pytest.raises(ConfigError, match=r"cannot train this model on: state_kl_limit=0\.2"):
+        loaded.learn(256)

@@ -37,7 +37,7 @@ from stable_baselines3.common.distributions import (
     kl_divergence,
 )
 from stable_baselines3.common.policies import ActorCriticPolicy
-from stable_baselines3.common.preprocessing import preprocess_obs
+from stable_baselines3.common.preprocessing import is_image_space, preprocess_obs
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor, MlpExtractor
 from stable_baselines3.common.utils import explained_variance
 from torch import nn
@@ -46,6 +46,7 @@ from torch.nn import functional as F
 
 from .algos.qntrpo import QNTRPO_STEP_SETTINGS, QNTRMDetails, QNTRPOConfig, qntrpo_step
 from .errors import ConfigError
+from .rl.config import RETIRED, retired_message, retired_settings
 from .rl.envs import check_env_id
 from .rl.fisher import ACTIVATIONS, mlp_fisher
 from .rl.objective import Surrogate
@@ -57,9 +58,11 @@ from .rl.spaces import ImagePart, channels_last, is_image
 class ImageEncoder(BaseFeaturesExtractor):
     """The engine's convolutional encoder (:func:`qntrpo.rl.policies.cnn`) as an SB3 features extractor, in
     float32: SB3's Nature-CNN from 36 pixels a side, one layer of 16 3×3 filters below, where SB3's own
-    ``NatureCNN`` cannot read the image (MinAtar's 10×10 planes). An image stored height × width × channels
-    is read as such (SB3 transposes only ``uint8`` images); SB3 has already scaled ``uint8`` pixels to [0, 1].
-    Pass it as ``policy_kwargs=image_policy_kwargs()`` with ``CnnPolicy``."""
+    ``NatureCNN`` cannot read the image (MinAtar's 10×10 planes). SB3 hands over its own images (``uint8``
+    with bounds 0–255) channels first and scaled to [0, 1] (``VecTransposeImage``, ``preprocess_obs``);
+    other planes, such as MinAtar's ``bool`` ones, come as the env stores them, read as the engine reads
+    them (height × width × channels unless the first axis is the short one). Pass it as
+    ``policy_kwargs=image_policy_kwargs()`` with ``CnnPolicy``."""
 
     def __init__(self, observation_space: spaces.Box):
         if not is_image(observation_space):
@@ -68,7 +71,8 @@ class ImageEncoder(BaseFeaturesExtractor):
                 "use MlpPolicy or MultiInputPolicy"
             )
         shape = tuple(int(n) for n in observation_space.shape)
-        part = ImagePart(0, shape, channels_last(shape), 1.0)  # type: ignore[arg-type]  # a 3-D Box: 3 entries
+        last = False if is_image_space(observation_space) else channels_last(shape)
+        part = ImagePart(0, shape, last, 1.0)  # type: ignore[arg-type]  # a 3-D Box: three axes
         net, features = cnn(part)
         super().__init__(observation_space, features)
         self.channels_last = part.channels_last
@@ -242,13 +246,13 @@ class QNTRPO(TRPO):
     """
 
     def __init__(self, policy: Any, env: Any, *, preset: str | None = None, **kwargs: Any):
-        step = {name: kwargs.pop(name) for name in list(kwargs) if name in QNTRPO_STEP_SETTINGS}
+        step = {name: kwargs.pop(name) for name in list(kwargs) if name in QNTRPO_STEP_SETTINGS or name in RETIRED}
         try:
             resolved = resolve(preset, "qntrpo", "any", step)
         except ConfigError as exc:
             raise ConfigError(f"qntrpo.sb3.QNTRPO: {exc}", exc.names) from None
         self.preset = preset
-        self.qntrm_settings = {name: value for name, value in resolved.items() if name in QNTRPO_STEP_SETTINGS}
+        self.qntrm_settings = {k: v for k, v in resolved.items() if k in QNTRPO_STEP_SETTINGS or k in RETIRED}
         config = self._config(kwargs.get("cg_damping", 0.1), kwargs.get("cg_max_steps", 15))  # bad input first
         self.qntrm_settings = {name: getattr(config, name) for name in QNTRPO_STEP_SETTINGS}  # every one, resolved
         if isinstance(env, str):  # a namespaced id (MinAtar/Breakout-v1) registers its package's envs first
@@ -259,25 +263,36 @@ class QNTRPO(TRPO):
         """sb3-contrib's, then the step's settings as the validated config ``train()`` uses (``__init__``
         checked them before SB3 built anything; ``load`` sets up here after restoring ``qntrm_settings``)."""
         super()._setup_model()
-        self.qntrm_config = self._config(self.cg_damping, self.cg_max_steps)
+        # A model saved with a setting since retired (RETIRED) loads, predicts and evaluates; train() refuses.
+        self.retired_settings = retired_settings(self.qntrm_settings)
+        self.qntrm_config = self._config(self.cg_damping, self.cg_max_steps, retired="ignore")
 
-    def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "qntrm_config"]  # saved as qntrm_settings, rebuilt on load
+    def _excluded_save_params(self) -> list[str]:  # both rebuilt from qntrm_settings on load
+        return [*super()._excluded_save_params(), "qntrm_config", "retired_settings"]
 
-    def _config(self, damping: float, cg_steps: int) -> QNTRPOConfig:
+    def _config(self, damping: float, cg_steps: int, retired: str = "refuse") -> QNTRPOConfig:
+        values = {**self.qntrm_settings, "cg_damping": damping, "cg_iterations": cg_steps}
         try:
-            config = QNTRPOConfig.from_dict({**self.qntrm_settings, "cg_damping": damping, "cg_iterations": cg_steps})
+            config = QNTRPOConfig.from_dict(values, retired=retired)
         except ConfigError as exc:
             raise ConfigError(f"qntrpo.sb3.QNTRPO: {exc}", exc.names) from None
         assert isinstance(config, QNTRPOConfig)
         return config
 
     def _actor_parameters(self) -> list[str]:
-        """The parameters of the action distribution (sb3-contrib's rule: all but the value function's)."""
-        return [name for name, p in self.policy.named_parameters() if "value" not in name and p.requires_grad]
+        """The parameters of the action distribution (sb3-contrib's rule: all but the value function's and the
+        critic's own features extractor's, whose gradients sb3-contrib finds to be None)."""
+        return [
+            name
+            for name, p in self.policy.named_parameters()
+            if "value" not in name and not name.startswith("vf_features_extractor.") and p.requires_grad
+        ]
 
     def train(self) -> None:
         """One policy step by QNTRM on the rollout, then sb3-contrib's critic epochs."""
+        if self.retired_settings:
+            named = retired_message(self.retired_settings)
+            raise ConfigError(f"qntrpo.sb3.QNTRPO: cannot train this model on: {named}")
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
         config = self.qntrm_config

@@ -32,6 +32,7 @@ import numpy as np
 from ..algos.qntrpo import QNTRPO_STEP_SETTINGS, QNTRPOConfig
 from ..errors import ConfigError, flag
 from ..io import atomic_write_json, atomic_write_text
+from ..rl.config import retired_message
 from ..rl.presets import PRESETS
 
 ZOO_MUJOCO = {
@@ -93,7 +94,7 @@ def _vec_env(env_id: str, n_envs: int, seed: int):
 
 def policy_for(env_id: str) -> tuple[str, dict[str, Any], bool]:
     """The SB3 policy a peer trains on ``env_id``, its ``policy_kwargs`` and whether VecNormalize normalises
-    the observations: ``MlpPolicy`` on a flat Box, normalised; on an image (a 3-D ``uint8`` or ``bool``
+    the observations: ``MlpPolicy`` on a Box, normalised; on an image (a 3-D ``uint8`` or ``bool``
     Box), ``CnnPolicy`` with the engine's encoder (:func:`qntrpo.sb3.image_policy_kwargs`), the pixels scaled
     and not normalised, as the engine reads them. Any other space is refused in one line, before any work."""
     import gymnasium as gym
@@ -109,10 +110,10 @@ def policy_for(env_id: str) -> tuple[str, dict[str, Any], bool]:
         from ..sb3 import image_policy_kwargs
 
         return "CnnPolicy", image_policy_kwargs(), False
-    if isinstance(space, gym.spaces.Box) and len(space.shape) == 1:
+    if isinstance(space, gym.spaces.Box):
         return "MlpPolicy", {}, True
     raise ConfigError(
-        f"the sb3 peers train on a flat Box or an image observation, and {env_id} observes {space}: "
+        f"the sb3 peers train on a Box or an image observation, and {env_id} observes {space}: "
         "train qntrpo.sb3.QNTRPO with MultiInputPolicy yourself, or wrap the env "
         "(gymnasium.wrappers.FlattenObservation)"
     )
@@ -164,6 +165,9 @@ def deterministic_returns(model, vecnorm, env_id: str, episodes: int, seed: int)
     ``vecnorm``'s statistics (not updated)."""
     import gymnasium as gym
 
+    from ..rl.envs import register_namespace
+
+    register_namespace(env_id)  # a namespaced id (MinAtar/Breakout-v1): its package registers it when asked
     env = gym.make(env_id)
     returns = []
     for episode in range(episodes):
@@ -250,6 +254,9 @@ def main(argv: list[str] | None = None) -> int:
         vecnorm.set_venv(_vec_env(args.env, n_envs, args.seed + 7919))
         train_env = vecnorm
         model = peer_class(args.algo).load(latest, env=train_env, device="cpu")
+        if getattr(model, "retired_settings", None):  # saved with a setting since retired: it cannot go on
+            print(f"error: cannot resume {run.path}: {retired_message(model.retired_settings)}", file=sys.stderr)
+            return 2
         progress = run.read_progress()
         rows = [r for r in progress.to_dict("records") if r["env_steps"] <= model.num_timesteps]
     else:
