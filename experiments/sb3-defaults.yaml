@@ -1,10 +1,9 @@
 # qntrpo.sb3.QNTRPO at the library's defaults beside the engine's QNTRPO at the same defaults, with
 # sb3-contrib's TRPO as the reference: does the SB3 class learn as the engine does? Both QNTRPO lines take
 # their step from QNTRPOConfig(): δ̄ 0.4, K 10, Powell's damped update, the scaled initial Hessian, the
-# inner KL guard and the final KL check at 0.01, the ratio guard at 20 with the guard stop. These are the
-# class's own defaults (qntrpo.sb3.QNTRPO("MlpPolicy", env) takes them); the sb3-qntrpo peer starts from
-# the paper's step (as experiments/sb3.yaml measured it), so this line writes them out. The zoo's
-# HalfCheetah target KL of 0.04 goes to every line, as in experiments/benchmark.yaml.
+# inner KL guard and the final KL check at 0.01, the ratio guard at 20 with the guard stop; the class
+# takes them by itself (qntrpo.sb3.QNTRPO("MlpPolicy", env)), and so does the sb3-qntrpo peer without a
+# preset. The zoo's HalfCheetah target KL of 0.04 goes to every line, as in experiments/benchmark.yaml.
 # The qntrpo and sb3-trpo cells are those of experiments/benchmark.yaml (seeds 0-2 of its development
 # tasks): sweeping into the benchmark directory reuses them, and only the 9 sb3-qntrpo-defaults runs are new.
 # Reproduce: qntrpo sweep experiments/sb3-defaults.yaml --out runs/benchmark --workers 2 --report docs/results/sb3-defaults
@@ -16,15 +15,7 @@ envs:
     sb3-qntrpo-defaults: {final_kl_limit: 0.04, inner_kl_limit: 0.04}
 algos:
   qntrpo: {}
-  sb3-qntrpo-defaults:
-    algo: sb3-qntrpo
-    max_radius: 0.4
-    curvature_test: powell
-    scale_initial_hessian: true
-    final_kl_limit: 0.01
-    inner_kl_limit: 0.01
-    ratio_limit: 20.0
-    guard_stop: true
+  sb3-qntrpo-defaults: {algo: sb3-qntrpo}
   sb3-trpo: {}
 seeds: 3
 total_steps: 1000000

@@ -264,7 +264,8 @@ def test_the_sb3_peer_runs_in_the_same_sweep_and_report(tmp_path):
     spec = tmp_path / "peer.yaml"
     spec.write_text(
         "envs: {CartPole-v1: {sb3-qntrpo: {final_kl_limit: 0.02}}}\n"
-        "algos: {trpo: {}, sb3-trpo: {}, sb3-qntrpo: {inner_iterations: 3}}\nseeds: [0]\ntotal_steps: 4096\n"
+        "algos: {trpo: {}, sb3-trpo: {}, sb3-qntrpo: {inner_iterations: 3, preset: paper}}\nseeds: [0]\n"
+        "total_steps: 4096\n"
         "batch_size: 1024\nn_envs: 2\neval_episodes: 1\nbudgets: [2048]\n"
     )
     out = tmp_path / "sweep"
@@ -283,7 +284,7 @@ def test_the_sb3_peer_runs_in_the_same_sweep_and_report(tmp_path):
     assert (qntrpo_peer / "model.zip").exists()  # QNTRM's step inside SB3
     recorded = json.loads((qntrpo_peer / "config.json").read_text())["hyperparameters"]
     assert recorded["inner_iterations"] == 3 and recorded["final_kl_limit"] == 0.02  # the label's, the env's
-    assert recorded["max_radius"] == 0.1 and recorded["target_kl"] == 0.01  # the class's, the zoo's
+    assert recorded["max_radius"] == 0.1 and recorded["target_kl"] == 0.01  # the paper preset's, the zoo's
     report = (tmp_path / "report" / "report.md").read_text()
     assert "| sb3-trpo | 1/1 |" in report and "| trpo | 1/1 |" in report and "| sb3-qntrpo | 1/1 |" in report
     # The policy-step table lists our TRPO (no inner steps) but not the peer, whose progress has no step details.
@@ -306,13 +307,34 @@ def test_the_sb3_peer_runs_in_the_same_sweep_and_report(tmp_path):
     assert "| trpo | 1/1 |" in report and "sb3" not in report.split("Runs found")[1]
 
 
+def test_a_preset_is_sb3_qntrpos_own_among_the_peers(tmp_path):
+    from qntrpo.experiments.sweep import train_command
+
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(
+        "envs: [Hopper-v5]\nalgos: {sb3-qntrpo: {preset: paper}, sb3-trpo: {}, defaults: {algo: sb3-qntrpo}}\n"
+        "seeds: 1\ntotal_steps: 2048\n"
+    )
+    cells = {cell.label: cell for cell in load_spec(spec).cells}
+    presets = {label: cell.preset for label, cell in cells.items()}
+    assert presets == {"sb3-qntrpo": "paper", "sb3-trpo": None, "defaults": None}
+    command = train_command(cells["sb3-qntrpo"], tmp_path)
+    assert command[command.index("--preset") + 1] == "paper"
+    assert "--preset" not in train_command(cells["defaults"], tmp_path)  # the class's own: the library's defaults
+    spec.write_text("envs: [Hopper-v5]\nalgos: {sb3-trpo: {preset: paper}}\nseeds: 1\ntotal_steps: 2048\n")
+    with pytest.raises(ConfigError, match="preset is a setting of sb3-qntrpo, not of sb3-trpo"):
+        load_spec(spec)
+
+
 @pytest.mark.parametrize(
     ("algo", "flags", "named"),
     [
         ("sb3-trpo", ["--max-radius", "0.4"], "--max-radius: settings of --algo sb3-qntrpo"),
         ("sb3-qntrpo", ["--max-radius", "-1"], "--max-radius must be > 0"),
         ("sb3-qntrpo", ["--curvature-test", "sometimes"], "--curvature-test"),
-        ("sb3-qntrpo", ["--guard-stop", "true"], "no guard is set"),  # checked from the class's (paper) defaults
+        ("sb3-qntrpo", ["--ratio-limit", "none", "--inner-kl-limit", "none"], "no guard is set"),  # the class's
+        ("sb3-qntrpo", ["--preset", "paper", "--guard-stop", "true"], "no guard is set"),  # the paper's guards off
+        ("sb3-trpo", ["--preset", "paper"], "--preset: settings of --algo sb3-qntrpo"),
     ],
 )
 def test_a_peer_refuses_a_step_setting_it_cannot_use_before_any_work(tmp_path, algo, flags, named):

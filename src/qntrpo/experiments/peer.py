@@ -208,6 +208,12 @@ def main(argv: list[str] | None = None) -> int:
     step_settings = sorted(peer_settings("sb3-qntrpo") - set(ZOO_MUJOCO))
     for key in step_settings:
         parser.add_argument("--" + key.replace("_", "-"), default=None, help="sb3-qntrpo's policy step")
+    parser.add_argument(
+        "--preset",
+        default=None,
+        choices=sorted(PRESETS),
+        help="sb3-qntrpo's step from a preset (paper: the paper's); default: the class's, the library's defaults",
+    )
     args = parser.parse_args(argv)
     step = {key: getattr(args, key) for key in step_settings if getattr(args, key) is not None}
     from ..run import RunDirectory
@@ -217,11 +223,12 @@ def main(argv: list[str] | None = None) -> int:
         _require_sb3()
         if args.resume:  # before anything is built: a run from elsewhere is not unpickled
             check_loadable(args.out, CHECKPOINT_FILES, "resume")
-        if step and args.algo != "sb3-qntrpo":
-            raise ConfigError(f"{', '.join(map(flag, step))}: settings of --algo sb3-qntrpo, not of {args.algo}")
-        if step:  # checked and converted as the class checks them, from its (the paper's) defaults, before any work
-            paper = PRESETS["paper"].resolve("qntrpo", args.env)
-            config = QNTRPOConfig.from_dict({**{k: v for k, v in paper.items() if k in QNTRPO_STEP_SETTINGS}, **step})
+        if (step or args.preset is not None) and args.algo != "sb3-qntrpo":
+            named = [*map(flag, step), *(["--preset"] if args.preset is not None else [])]
+            raise ConfigError(f"{', '.join(named)}: settings of --algo sb3-qntrpo, not of {args.algo}")
+        if step:  # checked and converted as the class checks them, from its defaults or preset, before any work
+            base = PRESETS[args.preset].resolve("qntrpo", args.env) if args.preset is not None else {}
+            config = QNTRPOConfig.from_dict({**{k: v for k, v in base.items() if k in QNTRPO_STEP_SETTINGS}, **step})
             step = {key: getattr(config, key) for key in step}
         run.lock()  # one writer per run directory, as qntrpo train: held until this process ends
     except ConfigError as exc:
@@ -261,8 +268,8 @@ def main(argv: list[str] | None = None) -> int:
         rows = [r for r in progress.to_dict("records") if r["env_steps"] <= model.num_timesteps]
     else:
         run.path.mkdir(parents=True, exist_ok=True)
-        # sb3-qntrpo's step: the paper's, with the spec's settings on top, as experiments/sb3.yaml measured it
-        preset = {"preset": "paper"} if args.algo == "sb3-qntrpo" else {}
+        # sb3-qntrpo's step: the class's (the library's defaults) or the preset's, with the spec's settings on top
+        preset = {"preset": args.preset} if args.algo == "sb3-qntrpo" else {}
         model = peer_class(args.algo)(
             policy, train_env, seed=args.seed, device="cpu", policy_kwargs=policy_kwargs, **preset, **params
         )
@@ -275,6 +282,7 @@ def main(argv: list[str] | None = None) -> int:
                 "env_id": args.env,
                 "seed": args.seed,
                 "total_steps": args.total_steps,
+                "preset": args.preset,
                 "hyperparameters": {
                     "n_envs": n_envs,
                     **params,

@@ -69,7 +69,7 @@ from ..algos import CONFIGS
 from ..errors import ConfigError
 from ..rl.config import MAX_SEED, RETIRED, retired_message, retired_settings
 from ..rl.envs import env_directory
-from ..rl.presets import resolve
+from ..rl.presets import PRESETS, resolve
 
 PEER_ALGOS = ("sb3-trpo", "sb3-qntrpo")
 REPORT_KEYS = {"budgets", "thresholds", "eval_episodes"}
@@ -394,7 +394,16 @@ def load_spec(path: str | Path, to_run: bool = True) -> Spec:
                 **parse_grid_label(label)[1],  # a grid point's values win over every other level
             }
             total = merged.pop("total_steps", None)
-            preset = merged.pop("preset", None) if algo in CONFIGS else None
+            if algo in CONFIGS:
+                preset = merged.pop("preset", None)
+            else:  # a peer's preset is its label's own, as its other settings are (sb3-qntrpo's step)
+                preset = {**algo_over, **pair_overrides.get(base, {})}.get("preset")
+                if preset is not None and algo != "sb3-qntrpo":
+                    raise ConfigError(f"spec {path}, {env}/{label}: preset is a setting of sb3-qntrpo, not of {algo}")
+                if preset is not None and preset not in PRESETS:
+                    raise ConfigError(
+                        f"spec {path}, {env}/{label}: unknown preset {preset!r}; choose from {', '.join(PRESETS)}"
+                    )
             if isinstance(total, bool) or not isinstance(total, int) or total < 1:
                 raise ConfigError(f"total_steps for {env}/{label} must be a positive integer, got {total!r}")
             if algo in CONFIGS:

@@ -62,6 +62,8 @@ def train_command(cell: Cell, root: Path, n_workers: int | None = None) -> list[
             cmd += ["--n-workers", str(n_workers)]
     else:
         cmd = [*PYTHON, "qntrpo.experiments.peer", "--algo", cell.algo, *common]
+        if cell.preset is not None:  # sb3-qntrpo's step from a preset
+            cmd += ["--preset", cell.preset]
     for key, value in sorted(cell.hyperparameters.items()):
         text = "none" if value is None else ",".join(map(str, value)) if isinstance(value, list | tuple) else str(value)
         cmd += [flag(key), text]
