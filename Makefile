@@ -42,7 +42,7 @@ run: $(VENV)/.installed-run
 # `make test` is the suite CI runs; `make test-release` the long torture tests kept out of it (dozens of
 # SIGKILLs of a sweep and of a run, a real full tmpfs), run before a release.
 test: $(VENV)/.installed-test
-	$(BIN)/python -m pytest -q -m "not release"
+	$(BIN)/python -m pytest -q -m "not release" -n 2 --dist loadgroup
 
 test-release: $(VENV)/.installed-test
 	$(BIN)/python -m pytest -q -m release

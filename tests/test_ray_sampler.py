@@ -9,6 +9,10 @@ from pathlib import Path
 import pytest
 import torch
 
+# With `make test`'s two pytest workers, every test of a Ray cluster runs on one of them: `ray stop --force`
+# ends every cluster of the machine.
+pytestmark = pytest.mark.xdist_group("ray")
+
 QNTRPO_BIN = str(Path(sys.executable).parent / "qntrpo")
 
 SCRIPT = textwrap.dedent(

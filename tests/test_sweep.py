@@ -228,6 +228,7 @@ def _runs_of(worker):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")  # as tests/test_ray_sampler.py says
 def test_ray_sweep_survives_a_killed_worker(tmp_path, ray_cluster):
     address, env = ray_cluster
     spec = write_spec(tmp_path, steps=256 * 12)
