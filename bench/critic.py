@@ -5,8 +5,9 @@
 Per env, a TRPO agent with the paper's engine (``preset="paper"``: batch 15000, L-BFGS fit) trains a few
 iterations so that its value network and batch are those of a run, not of a fresh start. Then, on its
 next batch, the paper's fit (25 L-BFGS iterations on 15000 samples) and the defaults' (20 Adam epochs of
-minibatches of 128 on 2048 samples, with PyTorch's fused Adam kernel and with the per-tensor one SB3 uses)
-run from the same weights in both precisions, alternating,
+minibatches of 128 on 2048 samples, with PyTorch's fused Adam kernel, with the per-tensor one SB3 uses,
+and as one compiled step, :class:`CompiledAdamFit`, timed after its compilation) run from the same
+weights in both precisions, alternating,
 ``--repeats`` times each: the seconds per fit, their ratio, and the mean squared error each fit reaches
 (on the same targets), so that a faster fit that fits worse shows as such.
 
@@ -27,7 +28,7 @@ import torch
 
 from qntrpo import TRPO
 from qntrpo.rl.advantages import gae
-from qntrpo.rl.critic import AdamFit, LBFGSFit
+from qntrpo.rl.critic import AdamFit, LBFGSFit, ValueFit, _mse
 from qntrpo.rl.policies import DTYPE
 from qntrpo.rl.sampler import BehaviourPolicy
 
@@ -51,6 +52,58 @@ def batch_of(env_id: str) -> tuple[torch.nn.Module, torch.Tensor, torch.Tensor]:
     return value, obs, torch.as_tensor(batch.flat(targets), dtype=DTYPE)
 
 
+class CompiledAdamFit:
+    """The defaults' Adam fit (:class:`~qntrpo.rl.critic.AdamFit`: the same epochs, minibatches, shuffling and
+    update) with its step as one function, ``torch.compile``d: the loss's gradient by ``torch.func`` and
+    PyTorch's Adam update (ε = 1e-5) on the parameters as plain tensors, so that the per-minibatch dispatch
+    of the module, autograd and the optimiser is compiled away. Its first fit includes the compilation."""
+
+    def __init__(self, value: torch.nn.Module, lr: float, epochs: int, minibatch: int, seed: int):
+        from torch.func import functional_call, grad
+
+        self.value, self.lr, self.epochs, self.minibatch = value, lr, epochs, minibatch
+        self.generator = torch.Generator().manual_seed(seed)
+        self.names = [name for name, _ in value.named_parameters()]
+        self.params = [p.detach().clone() for p in value.parameters()]
+        self.m = [torch.zeros_like(p) for p in self.params]
+        self.v = [torch.zeros_like(p) for p in self.params]
+        self.t = 0
+
+        def loss(params: list[torch.Tensor], x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+            return (functional_call(value, dict(zip(self.names, params)), (x,)) - y).pow(2).mean()
+
+        gradient = grad(loss)
+
+        def step(params, m, v, c1, c2, x, y):  # c1, c2: Adam's bias corrections 1 − β^t, as tensors
+            grads = gradient(params, x, y)
+            out_p, out_m, out_v = [], [], []
+            for p_, m_, v_, g_ in zip(params, m, v, grads):
+                m_ = 0.9 * m_ + 0.1 * g_
+                v_ = 0.999 * v_ + 0.001 * g_ * g_
+                out_p.append(p_ - (self.lr / c1) * m_ / ((v_.sqrt() / c2.sqrt()) + 1e-5))
+                out_m.append(m_)
+                out_v.append(v_)
+            return out_p, out_m, out_v
+
+        self.step = torch.compile(step, dynamic=False, fullgraph=True)
+
+    def fit(self, obs: torch.Tensor, targets: torch.Tensor) -> ValueFit:
+        before = _mse(self.value, obs, targets)
+        n = obs.shape[0]
+        for _ in range(self.epochs):
+            order = torch.randperm(n, generator=self.generator)
+            for start in range(0, n - self.minibatch + 1, self.minibatch):  # whole minibatches: one shape
+                rows = order[start : start + self.minibatch]
+                self.t += 1
+                c1 = torch.tensor(1 - 0.9**self.t, dtype=obs.dtype)
+                c2 = torch.tensor(1 - 0.999**self.t, dtype=obs.dtype)
+                self.params, self.m, self.v = self.step(self.params, self.m, self.v, c1, c2, obs[rows], targets[rows])
+        with torch.no_grad():
+            for p, q in zip(self.value.parameters(), self.params):
+                p.copy_(q)
+        return ValueFit(before, _mse(self.value, obs, targets))
+
+
 def measure(env_id: str, repeats: int) -> dict[str, dict[str, float]]:
     value, obs, targets = batch_of(env_id)
     fits = {
@@ -58,6 +111,11 @@ def measure(env_id: str, repeats: int) -> dict[str, dict[str, float]]:
         "adam": (lambda v: AdamFit(v, lr=1e-3, epochs=20, minibatch=128, seed=0), obs[:2048], targets[:2048]),
         "adam-sb3": (
             lambda v: AdamFit(v, lr=1e-3, epochs=20, minibatch=128, seed=0, fused=False),
+            obs[:2048],
+            targets[:2048],
+        ),
+        "adam-compiled": (
+            lambda v: CompiledAdamFit(v, lr=1e-3, epochs=20, minibatch=128, seed=0),
             obs[:2048],
             targets[:2048],
         ),
@@ -69,6 +127,9 @@ def measure(env_id: str, repeats: int) -> dict[str, dict[str, float]]:
             for precision in ("float64", "float32"):
                 net = copy.deepcopy(value).to(getattr(torch, precision))
                 fit = make(net)
+                if isinstance(fit, CompiledAdamFit):  # compiled once per process and precision, untimed
+                    fit.fit(x, y)
+                    fit = make(copy.deepcopy(value).to(getattr(torch, precision)))
                 started = time.perf_counter()
                 result = fit.fit(x, y)
                 seconds[name][precision] += time.perf_counter() - started
@@ -112,6 +173,7 @@ def main(argv: list[str] | None = None) -> int:
                 "lbfgs": "L-BFGS, 25 iterations (paper)",
                 "adam": "Adam, 20 epochs of 128 (defaults, fused kernel)",
                 "adam-sb3": "Adam, 20 epochs of 128 (SB3's kernel)",
+                "adam-compiled": "Adam, 20 epochs of 128 (one compiled step: torch.compile, torch.func)",
             }[name]
             lines.append(
                 f"| {env} | {described} | {r['samples']} | {r['float64_s']:.3f} | {r['float32_s']:.3f} "
