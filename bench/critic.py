@@ -19,8 +19,6 @@ from __future__ import annotations
 import argparse
 import copy
 import json
-import os
-import platform
 import time
 from pathlib import Path
 
@@ -28,6 +26,7 @@ import torch
 
 from qntrpo import TRPO
 from qntrpo.rl.advantages import gae
+from qntrpo.rl.agent import machine as cpu_machine
 from qntrpo.rl.critic import AdamFit, LBFGSFit, ValueFit, _mse
 from qntrpo.rl.policies import DTYPE
 from qntrpo.rl.sampler import BehaviourPolicy
@@ -153,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     torch.set_num_threads(1)  # as in a run: the sampling workers have the other core
     results = {env: measure(env, args.repeats) for env in args.envs.split(",")}
-    machine = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}"
+    machine = f"{cpu_machine()}, torch {torch.__version__}"
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "critic.json").write_text(json.dumps({"machine": machine, "results": results}, indent=2))
     lines = [

@@ -20,13 +20,13 @@ import argparse
 import json
 import os
 import pickle
-import platform
 import tempfile
 import time
 from pathlib import Path
 
 import torch
 
+from qntrpo.rl.agent import machine as cpu_machine
 from qntrpo.rl.envpool_sampler import EnvPoolSampler
 from qntrpo.rl.envs import inspect_env
 from qntrpo.rl.normalizers import RunningMeanStd
@@ -90,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     ray.init(num_cpus=WORKERS, include_dashboard=False, log_to_driver=False, _temp_dir=base)
     results = {env: measure(env, args.segments) for env in args.envs.split(",")}
     ray.shutdown()
-    machine = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Ray {ray.__version__}"
+    machine = f"{cpu_machine()}, Ray {ray.__version__}"
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "samplers.json").write_text(json.dumps({"machine": machine, "results": results}, indent=2))
     lines = [

@@ -56,6 +56,8 @@ def test_a_run_trained_with_a_retired_setting_evaluates_and_reports_but_does_not
     (key,) = [key for key in retired if key in RETIRED]
     setting, study = f"{key}={retired[key]!r}", RETIRED[key].study.split()[0]
     assert len(lines) == 1 and setting in lines[0] and study in lines[0], lines
+    # The run is kept: the refusal says what still works, and sends nobody to overwrite a finished study's run.
+    assert "no longer has" in lines[0] and "overwrite" not in lines[0], lines
     loaded = QNTRPO.load(out)
     assert loaded.retired_settings == {key: retired[key]}
     loaded.evaluate(1)

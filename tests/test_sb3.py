@@ -216,6 +216,22 @@ def test_the_image_encoder_reads_sb3s_transposed_pixels_channels_first():
     assert model.policy.pi_features_extractor.cnn[0].in_channels == 6
 
 
+def test_the_image_encoder_scales_uint8_pixels_that_sb3_leaves_unscaled():
+    """SB3 scales a uint8 image to [0, 1] only where its bounds are 0–255; with other bounds it hands the raw
+    values over channels last, and the encoder scales them, so the same pixels give the same features."""
+    from stable_baselines3.common.preprocessing import preprocess_obs
+
+    from qntrpo.sb3 import ImageEncoder
+
+    full = gym.spaces.Box(0, 255, (3, 10, 10), np.uint8)  # as VecTransposeImage hands SB3's own images over
+    low = gym.spaces.Box(0, 15, (10, 10, 3), np.uint8)  # not an image to SB3: neither transposed nor scaled
+    pixels = torch.as_tensor(np.random.default_rng(0).integers(0, 16, (2, 10, 10, 3), dtype=np.uint8))
+    reference, encoder = ImageEncoder(full), ImageEncoder(low)
+    encoder.load_state_dict(reference.state_dict())
+    expected = reference(preprocess_obs(pixels.permute(0, 3, 1, 2), full))
+    torch.testing.assert_close(encoder(preprocess_obs(pixels, low)), expected)
+
+
 def test_a_model_saved_with_a_retired_setting_loads_and_predicts_but_does_not_train(tmp_path):
     QNTRPO("MlpPolicy", "Pendulum-v1", device="cpu", carry_radius=False)  # at its off value: as if unset
     with pytest.raises(ConfigError, match=r"carry_radius=True \(retired: docs/results/step-screen") as raised:
@@ -231,3 +247,4 @@ def test_a_model_saved_with_a_retired_setting_loads_and_predicts_but_does_not_tr
     np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
     with pytest.raises(ConfigError, match=r"cannot train this model on: state_kl_limit=0\.2"):
         loaded.learn(256)
+    assert loaded.num_timesteps == 0  # refused before its first rollout, not after it

@@ -322,6 +322,18 @@ def test_a_preset_is_sb3_qntrpos_own_among_the_peers(tmp_path):
     command = train_command(cells["sb3-qntrpo"], tmp_path)
     assert command[command.index("--preset") + 1] == "paper"
     assert "--preset" not in train_command(cells["defaults"], tmp_path)  # the class's own: the library's defaults
+    # A run written before the peer recorded its preset took the paper's step: the same label, another step.
+    from qntrpo.experiments.peer import zoo_hyperparameters
+    from qntrpo.experiments.sweep import check_existing
+
+    zoo = zoo_hyperparameters("Hopper-v5")
+    older = {"algo": "sb3-qntrpo", "env_id": "Hopper-v5", "seed": 0, "hyperparameters": zoo}
+    for label in ("sb3-qntrpo", "defaults"):
+        cells[label].path(tmp_path).mkdir(parents=True)
+        (cells[label].path(tmp_path) / "config.json").write_text(json.dumps(older))
+    check_existing([cells["sb3-qntrpo"]], tmp_path)  # preset: paper, as that run had it
+    with pytest.raises(ConfigError, match=r"defaults/seed-0 \(preset\)"):
+        check_existing([cells["defaults"]], tmp_path)
     spec.write_text("envs: [Hopper-v5]\nalgos: {sb3-trpo: {preset: paper}}\nseeds: 1\ntotal_steps: 2048\n")
     with pytest.raises(ConfigError, match="preset is a setting of sb3-qntrpo, not of sb3-trpo"):
         load_spec(spec)

@@ -27,7 +27,7 @@ from .errors import CheckpointError, ConfigError
 from .io import atomic_write_json, atomic_write_text, check_writable_directory
 from .rl.agent import PolicyOptimizer, machine, versions
 from .rl.backends import backend_for
-from .rl.config import CommonConfig, check_total_steps
+from .rl.config import CommonConfig, check_total_steps, retired_message, retired_settings
 from .rl.presets import saved_hyperparameters
 
 CHECKPOINT_RE = re.compile(r"iter-(\d+)\.pt$")
@@ -368,6 +368,9 @@ def _resume(
         if saved.get(key) != given:
             raise ConfigError(f"cannot resume {run.path}: it was started with {key}={saved.get(key)!r}, not {given!r}")
     stored = saved.get("hyperparameters") or {}
+    retired = retired_settings(stored)
+    if retired:  # a setting this qntrpo no longer has: the run is kept, and the commit named continues it
+        raise ConfigError(f"cannot resume {run.path}: {retired_message(retired)}")
     try:
         started = CONFIGS[algo].from_dict(saved_hyperparameters(algo, stored))
     except ConfigError as exc:  # the file's fault, not the command line's: named by its keys, not as flags

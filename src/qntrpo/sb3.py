@@ -61,7 +61,8 @@ class ImageEncoder(BaseFeaturesExtractor):
     ``NatureCNN`` cannot read the image (MinAtar's 10×10 planes). SB3 hands over its own images (``uint8``
     with bounds 0–255) channels first and scaled to [0, 1] (``VecTransposeImage``, ``preprocess_obs``);
     other planes, such as MinAtar's ``bool`` ones, come as the env stores them, read as the engine reads
-    them (height × width × channels unless the first axis is the short one). Pass it as
+    them (height × width × channels unless the first axis is the short one; ``uint8`` ones scaled by
+    1/255 here). Pass it as
     ``policy_kwargs=image_policy_kwargs()`` with ``CnnPolicy``."""
 
     def __init__(self, observation_space: spaces.Box):
@@ -76,12 +77,14 @@ class ImageEncoder(BaseFeaturesExtractor):
         net, features = cnn(part)
         super().__init__(observation_space, features)
         self.channels_last = part.channels_last
+        # SB3 scales only the uint8 images it recognises (bounds 0–255); the engine scales every uint8 image.
+        self.scale = 1 / 255 if observation_space.dtype == np.uint8 and not is_image_space(observation_space) else 1.0
         self.cnn = net.float()
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
         if self.channels_last:
             observations = observations.permute(0, 3, 1, 2)
-        return self.cnn(observations)
+        return self.cnn(observations * self.scale if self.scale != 1.0 else observations)
 
 
 def image_policy_kwargs() -> dict[str, Any]:
@@ -288,11 +291,19 @@ class QNTRPO(TRPO):
             if "value" not in name and not name.startswith("vf_features_extractor.") and p.requires_grad
         ]
 
-    def train(self) -> None:
-        """One policy step by QNTRM on the rollout, then sb3-contrib's critic epochs."""
+    def _refuse_retired(self) -> None:
         if self.retired_settings:
             named = retired_message(self.retired_settings)
             raise ConfigError(f"qntrpo.sb3.QNTRPO: cannot train this model on: {named}")
+
+    def learn(self, *args: Any, **kwargs: Any) -> QNTRPO:
+        """sb3-contrib's ``learn``, refused before its first rollout where the model holds a retired setting."""
+        self._refuse_retired()
+        return super().learn(*args, **kwargs)
+
+    def train(self) -> None:
+        """One policy step by QNTRM on the rollout, then sb3-contrib's critic epochs."""
+        self._refuse_retired()
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
         config = self.qntrm_config

@@ -86,6 +86,9 @@ def _differences(cell: Cell, saved: dict[str, Any]) -> list[str]:
         return changed_hyperparameters(CONFIGS[cell.algo].from_dict(cell.hyperparameters), stored)
     from .peer import zoo_hyperparameters
 
+    # sb3-qntrpo's step starts from its preset; a run written before the peer recorded one took the paper's.
+    if cell.algo == "sb3-qntrpo" and saved.get("preset", "paper") != cell.preset:
+        changed.append("preset")
     wanted = {**zoo_hyperparameters(cell.env), **cell.hyperparameters}
     return changed + sorted(key for key in wanted if stored.get(key) != wanted[key])
 

@@ -80,9 +80,10 @@ def retired_message(settings: dict[str, Any]) -> str:
         f"{key}={value!r} (retired: {RETIRED[key].study}; qntrpo at commit {RETIRED[key].commit} has it)"
         for key, value in settings.items()
     )
+    options, them = ("that option", "it") if len(settings) == 1 else ("those options", "them")
     return (
-        f"{named}: this qntrpo no longer has that option, so it cannot train with it; such a run still "
-        "evaluates and reports, and the commit named reruns it"
+        f"{named}: this qntrpo no longer has {options}, so it cannot train with {them}; such a run still "
+        f"evaluates and reports, and qntrpo at the commit named beside each setting trains with {them}"
     )
 
 
