@@ -24,7 +24,8 @@ nav:
       - Parity with sb3-contrib's TRPO: results/parity/report.md
       - Parity, joint KL control: results/parity-jointkl/report.md
       - In Stable-Baselines3's own code: results/sb3/report.md
-      - "The SB3 class at the defaults": results/sb3-defaults/reading.md
+      - "The SB3 class at the defaults": results/sb3-defaults/report.md
+      - "The SB3 class at the defaults: a reading": results/sb3-defaults/reading.md
       - The fair test, first screen: results/fair-screen/report.md
       - "The fair test, second screen: the guards": results/guard-screen/report.md
       - The guard stop at 1M: results/guard-stop-1m/report.md
