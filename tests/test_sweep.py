@@ -288,9 +288,17 @@ def test_the_sb3_peer_runs_in_the_same_sweep_and_report(tmp_path):
     assert recorded["max_radius"] == 0.1 and recorded["target_kl"] == 0.01  # the paper preset's, the zoo's
     report = (tmp_path / "report" / "report.md").read_text()
     assert "| sb3-trpo | 1/1 |" in report and "| trpo | 1/1 |" in report and "| sb3-qntrpo | 1/1 |" in report
-    # The policy-step table lists our TRPO (no inner steps) but not the peer, whose progress has no step details.
+    # The peers log their steps in the engine's columns: the KL within its bound, the entropy of two actions.
+    for path, bound in ((peer, 0.01), (qntrpo_peer, 0.02)):
+        steps = pd.read_csv(path / "progress.csv")
+        assert ((steps["kl"] > 0) & (steps["kl"] <= bound)).all(), steps["kl"]
+        assert ((steps["entropy"] > 0) & (steps["entropy"] <= np.log(2))).all() and set(steps["step_accepted"]) == {1}
+    inner = pd.read_csv(qntrpo_peer / "progress.csv")
+    kinds = inner[["steps_qn", "steps_dogleg", "steps_gd"]].sum(axis=1)
+    assert (kinds == inner["inner_iterations"]).all() and set(inner["inner_iterations"]) <= {1, 2, 3}  # a kind each
+    # So the policy-step table lists every line: our TRPO and sb3-contrib's without inner steps, QNTRM's with.
     tables = report.split("## Seconds per iteration")[0]
-    assert tables.count("| sb3-trpo |") == 1 and tables.count("| trpo |") == 2
+    assert tables.count("| sb3-trpo |") == 2 and tables.count("| trpo |") == 2 and tables.count("| sb3-qntrpo |") == 2
     times = report.split("## Seconds per iteration")[1]  # every label timed, each against our TRPO
     assert "| sb3-trpo | " in times and "| sb3-qntrpo / trpo | " in times and "| sb3-trpo / trpo | " in times
     assert "| trpo | " + "0.0" in report.split("QN steps")[1] and "| — | — | — | — |" in report

@@ -7,8 +7,9 @@ observation and reward normalisation (VecNormalize); HalfCheetah uses target_kl 
 default 0.01. For envs the zoo does not tune, the same values apply.
 
 The run directory has the same layout as a qntrpo run: ``config.json``, ``progress.csv`` (one row per
-rollout: env steps, batch-mean training return, wall time, and every ``eval_every`` iterations a
-deterministic evaluation), ``checkpoints/`` and, when finished, ``model.zip`` + ``model-vecnormalize.pkl``.
+rollout: env steps, batch-mean training return, wall time, the policy step's KL, entropy and, for
+sb3-qntrpo, inner-step kinds in the engine's columns (:func:`step_columns`), and every ``eval_every``
+iterations a deterministic evaluation), ``checkpoints/`` and, when finished, ``model.zip`` + ``model-vecnormalize.pkl``.
 ``--resume`` continues from the newest checkpoint. Run as ``python -m qntrpo.experiments.peer``.
 
 SB3's ``model.zip`` holds cloudpickled objects and the VecNormalize statistics are a pickle: loading either
@@ -21,6 +22,7 @@ packed ``eval.json``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -29,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from ..algos.qntrpo import QNTRPO_STEP_SETTINGS, QNTRPOConfig
+from ..algos.qntrpo import QNTRPO_STEP_SETTINGS, QNTRMDetails, QNTRPOConfig
 from ..errors import ConfigError, flag
 from ..io import atomic_write_json, atomic_write_text
 from ..rl.config import retired_message
@@ -316,6 +318,7 @@ def main(argv: list[str] | None = None) -> int:
             return True
 
         def _on_rollout_end(self) -> None:
+            self.observations = self.locals["rollout_buffer"].observations  # reset() makes a new array: this one stays
             self.pending = {
                 "iteration": len(rows) + 1,
                 "env_steps": self.num_timesteps,
@@ -332,6 +335,7 @@ def main(argv: list[str] | None = None) -> int:
                 return
             row, self.pending = self.pending, None
             row["time_total"] = time.perf_counter() - self.started
+            row.update(step_columns(self.model, self.observations))
             if row["iteration"] % args.eval_every == 0:
                 row["eval_return"] = float(
                     np.mean(
@@ -356,6 +360,31 @@ def main(argv: list[str] | None = None) -> int:
         model.learn(remaining, callback=ProgressWriter(), reset_num_timesteps=not args.resume)
     _save_state(model, train_env, run.path, "model")
     return 0
+
+
+# What train() logged, as the engine's progress.csv names it: sb3-contrib's TRPO and qntrpo.sb3.QNTRPO log
+# these two, and QNTRPO its inner loop's QNTRMDetails under their own names (INNER_STEP_COLUMNS).
+LOGGED_AS = {"train/kl_divergence_loss": "kl", "train/is_line_search_success": "step_accepted"}
+INNER_STEP_COLUMNS = tuple(f.name for f in dataclasses.fields(QNTRMDetails) if f.name != "solver_status")
+
+
+def step_columns(model: Any, observations: np.ndarray) -> dict[str, float]:
+    """The last policy step's diagnostics in the engine's ``progress.csv`` columns, so that a report sets a
+    peer's KL per iteration, entropy and inner-step kinds beside the engine's: what ``train()`` logged (SB3
+    keeps it until the next rollout's dump), and the mean entropy of the stepped policy on the rollout's
+    ``observations`` (the engine's ``entropy``)."""
+    import torch
+    from stable_baselines3.common.utils import obs_as_tensor
+
+    logged = model.logger.name_to_value
+    columns = {name: float(logged[key]) for key, name in LOGGED_AS.items() if key in logged}
+    columns.update({name: float(logged[f"train/{name}"]) for name in INNER_STEP_COLUMNS if f"train/{name}" in logged})
+    if columns:  # train() ran after this rollout
+        flat = observations.reshape(-1, *observations.shape[2:])  # (n_steps, n_envs, ...) → one batch
+        with torch.no_grad():
+            entropy = model.policy.get_distribution(obs_as_tensor(flat, model.device)).entropy()
+        columns["entropy"] = float(entropy.mean())
+    return columns
 
 
 def _csv(rows: list[dict[str, Any]]) -> str:
