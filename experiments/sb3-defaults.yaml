@@ -8,8 +8,8 @@
 # tasks): sweeping into the benchmark directory reuses them, and only the 9 sb3-qntrpo-defaults runs are new.
 # Reproduce: qntrpo sweep experiments/sb3-defaults.yaml --out runs/benchmark --workers 2 --report docs/results/sb3-defaults
 # Stage 1 (Hopper-v5, Walker2d-v5; 6 new runs) ran on 2026-12-22 on a 2-core Intel Xeon, one --env at a time:
-# docs/results/sb3-defaults/sb3-qntrpo-defaults-stage1-runs.tar.gz; HalfCheetah-v5 is to come
-# (docs/results/sb3-defaults/reading.md).
+# docs/results/sb3-defaults/sb3-qntrpo-defaults-stage1-runs.tar.gz. Stage 2 (HalfCheetah-v5; 3 new runs) the same day on the
+# Intel Xeon: docs/results/sb3-defaults/sb3-qntrpo-defaults-stage2-runs.tar.gz (docs/results/sb3-defaults/reading.md).
 envs:
   Hopper-v5: {}
   Walker2d-v5: {}
