@@ -49,6 +49,8 @@ nav:
       - Speed settings: results/speedups/report.md
       - Value network in float32 at 1M: results/value-precision-1m/report.md
       - EnvPool against Gymnasium at 1M: results/envpool-1m/report.md
+      - "A residual stop for the inner CG at 1M": results/cg-tol-1m/report.md
+      - "A residual stop for the inner CG: a reading": results/cg-tol-1m/reading.md
       - Step ratios: results/ratios/ratios.md
       - Step ratios on the zoo engine: results/ratios-zoo/ratios.md
       - Step ratios late in a run: results/ratios-zoo-late/ratios.md
