@@ -143,7 +143,8 @@ def _consistent(run):
 
 def test_two_processes_never_write_one_run(tmp_path, train):
     run = tmp_path / "run"
-    first = train(run, steps=20_000, seed=1, process=True)
+    # Long enough to still hold the lock through the three refusals below on an idle machine (20k steps did not).
+    first = train(run, steps=80_000, seed=1, process=True)
     try:
         deadline = time.monotonic() + 120
         while not (run / "config.json").exists():  # the first holds the lock from before it writes anything
@@ -151,13 +152,13 @@ def test_two_processes_never_write_one_run(tmp_path, train):
             time.sleep(0.05)
         refused(train(run, seed=2), "in use by process", str(first.pid))
         refused(train(run, "--overwrite", seed=2), "in use by process")
-        refused(train(run, "--resume", steps=20_000, seed=1), "in use by process")
+        refused(train(run, "--resume", steps=80_000, seed=1), "in use by process")
     finally:
         _, err = first.communicate(timeout=300)
     assert first.returncode == 0, err
     _consistent(run)
     # Finished, the directory is free again: --resume to a larger budget continues the first run's seed.
-    res = train(run, "--resume", steps=20_480, seed=1)
+    res = train(run, "--resume", steps=80_480, seed=1)
     assert res.returncode == 0, res.stderr
     _consistent(run)
 
