@@ -248,3 +248,58 @@ def test_a_model_saved_with_a_retired_setting_loads_and_predicts_but_does_not_tr
     with pytest.raises(ConfigError, match=r"cannot train this model on: state_kl_limit=0\.2"):
         loaded.learn(256)
     assert loaded.num_timesteps == 0  # refused before its first rollout, not after it
+
+
+def test_its_policy_step_on_an_sb3_rollout_is_the_engines_step_on_the_same_batch():
+    """Given one rollout, the class's problem (SB3's policy, float32, sb3-contrib's mean KL over the action
+    dimensions) and the engine's SurrogateProblem (float64, ``kl_per_action_dim``) take the same QNTRM step:
+    whatever separates the two front ends in learning lies in the data they collect, not in the step."""
+    from qntrpo.algos.qntrpo import qntrpo_step
+    from qntrpo.rl.objective import SurrogateProblem
+    from qntrpo.rl.policies import GaussianPolicy
+    from qntrpo.sb3 import _RolloutProblem
+
+    model = QNTRPO("MlpPolicy", "Hopper-v5", n_steps=512, seed=0, device="cpu")
+    _, callback = model._setup_learn(512, callback=None)
+    model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=model.n_steps)
+    rollout = next(iter(model.rollout_buffer.get(batch_size=None)))
+    advantages = (rollout.advantages - rollout.advantages.mean()) / (rollout.advantages.std() + 1e-8)
+    names = model._actor_parameters()
+    ours = _RolloutProblem(model.policy, names, rollout.observations, rollout.actions, rollout.old_log_prob, advantages)
+
+    sb3 = dict(model.policy.named_parameters())
+    as_engine = {  # the engine's GaussianPolicy parameter for each of SB3's
+        "mean.0.weight": "mlp_extractor.policy_net.0.weight",
+        "mean.0.bias": "mlp_extractor.policy_net.0.bias",
+        "mean.2.weight": "mlp_extractor.policy_net.2.weight",
+        "mean.2.bias": "mlp_extractor.policy_net.2.bias",
+        "mean.4.weight": "action_net.weight",
+        "mean.4.bias": "action_net.bias",
+        "log_std": "log_std",
+    }
+    act_dim = rollout.actions.shape[1]
+    engine = GaussianPolicy(rollout.observations.shape[1], act_dim)
+    with torch.no_grad():
+        for name, param in engine.named_parameters():
+            param.copy_(sb3[as_engine[name]])
+    theirs = SurrogateProblem(
+        engine,
+        rollout.observations.double(),
+        rollout.actions.double(),
+        advantages.double(),
+        fisher_dtype=torch.float32,
+        kl_scale=1.0 / act_dim,
+    )
+
+    config = model.qntrm_config
+    step = qntrpo_step(ours, config.qntrm_options(), **config.step_guards())
+    reference = qntrpo_step(theirs, config.qntrm_options(), **config.step_guards())
+    sizes = [sb3[n].numel() for n in names]
+    moved = dict(zip(names, (step.theta - ours.theta_old).split(sizes)))
+    engine_order = torch.cat([moved[as_engine[name]].reshape(-1) for name, _ in engine.named_parameters()])
+    expected = reference.theta - theirs.theta_old
+    assert step.accepted and reference.accepted and step.details.inner_iterations > 1
+    assert step.details == reference.details
+    assert float((engine_order - expected).norm()) < 1e-4 * float(expected.norm())
+    assert step.kl == pytest.approx(reference.kl, rel=1e-4)
+    assert step.surrogate_after == pytest.approx(reference.surrogate_after, rel=1e-4)
