@@ -17,7 +17,8 @@
 # 100 minutes: docs/results/benchmark/stage1-runs.tar.gz. Stage 2 (InvertedPendulum-v5; 9 runs) the same day, about
 # 45 minutes: docs/results/benchmark/stage2-runs.tar.gz. Stage 3 (Pusher-v5, Swimmer-v5; 18 runs) the same day on a
 # 2-core Intel Xeon, 81 minutes: docs/results/benchmark/stage3-runs.tar.gz. Stage 4 (Ant-v5; 9 runs) the same day on the
-# Intel Xeon, 76 minutes: docs/results/benchmark/stage4-runs.tar.gz.
+# Intel Xeon, 76 minutes: docs/results/benchmark/stage4-runs.tar.gz. Stage 5 (Humanoid-v5; 9 runs) the same day on
+# a 2-core AMD EPYC, 104 minutes: docs/results/benchmark/stage5-runs.tar.gz.
 # Reproduce one stage: qntrpo sweep experiments/benchmark.yaml --out runs/benchmark --workers 2 --env Swimmer-v5
 # The report: qntrpo report runs/benchmark --spec experiments/benchmark.yaml --out docs/results/benchmark
 envs:
