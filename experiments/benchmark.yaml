@@ -19,6 +19,9 @@
 # 2-core Intel Xeon, 81 minutes: docs/results/benchmark/stage3-runs.tar.gz. Stage 4 (Ant-v5; 9 runs) the same day on the
 # Intel Xeon, 76 minutes: docs/results/benchmark/stage4-runs.tar.gz. Stage 5 (Humanoid-v5; 9 runs) the same day on
 # a 2-core AMD EPYC, 104 minutes: docs/results/benchmark/stage5-runs.tar.gz.
+# Stage 6 (HumanoidStandup-v5) runs in parts, each archive holding only the runs it finished: 6a (QNTRPO's
+# seeds 0-1) and 6b (QNTRPO's seed 2, trpo-zoo's seed 0), the same day on the AMD EPYC, 24 minutes each:
+# docs/results/benchmark/stage6a-runs.tar.gz and stage6b-runs.tar.gz.
 # Reproduce one stage: qntrpo sweep experiments/benchmark.yaml --out runs/benchmark --workers 2 --env Swimmer-v5
 # The report: qntrpo report runs/benchmark --spec experiments/benchmark.yaml --out docs/results/benchmark
 envs:
