@@ -38,6 +38,7 @@ from stable_baselines3.common.distributions import (
 )
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.preprocessing import is_image_space, preprocess_obs
+from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor, MlpExtractor
 from stable_baselines3.common.utils import explained_variance
 from torch import nn
@@ -232,6 +233,31 @@ class _RolloutProblem(Surrogate):
             return hv.to(torch.float64)
 
         return product
+
+
+class RolloutMeanStd(RunningMeanStd):
+    """VecNormalize's observation statistics, learning once per rollout (``obs_norm_update: rollout``).
+
+    VecNormalize updates its running mean and variance at every step, so a rollout's observations are
+    normalised by statistics that move within it, and its first steps by those of a handful of samples.
+    The engine normalises a whole batch by the statistics from before it and then updates them with the
+    batch (its first batch passes through unnormalised, clipped). These statistics do the same:
+    :meth:`update` only keeps what VecNormalize gives it, and :meth:`end_rollout` (called at each rollout's
+    end, before ``train()``) folds all of it in as one batch, by the parallel update SB3's own statistics
+    use.
+    """
+
+    def __init__(self, shape: tuple[int, ...]):
+        super().__init__(shape=shape)
+        self.pending: list[np.ndarray] = []
+
+    def update(self, arr: np.ndarray) -> None:
+        self.pending.append(np.array(arr, dtype=np.float64).reshape(-1, *self.mean.shape))
+
+    def end_rollout(self) -> None:
+        if self.pending:
+            super().update(np.concatenate(self.pending))
+            self.pending = []
 
 
 class QNTRPO(TRPO):

@@ -53,6 +53,8 @@ ZOO_MUJOCO = {
 ZOO_OVERRIDES = {"HalfCheetah": {"target_kl": 0.04}, "Swimmer": {"gamma": 0.9999}}  # rl-zoo's tuned exceptions
 
 
+OBS_NORM_UPDATES = ("step", "rollout")  # when VecNormalize's observation statistics learn (qntrpo.sb3.RolloutMeanStd)
+
 PEERS = ("sb3-trpo", "sb3-qntrpo")
 CHECKPOINT_FILES = ("checkpoints/latest.zip", "checkpoints/latest-vecnormalize.pkl")  # what --resume loads
 
@@ -70,8 +72,10 @@ def peer_class(algo: str) -> Any:
 
 
 def peer_settings(algo: str) -> set[str]:
-    """The settings a peer takes: the rl-zoo hyperparameters, and for sb3-qntrpo its policy step's."""
-    return set(ZOO_MUJOCO) | (set(QNTRPO_STEP_SETTINGS) if algo == "sb3-qntrpo" else set())
+    """The settings a peer takes: the rl-zoo hyperparameters, when its observation statistics learn
+    (``obs_norm_update``), and for sb3-qntrpo its policy step's."""
+    step = set(QNTRPO_STEP_SETTINGS) if algo == "sb3-qntrpo" else set()
+    return set(ZOO_MUJOCO) | {"obs_norm_update"} | step
 
 
 def zoo_hyperparameters(env_id: str) -> dict[str, Any]:
@@ -207,7 +211,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     for key in ZOO_MUJOCO:
         parser.add_argument("--" + key.replace("_", "-"), type=type(ZOO_MUJOCO[key]), default=None)
-    step_settings = sorted(peer_settings("sb3-qntrpo") - set(ZOO_MUJOCO))
+    parser.add_argument(
+        "--obs-norm-update",
+        default="step",
+        choices=OBS_NORM_UPDATES,
+        help="when VecNormalize's observation statistics learn: at every step (SB3's) or once per rollout, "
+        "from all its observations, as the engine's do (RolloutMeanStd)",
+    )
+    step_settings = sorted(peer_settings("sb3-qntrpo") - set(ZOO_MUJOCO) - {"obs_norm_update"})
     for key in step_settings:
         parser.add_argument("--" + key.replace("_", "-"), default=None, help="sb3-qntrpo's policy step")
     parser.add_argument(
@@ -241,6 +252,7 @@ def main(argv: list[str] | None = None) -> int:
     from stable_baselines3.common.vec_env import VecNormalize
 
     from ..rl.agent import machine, versions
+    from ..sb3 import RolloutMeanStd
 
     torch.set_num_threads(1)
     try:
@@ -255,6 +267,8 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[dict[str, Any]] = []
     n_envs = params.pop("n_envs")
     train_env = VecNormalize(_vec_env(args.env, n_envs, args.seed), norm_obs=norm_obs, gamma=params["gamma"])
+    if args.obs_norm_update == "rollout" and norm_obs:
+        train_env.obs_rms = RolloutMeanStd(train_env.observation_space.shape)
     latest = checkpoints / "latest.zip"
     if args.resume and latest.exists():
         import pickle
@@ -262,6 +276,14 @@ def main(argv: list[str] | None = None) -> int:
         vecnorm = pickle.loads((checkpoints / "latest-vecnormalize.pkl").read_bytes())
         vecnorm.set_venv(_vec_env(args.env, n_envs, args.seed + 7919))
         train_env = vecnorm
+        saved = run.read_config()["hyperparameters"].get("obs_norm_update", "step")
+        if saved != args.obs_norm_update:
+            print(
+                f"error: cannot resume {run.path} with --obs-norm-update {args.obs_norm_update}: it was started "
+                f"with {saved}; resume it with --obs-norm-update {saved}",
+                file=sys.stderr,
+            )
+            return 2
         model = peer_class(args.algo).load(latest, env=train_env, device="cpu")
         if getattr(model, "retired_settings", None):  # saved with a setting since retired: it cannot go on
             print(f"error: cannot resume {run.path}: {retired_message(model.retired_settings)}", file=sys.stderr)
@@ -291,6 +313,7 @@ def main(argv: list[str] | None = None) -> int:
                     "policy": policy,
                     "normalize": True,  # VecNormalize: the rewards scaled, and the observations unless images
                     "normalize_obs": norm_obs,
+                    "obs_norm_update": args.obs_norm_update,
                 },
                 "versions": {**versions(), "sb3_contrib": sys.modules["sb3_contrib"].__version__},
                 "machines": [machine()],
@@ -318,6 +341,8 @@ def main(argv: list[str] | None = None) -> int:
             return True
 
         def _on_rollout_end(self) -> None:
+            if isinstance(getattr(train_env, "obs_rms", None), RolloutMeanStd):  # by the statistics before it
+                train_env.obs_rms.end_rollout()
             self.observations = self.locals["rollout_buffer"].observations  # reset() makes a new array: this one stays
             self.pending = {
                 "iteration": len(rows) + 1,
