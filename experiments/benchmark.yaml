@@ -21,7 +21,8 @@
 # a 2-core AMD EPYC, 104 minutes: docs/results/benchmark/stage5-runs.tar.gz.
 # Stage 6 (HumanoidStandup-v5) runs in parts, each archive holding only the runs it finished: 6a (QNTRPO's
 # seeds 0-1) and 6b (QNTRPO's seed 2, trpo-zoo's seed 0), the same day on the AMD EPYC, 24 minutes each:
-# docs/results/benchmark/stage6a-runs.tar.gz and stage6b-runs.tar.gz.
+# docs/results/benchmark/stage6a-runs.tar.gz and stage6b-runs.tar.gz; 6c (trpo-zoo's seeds 1-2, sb3-trpo's
+# seeds 0-2) on 2026-12-23 on the AMD EPYC, 69 minutes: docs/results/benchmark/stage6c-runs.tar.gz.
 # Reproduce one stage: qntrpo sweep experiments/benchmark.yaml --out runs/benchmark --workers 2 --env Swimmer-v5
 # The report: qntrpo report runs/benchmark --spec experiments/benchmark.yaml --out docs/results/benchmark
 envs:
