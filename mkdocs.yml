@@ -26,6 +26,8 @@ nav:
       - In Stable-Baselines3's own code: results/sb3/report.md
       - "The SB3 class at the defaults": results/sb3-defaults/report.md
       - "The SB3 class at the defaults: a reading": results/sb3-defaults/reading.md
+      - "The SB3 class with the engine's normaliser timing": results/sb3-rollout-norm/report.md
+      - "The SB3 class with the engine's normaliser timing: a reading": results/sb3-rollout-norm/reading.md
       - The fair test, first screen: results/fair-screen/report.md
       - "The fair test, second screen: the guards": results/guard-screen/report.md
       - The guard stop at 1M: results/guard-stop-1m/report.md
