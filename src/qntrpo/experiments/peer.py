@@ -218,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
         help="when VecNormalize's observation statistics learn: at every step (SB3's) or once per rollout, "
         "from all its observations, as the engine's do (RolloutMeanStd)",
     )
-    step_settings = sorted(peer_settings("sb3-qntrpo") - set(ZOO_MUJOCO) - {"obs_norm_update"})
+    step_settings = sorted(QNTRPO_STEP_SETTINGS)
     for key in step_settings:
         parser.add_argument("--" + key.replace("_", "-"), default=None, help="sb3-qntrpo's policy step")
     parser.add_argument(
@@ -273,9 +273,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.resume and latest.exists():
         import pickle
 
-        vecnorm = pickle.loads((checkpoints / "latest-vecnormalize.pkl").read_bytes())
-        vecnorm.set_venv(_vec_env(args.env, n_envs, args.seed + 7919))
-        train_env = vecnorm
         saved = run.read_config()["hyperparameters"].get("obs_norm_update", "step")
         if saved != args.obs_norm_update:
             print(
@@ -284,6 +281,9 @@ def main(argv: list[str] | None = None) -> int:
                 file=sys.stderr,
             )
             return 2
+        vecnorm = pickle.loads((checkpoints / "latest-vecnormalize.pkl").read_bytes())
+        vecnorm.set_venv(_vec_env(args.env, n_envs, args.seed + 7919))
+        train_env = vecnorm
         model = peer_class(args.algo).load(latest, env=train_env, device="cpu")
         if getattr(model, "retired_settings", None):  # saved with a setting since retired: it cannot go on
             print(f"error: cannot resume {run.path}: {retired_message(model.retired_settings)}", file=sys.stderr)
