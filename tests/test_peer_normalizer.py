@@ -1,6 +1,8 @@
-"""The sb3 peers' observation statistics learning once per rollout (``obs_norm_update: rollout``), as the
-engine's do: a rollout is normalised by the statistics from before it, which then take the whole rollout."""
+"""VecNormalize's observation statistics learning once per rollout (``obs_norm_update: rollout``), as the
+engine's do: a rollout is normalised by the statistics from before it, which then take the whole rollout. The
+default of qntrpo.sb3.QNTRPO and of the sb3-qntrpo peer; the sb3-trpo peer takes it as a setting."""
 
+import itertools
 import json
 import pickle
 import subprocess
@@ -12,10 +14,12 @@ import pytest
 pytest.importorskip("sb3_contrib")
 
 import gymnasium as gym
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.running_mean_std import RunningMeanStd as SB3RunningMeanStd
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-from qntrpo.sb3 import RolloutMeanStd
+from qntrpo.errors import ConfigError
+from qntrpo.sb3 import QNTRPO, RolloutMeanStd
 
 
 def _seen(env, steps, rng):
@@ -65,20 +69,91 @@ def test_sb3s_own_statistics_move_within_a_rollout():
     assert np.abs(normalised - np.clip(raw / np.sqrt(1 + env.epsilon), -10, 10)).max() > 0.1
 
 
-def test_a_peer_run_learns_its_statistics_per_rollout_and_refuses_to_resume_with_the_other_timing(tmp_path):
-    algo = "sb3-qntrpo"
+class StatisticsSeen(BaseCallback):
+    """The observation mean VecNormalize normalised each step by, per rollout."""
+
+    def _on_training_start(self) -> None:
+        self.rollouts: list[list[np.ndarray]] = []
+
+    def _on_rollout_start(self) -> None:
+        self.rollouts.append([])
+
+    def _on_step(self) -> bool:
+        self.rollouts[-1].append(self.training_env.obs_rms.mean.copy())
+        return True
+
+
+def _pendulums(steps_before: int = 0):
+    env = VecNormalize(DummyVecEnv([lambda: gym.make("Pendulum-v1")] * 2), gamma=0.99)
+    env.seed(0)
+    env.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(steps_before):  # statistics learned at every step, before the model sees the env
+        env.step(rng.uniform(-2, 2, size=(2, 1)).astype(np.float32))
+    return env
+
+
+def _learn(env, **kwargs):
+    model = QNTRPO("MlpPolicy", env, n_steps=64, batch_size=64, n_critic_updates=1, seed=0, device="cpu", **kwargs)
+    seen = StatisticsSeen()
+    model.learn(3 * 2 * 64, callback=seen)
+    return model, [np.array(rollout) for rollout in seen.rollouts]
+
+
+def test_the_class_learns_the_statistics_once_per_rollout_by_default_from_what_they_had_learned():
+    env = _pendulums(steps_before=20)
+    learned = (env.obs_rms.mean.copy(), env.obs_rms.count)
+    model, rollouts = _learn(env)
+    assert model.obs_norm_update == "rollout" and len(rollouts) == 3
+    np.testing.assert_array_equal(rollouts[0][0], learned[0])  # what VecNormalize had learned is kept
+    for before, rollout in itertools.pairwise(rollouts):
+        assert (rollout == rollout[0]).all()  # one set of statistics normalises a whole rollout
+        assert not np.allclose(rollout[0], before[0])  # and the rollout before it was then folded in
+    stats = env.obs_rms
+    assert isinstance(stats, RolloutMeanStd) and stats.pending == []
+    # every observation VecNormalize gave it: the reset before learn and 2 per step, folded in
+    assert stats.count == pytest.approx(learned[1] + 2 + 3 * 2 * 64)
+
+
+def test_the_class_with_step_learns_as_vecnormalize_does_and_both_load_with_their_timing(tmp_path):
+    env = _pendulums()
+    env.obs_rms = RolloutMeanStd.holding(env.obs_rms)  # as a per-rollout model leaves it
+    model, rollouts = _learn(env, obs_norm_update="step")
+    assert type(env.obs_rms) is SB3RunningMeanStd  # SB3's own again: nothing is left pending
+    assert not (rollouts[1] == rollouts[1][0]).all()  # the statistics move within a rollout
+    model.save(tmp_path / "step.zip")
+    assert QNTRPO.load(tmp_path / "step.zip", device="cpu").obs_norm_update == "step"
+
+
+def test_another_timing_is_refused_naming_the_argument():
+    with pytest.raises(ConfigError, match=r"obs_norm_update must be 'rollout' .* or 'step' .*, not 'batch'"):
+        QNTRPO("MlpPolicy", "Pendulum-v1", device="cpu", obs_norm_update="batch")
+
+
+def test_a_peer_run_learns_its_statistics_per_rollout_by_default_and_refuses_to_resume_with_the_other_timing(
+    tmp_path,
+):
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "qntrpo.experiments.peer", "--algo", algo, "--env", "Pendulum-v1", "--out", str(out)]
-    small = ["--n-envs", "1", "--n-steps", "256", "--n-critic-updates", "2", "--eval-every", "1000"]
-    res = subprocess.run(
-        [*cmd, "--total-steps", "512", *small, "--checkpoint-every", "1", "--obs-norm-update", "rollout"],
-        capture_output=True, text=True,
-    )  # fmt: skip
+    cmd = [sys.executable, "-m", "qntrpo.experiments.peer", "--algo", "sb3-qntrpo", "--env", "Pendulum-v1"]
+    cmd += ["--out", str(out), "--n-envs", "1", "--n-steps", "256", "--n-critic-updates", "2", "--eval-every", "1000"]
+    res = subprocess.run([*cmd, "--total-steps", "512", "--checkpoint-every", "1"], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     assert json.loads((out / "config.json").read_text())["hyperparameters"]["obs_norm_update"] == "rollout"
     stats = pickle.loads((out / "model-vecnormalize.pkl").read_bytes()).obs_rms  # made here, by this test
     assert isinstance(stats, RolloutMeanStd) and stats.pending == [] and stats.count > 512
-    res = subprocess.run([*cmd, "--total-steps", "1024", *small, "--resume"], capture_output=True, text=True)
+    res = subprocess.run(
+        [*cmd, "--total-steps", "1024", "--resume", "--obs-norm-update", "step"], capture_output=True, text=True
+    )
     assert res.returncode == 2, res.stderr
     assert "started with rollout; resume it with --obs-norm-update rollout" in res.stderr, res.stderr
     assert len((out / "progress.csv").read_text().splitlines()) == 1 + 2  # the refused resume wrote nothing
+
+
+def test_a_dict_space_learns_statistics_per_rollout_for_each_key_it_normalises():
+    from stable_baselines3.common.env_util import make_vec_env
+
+    env = VecNormalize(make_vec_env("CueDict-v0", n_envs=2, seed=0), norm_obs_keys=["noise"])
+    QNTRPO("MultiInputPolicy", env, n_steps=64, batch_size=64, n_critic_updates=1, device="cpu").learn(256)
+    stats = env.obs_rms["noise"]
+    assert list(env.obs_rms) == ["noise"] and isinstance(stats, RolloutMeanStd)
+    assert stats.pending == [] and stats.count == pytest.approx(1e-4 + 2 + 2 * 128)

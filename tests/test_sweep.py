@@ -321,7 +321,8 @@ def test_a_preset_is_sb3_qntrpos_own_among_the_peers(tmp_path):
 
     spec = tmp_path / "spec.yaml"
     spec.write_text(
-        "envs: [Hopper-v5]\nalgos: {sb3-qntrpo: {preset: paper}, sb3-trpo: {}, defaults: {algo: sb3-qntrpo}}\n"
+        "envs: [Hopper-v5]\nalgos: {sb3-qntrpo: {preset: paper, obs_norm_update: step}, sb3-trpo: {},\n"
+        "  defaults: {algo: sb3-qntrpo}}\n"
         "seeds: 1\ntotal_steps: 2048\n"
     )
     cells = {cell.label: cell for cell in load_spec(spec).cells}
@@ -330,18 +331,19 @@ def test_a_preset_is_sb3_qntrpos_own_among_the_peers(tmp_path):
     command = train_command(cells["sb3-qntrpo"], tmp_path)
     assert command[command.index("--preset") + 1] == "paper"
     assert "--preset" not in train_command(cells["defaults"], tmp_path)  # the class's own: the library's defaults
-    # A run written before the peer recorded its preset took the paper's step: the same label, another step.
+    # A run written before the peer recorded its preset took the paper's step, and before it recorded when its
+    # observation statistics learn, it learned them at every step: the same label, another step and timing.
     from qntrpo.experiments.peer import zoo_hyperparameters
     from qntrpo.experiments.sweep import check_existing
 
     zoo = zoo_hyperparameters("Hopper-v5")
-    older = {"algo": "sb3-qntrpo", "env_id": "Hopper-v5", "seed": 0, "hyperparameters": zoo}
-    for label in ("sb3-qntrpo", "defaults"):
+    for label in ("sb3-qntrpo", "defaults", "sb3-trpo"):
+        older = {"algo": cells[label].algo, "env_id": "Hopper-v5", "seed": 0, "hyperparameters": zoo}
         cells[label].path(tmp_path).mkdir(parents=True)
         (cells[label].path(tmp_path) / "config.json").write_text(json.dumps(older))
-    check_existing([cells["sb3-qntrpo"]], tmp_path)  # preset: paper, as that run had it
-    with pytest.raises(ConfigError, match=r"defaults/seed-0 \(preset\)"):
-        check_existing([cells["defaults"]], tmp_path)
+    check_existing([cells["sb3-qntrpo"], cells["sb3-trpo"]], tmp_path)  # as those runs had it
+    with pytest.raises(ConfigError, match=r"defaults/seed-0 \(preset, obs_norm_update\)"):
+        check_existing([cells["defaults"]], tmp_path)  # the class's: the library's step, statistics per rollout
     spec.write_text("envs: [Hopper-v5]\nalgos: {sb3-trpo: {preset: paper}}\nseeds: 1\ntotal_steps: 2048\n")
     with pytest.raises(ConfigError, match="preset is a setting of sb3-qntrpo, not of sb3-trpo"):
         load_spec(spec)

@@ -15,15 +15,18 @@ Every QNTRM setting is a keyword argument named as in :class:`qntrpo.QNTRPOConfi
 default (the measured best step, the same as ``qntrpo train`` and ``qntrpo.QNTRPO`` take), or the paper's
 with ``preset="paper"``; ``hyperparams/qntrpo.yml`` holds rl-zoo's tuned engine settings. The damping of
 the metric is TRPO's ``cg_damping`` and its CG iterations TRPO's ``cg_max_steps``. The KL is measured as
-sb3-contrib measures it (per action dimension for Box actions), as the library's defaults measure it. The
-solver's diagnostics are logged under ``train/`` (``inner_accepted``, ``bfgs_updates``, ``steps_qn``,
-``steps_dogleg``, ``steps_gd``, ``final_radius``, ``kl_divergence``).
+sb3-contrib measures it (per action dimension for Box actions), as the library's defaults measure it. A
+``VecNormalize`` around the env learns its observation statistics once per rollout, as the engine's do
+(``obs_norm_update="rollout"``; ``"step"`` for VecNormalize's own timing). The solver's diagnostics are
+logged under ``train/`` (``inner_accepted``, ``bfgs_updates``, ``steps_qn``, ``steps_dogleg``, ``steps_gd``,
+``final_radius``, ``kl_divergence``).
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -41,6 +44,7 @@ from stable_baselines3.common.preprocessing import is_image_space, preprocess_ob
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor, MlpExtractor
 from stable_baselines3.common.utils import explained_variance
+from stable_baselines3.common.vec_env import VecNormalize
 from torch import nn
 from torch.func import functional_call
 from torch.nn import functional as F
@@ -251,6 +255,13 @@ class RolloutMeanStd(RunningMeanStd):
         super().__init__(shape=shape)
         self.pending: list[np.ndarray] = []
 
+    @classmethod
+    def holding(cls, statistics: RunningMeanStd) -> RolloutMeanStd:
+        """Statistics per rollout that start from what ``statistics`` has learned."""
+        made = cls(statistics.mean.shape)
+        made.mean, made.var, made.count = statistics.mean.copy(), statistics.var.copy(), statistics.count
+        return made
+
     def update(self, arr: np.ndarray) -> None:
         self.pending.append(np.array(arr, dtype=np.float64).reshape(-1, *self.mean.shape))
 
@@ -258,6 +269,50 @@ class RolloutMeanStd(RunningMeanStd):
         if self.pending:
             super().update(np.concatenate(self.pending))
             self.pending = []
+
+    def per_step(self) -> RunningMeanStd:
+        """SB3's own statistics, learning at every step, holding everything these have been given."""
+        self.end_rollout()
+        made = RunningMeanStd(shape=self.mean.shape)
+        made.mean, made.var, made.count = self.mean.copy(), self.var.copy(), self.count
+        return made
+
+
+OBS_NORM_UPDATES = ("rollout", "step")  # the class's default first
+
+
+def _retime(vecnorm: VecNormalize | None, change: Callable[[RunningMeanStd], RunningMeanStd]) -> None:
+    """Each set of observation statistics a VecNormalize learns while training (one per key of a Dict space)
+    replaced by ``change`` of it; nothing where it does not normalise observations."""
+    if vecnorm is None or not vecnorm.norm_obs:
+        return
+    if isinstance(vecnorm.obs_rms, dict):
+        vecnorm.obs_rms = {key: change(stats) for key, stats in vecnorm.obs_rms.items()}
+    else:
+        vecnorm.obs_rms = change(vecnorm.obs_rms)
+
+
+def statistics_per_rollout(vecnorm: VecNormalize | None) -> None:
+    """Give ``vecnorm``'s observation statistics the engine's timing (:class:`RolloutMeanStd`, holding what they
+    have learned); :func:`end_rollout` then folds each rollout in. For a VecNormalize that an SB3 algorithm
+    other than :class:`QNTRPO` trains on (QNTRPO does both itself)."""
+    _retime(vecnorm, lambda stats: stats if isinstance(stats, RolloutMeanStd) else RolloutMeanStd.holding(stats))
+
+
+def statistics_per_step(vecnorm: VecNormalize | None) -> None:
+    """Give ``vecnorm``'s observation statistics SB3's own timing again, holding everything they were given."""
+    _retime(vecnorm, lambda stats: stats.per_step() if isinstance(stats, RolloutMeanStd) else stats)
+
+
+def end_rollout(vecnorm: VecNormalize | None) -> None:
+    """Fold a rollout's observations into ``vecnorm``'s statistics that learn per rollout, at its end."""
+
+    def fold(stats: RunningMeanStd) -> RunningMeanStd:
+        if isinstance(stats, RolloutMeanStd):
+            stats.end_rollout()
+        return stats
+
+    _retime(vecnorm, fold)
 
 
 class QNTRPO(TRPO):
@@ -268,13 +323,29 @@ class QNTRPO(TRPO):
         env: as sb3-contrib's TRPO.
         preset: where the QNTRM settings not given start: None (the library's defaults, those of
             :class:`qntrpo.QNTRPOConfig`) or ``"paper"`` (the paper's step; ``qntrpo presets`` lists it).
+        obs_norm_update: when a ``VecNormalize`` around ``env`` learns its observation statistics.
+            ``"rollout"`` (the default): once per rollout, from all of its observations, so that a rollout is
+            normalised by the statistics from before it, as the engine normalises a batch
+            (:class:`RolloutMeanStd`, set on the VecNormalize when ``learn`` starts, keeping what it has
+            learned). ``"step"``: at every step, VecNormalize's own timing, as sb3-contrib's TRPO learns.
+            On Hopper-v5 and Walker2d-v5 the default learns as the engine does and ``"step"`` learns less
+            (``docs/results/sb3-rollout-norm/``).
         **kwargs: any QNTRM setting of :class:`qntrpo.QNTRPOConfig` (``QNTRPO_STEP_SETTINGS``:
             ``inner_iterations``, ``max_radius``, ``final_kl_limit``, ``inner_kl_limit``, ``ratio_limit``,
             ``guard_stop``, ...), and every argument of sb3-contrib's TRPO (``n_steps``, ``batch_size``, and
             ``cg_damping`` and ``cg_max_steps``, which are also QNTRM's metric damping and CG budget).
     """
 
-    def __init__(self, policy: Any, env: Any, *, preset: str | None = None, **kwargs: Any):
+    def __init__(
+        self, policy: Any, env: Any, *, preset: str | None = None, obs_norm_update: str = "rollout", **kwargs: Any
+    ):
+        if obs_norm_update not in OBS_NORM_UPDATES:
+            raise ConfigError(
+                f"qntrpo.sb3.QNTRPO: obs_norm_update must be 'rollout' (the observation statistics learn once per "
+                f"rollout, as the engine's) or 'step' (at every step, VecNormalize's own), not {obs_norm_update!r}",
+                ("obs_norm_update",),
+            )
+        self.obs_norm_update = obs_norm_update
         step = {name: kwargs.pop(name) for name in list(kwargs) if name in QNTRPO_STEP_SETTINGS or name in RETIRED}
         try:
             resolved = resolve(preset, "qntrpo", "any", step)
@@ -326,6 +397,19 @@ class QNTRPO(TRPO):
         """sb3-contrib's ``learn``, refused before its first rollout where the model holds a retired setting."""
         self._refuse_retired()
         return super().learn(*args, **kwargs)
+
+    def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
+        """sb3-contrib's, after giving a VecNormalize around the env the statistics ``obs_norm_update`` asks
+        for, holding what its own have learned: before the first reset, whose observations they take too."""
+        retime = statistics_per_rollout if self.obs_norm_update == "rollout" else statistics_per_step
+        retime(self.get_vec_normalize_env())
+        return super()._setup_learn(*args, **kwargs)
+
+    def collect_rollouts(self, *args: Any, **kwargs: Any) -> bool:
+        """SB3's rollout, then its observations folded into statistics that learn per rollout."""
+        collected = super().collect_rollouts(*args, **kwargs)
+        end_rollout(self.get_vec_normalize_env())
+        return bool(collected)
 
     def train(self) -> None:
         """One policy step by QNTRM on the rollout, then sb3-contrib's critic epochs."""

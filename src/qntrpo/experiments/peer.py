@@ -78,6 +78,12 @@ def peer_settings(algo: str) -> set[str]:
     return set(ZOO_MUJOCO) | {"obs_norm_update"} | step
 
 
+def default_obs_norm_update(algo: str) -> str:
+    """When a peer's observation statistics learn unless told: per rollout for sb3-qntrpo (the class's
+    default, the engine's timing), at every step for sb3-trpo (VecNormalize's, as rl-zoo runs it)."""
+    return "rollout" if algo == "sb3-qntrpo" else "step"
+
+
 def zoo_hyperparameters(env_id: str) -> dict[str, Any]:
     params = dict(ZOO_MUJOCO)
     params.update(ZOO_OVERRIDES.get(env_id.split("-")[0], {}))
@@ -213,10 +219,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.add_argument("--" + key.replace("_", "-"), type=type(ZOO_MUJOCO[key]), default=None)
     parser.add_argument(
         "--obs-norm-update",
-        default="step",
+        default=None,
         choices=OBS_NORM_UPDATES,
         help="when VecNormalize's observation statistics learn: at every step (SB3's) or once per rollout, "
-        "from all its observations, as the engine's do (RolloutMeanStd)",
+        "from all its observations, as the engine's do (RolloutMeanStd); default: the algorithm's own, step "
+        "for sb3-trpo and rollout for sb3-qntrpo, and on --resume the run's",
     )
     step_settings = sorted(QNTRPO_STEP_SETTINGS)
     for key in step_settings:
@@ -244,6 +251,7 @@ def main(argv: list[str] | None = None) -> int:
             config = QNTRPOConfig.from_dict({**{k: v for k, v in base.items() if k in QNTRPO_STEP_SETTINGS}, **step})
             step = {key: getattr(config, key) for key in step}
         run.lock()  # one writer per run directory, as qntrpo train: held until this process ends
+        obs_norm_update = _obs_norm_update(args, run)
     except ConfigError as exc:
         print(f"error: {exc.for_cli()}", file=sys.stderr)
         return 2
@@ -252,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     from stable_baselines3.common.vec_env import VecNormalize
 
     from ..rl.agent import machine, versions
-    from ..sb3 import RolloutMeanStd
+    from ..sb3 import end_rollout, statistics_per_rollout
 
     torch.set_num_threads(1)
     try:
@@ -267,24 +275,17 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[dict[str, Any]] = []
     n_envs = params.pop("n_envs")
     train_env = VecNormalize(_vec_env(args.env, n_envs, args.seed), norm_obs=norm_obs, gamma=params["gamma"])
-    if args.obs_norm_update == "rollout" and norm_obs:
-        train_env.obs_rms = RolloutMeanStd(train_env.observation_space.shape)
+    if obs_norm_update == "rollout":  # sb3-contrib's TRPO has no such setting: the peer gives it the statistics
+        statistics_per_rollout(train_env)
+    timing = {"obs_norm_update": obs_norm_update} if args.algo == "sb3-qntrpo" else {}  # the class's own setting
     latest = checkpoints / "latest.zip"
     if args.resume and latest.exists():
         import pickle
 
-        saved = run.read_config()["hyperparameters"].get("obs_norm_update", "step")
-        if saved != args.obs_norm_update:
-            print(
-                f"error: cannot resume {run.path} with --obs-norm-update {args.obs_norm_update}: it was started "
-                f"with {saved}; resume it with --obs-norm-update {saved}",
-                file=sys.stderr,
-            )
-            return 2
         vecnorm = pickle.loads((checkpoints / "latest-vecnormalize.pkl").read_bytes())
         vecnorm.set_venv(_vec_env(args.env, n_envs, args.seed + 7919))
         train_env = vecnorm
-        model = peer_class(args.algo).load(latest, env=train_env, device="cpu")
+        model = peer_class(args.algo).load(latest, env=train_env, device="cpu", **timing)
         if getattr(model, "retired_settings", None):  # saved with a setting since retired: it cannot go on
             print(f"error: cannot resume {run.path}: {retired_message(model.retired_settings)}", file=sys.stderr)
             return 2
@@ -295,7 +296,7 @@ def main(argv: list[str] | None = None) -> int:
         # sb3-qntrpo's step: the class's (the library's defaults) or the preset's, with the spec's settings on top
         preset = {"preset": args.preset} if args.algo == "sb3-qntrpo" else {}
         model = peer_class(args.algo)(
-            policy, train_env, seed=args.seed, device="cpu", policy_kwargs=policy_kwargs, **preset, **params
+            policy, train_env, seed=args.seed, device="cpu", policy_kwargs=policy_kwargs, **preset, **timing, **params
         )
         params.update(getattr(model, "qntrm_settings", {}))  # sb3-qntrpo records every step setting
         atomic_write_json(
@@ -313,7 +314,7 @@ def main(argv: list[str] | None = None) -> int:
                     "policy": policy,
                     "normalize": True,  # VecNormalize: the rewards scaled, and the observations unless images
                     "normalize_obs": norm_obs,
-                    "obs_norm_update": args.obs_norm_update,
+                    "obs_norm_update": obs_norm_update,
                 },
                 "versions": {**versions(), "sb3_contrib": sys.modules["sb3_contrib"].__version__},
                 "machines": [machine()],
@@ -341,8 +342,7 @@ def main(argv: list[str] | None = None) -> int:
             return True
 
         def _on_rollout_end(self) -> None:
-            if isinstance(getattr(train_env, "obs_rms", None), RolloutMeanStd):  # by the statistics before it
-                train_env.obs_rms.end_rollout()
+            end_rollout(train_env)  # a rollout normalised by the statistics before it, for sb3-trpo too
             self.observations = self.locals["rollout_buffer"].observations  # reset() makes a new array: this one stays
             self.pending = {
                 "iteration": len(rows) + 1,
@@ -385,6 +385,21 @@ def main(argv: list[str] | None = None) -> int:
         model.learn(remaining, callback=ProgressWriter(), reset_num_timesteps=not args.resume)
     _save_state(model, train_env, run.path, "model")
     return 0
+
+
+def _obs_norm_update(args: argparse.Namespace, run: Any) -> str:
+    """When the run's observation statistics learn: ``--obs-norm-update``, else on ``--resume`` the run's own
+    (``step`` for one written before the peer recorded it), else the algorithm's default (``rollout`` for
+    sb3-qntrpo, the class's; ``step`` for sb3-trpo, VecNormalize's). A resume with the other timing is refused."""
+    started = run.config_path.exists() and args.resume
+    saved = run.read_config()["hyperparameters"].get("obs_norm_update", "step") if started else None
+    if saved is not None and args.obs_norm_update not in (None, saved):
+        raise ConfigError(
+            f"cannot resume {run.path} with obs_norm_update={args.obs_norm_update}: it was started with {saved}; "
+            f"resume it with obs_norm_update={saved}",
+            ("obs_norm_update",),
+        )
+    return args.obs_norm_update or saved or default_obs_norm_update(args.algo)
 
 
 # What train() logged, as the engine's progress.csv names it: sb3-contrib's TRPO and qntrpo.sb3.QNTRPO log

@@ -84,12 +84,18 @@ def _differences(cell: Cell, saved: dict[str, Any]) -> list[str]:
         if saved.get("algo") != cell.algo:  # another algorithm's settings cannot be read as this one's
             return changed
         return changed_hyperparameters(CONFIGS[cell.algo].from_dict(cell.hyperparameters), stored)
-    from .peer import zoo_hyperparameters
+    from .peer import default_obs_norm_update, zoo_hyperparameters
 
     # sb3-qntrpo's step starts from its preset; a run written before the peer recorded one took the paper's.
     if cell.algo == "sb3-qntrpo" and saved.get("preset", "paper") != cell.preset:
         changed.append("preset")
-    wanted = {**zoo_hyperparameters(cell.env), **cell.hyperparameters}
+    # A run written before the peer recorded obs_norm_update learned its statistics at every step.
+    stored = {"obs_norm_update": "step", **stored}
+    wanted = {
+        **zoo_hyperparameters(cell.env),
+        "obs_norm_update": default_obs_norm_update(cell.algo),
+        **cell.hyperparameters,
+    }
     return changed + sorted(key for key in wanted if stored.get(key) != wanted[key])
 
 
