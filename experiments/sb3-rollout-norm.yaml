@@ -3,7 +3,8 @@
 # difference a line-by-line reading found is when the observation statistics learn: VecNormalize updates
 # them at every step, the engine once per batch, after normalising the batch by the statistics from
 # before it. This check runs the class with VecNormalize's statistics learning once per rollout
-# (obs_norm_update: rollout, qntrpo.sb3.RolloutMeanStd) beside the class as it is and the engine, on the
+# (obs_norm_update: rollout, qntrpo.sb3.RolloutMeanStd; since these ran, the class's default) beside the
+# class as it was (obs_norm_update: step) and the engine, on the
 # three tasks of experiments/sb3-defaults.yaml, 1M steps, seeds 0-2; HalfCheetah's target KL of 0.04 goes
 # to every line, as there.
 # The qntrpo cells are the benchmark's and the sb3-qntrpo-defaults cells those of experiments/sb3-defaults.yaml
@@ -11,7 +12,9 @@
 # sb3-qntrpo-rollout-norm runs are new.
 # Run: qntrpo sweep experiments/sb3-rollout-norm.yaml --out runs/sb3-rollout-norm --workers 2
 # Stage 1 (Hopper-v5 and Walker2d-v5 seeds 0-2, HalfCheetah-v5 seed 0; 7 runs) ran on 2026-12-23 on a 2-core
-# AMD EPYC, one --env and one worker per sweep: docs/results/sb3-rollout-norm/stage1-runs.tar.gz.
+# AMD EPYC, one --env and one worker per sweep: docs/results/sb3-rollout-norm/stage1-runs.tar.gz. Stage 2
+# (HalfCheetah-v5 seeds 1-2; 2 runs) on 2026-12-24 on the AMD EPYC, --env HalfCheetah-v5 --workers 2:
+# docs/results/sb3-rollout-norm/stage2-runs.tar.gz (docs/results/sb3-rollout-norm/reading.md).
 # Report: qntrpo report runs/sb3-rollout-norm --spec experiments/sb3-rollout-norm.yaml --out docs/results/sb3-rollout-norm
 envs:
   Hopper-v5: {}
@@ -22,7 +25,7 @@ envs:
     sb3-qntrpo-rollout-norm: {final_kl_limit: 0.04, inner_kl_limit: 0.04}
 algos:
   qntrpo: {}
-  sb3-qntrpo-defaults: {algo: sb3-qntrpo}
+  sb3-qntrpo-defaults: {algo: sb3-qntrpo, obs_norm_update: step}
   sb3-qntrpo-rollout-norm: {algo: sb3-qntrpo, obs_norm_update: rollout}
 seeds: 3
 total_steps: 1000000
