@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .phases import phases
+
 RESULTS = Path(__file__).resolve().parent / "results"
 ENVS = ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5", "Humanoid-v5"]
 # The paper's engine at its batch, the setting every part but ``defaults`` has measured since the first release.
@@ -371,6 +373,8 @@ def defaults(env: str, steps: int, zoo_steps: int) -> dict:
             started = time.perf_counter()
             subprocess.run(command, check=True, capture_output=True, cwd=tmp)
             out[f"{name}_seconds"] = time.perf_counter() - started
+            if name in ("qntrpo", "trpo"):  # where the iterations' time went, as the run logged it
+                out[f"{name}_phases"] = phases([Path(tmp) / name])
     out["qntrpo_over_trpo"] = out["qntrpo_seconds"] / out["trpo_seconds"]
     out["sb3_over_qntrpo"] = out["sb3_trpo_zoo_seconds"] / out["qntrpo_seconds"]
     out["sb3_over_trpo"] = out["sb3_trpo_zoo_seconds"] / out["trpo_seconds"]
@@ -567,6 +571,25 @@ def markdown(results: dict) -> str:
             )
         lines.append("")
         lines.append(f"Commands ({first_env}): " + "; ".join(f"`{c}`" for c in first["commands"].values()) + ".")
+        if "qntrpo_phases" in first:
+            lines += [
+                "",
+                "Where the no-flag runs' iterations went (seconds per 1M env steps, from their progress.csv; "
+                "`learner` is the wall time after the advantages: the value fit and the policy step, side by "
+                "side with the critic thread, so about the longer of the two):",
+                "",
+                "| env | algorithm | total | sampling | advantages | value fit | policy step | learner "
+                "| Fisher products per step |",
+                "|---|---|---|---|---|---|---|---|---|",
+            ]
+            for env, d in results["defaults"].items():
+                for algo in ("qntrpo", "trpo"):
+                    r = d[f"{algo}_phases"]
+                    lines.append(
+                        f"| {env} | {algo} | {r['total']:.0f} | {r['sampling']:.0f} | {r['advantages']:.0f} | "
+                        f"{r['value']:.0f} | {r['policy']:.0f} | {r['learner']:.0f} | "
+                        f"{r.get('fisher_products_per_step', float('nan')):.1f} |"
+                    )
     if "memory" in results:
         mm = results["memory"]
         lines += [

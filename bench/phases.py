@@ -5,8 +5,11 @@
 ROOT is a sweep's run tree (``ENV/LABEL/seed-N/progress.csv``, e.g. a committed archive unpacked with
 ``qntrpo unpack``). Per env and label, mean over seeds: the seconds per 1M env steps in total and in each
 phase the run logged (sampling, advantages, value fit, policy step; an sb3-contrib run logs its rollout, and
-the rest of its iteration is its train()), with the Fisher-vector products per policy step. The runs'
-conditions are theirs (a sweep runs two at a time), so compare labels of one sweep, not across machines.
+the rest of its iteration is its train()), with the Fisher-vector products per policy step. ``learner`` is
+an engine iteration's wall time after its advantages: the value fit and the policy step, one after the other,
+or side by side where the run fit its critic in its own thread (``critic_thread``, the default since it
+came), when it is about the longer of the two. The runs' conditions are theirs (a sweep runs two at a
+time), so compare labels of one sweep, not across machines.
 
 Writes ``bench/results/NAME.{json,md}``.
 """
@@ -33,7 +36,9 @@ def phases(run_dirs: list[Path]) -> dict[str, float]:
         for phase in PHASES:
             if phase in progress:
                 row[phase.removeprefix("time_")] = float(progress[phase].sum()) * scale
-        if "time_value" not in progress:  # an SB3 iteration: its rollout, then train() (policy step and critic)
+        if "time_value" in progress:  # the engine's: the critic fit and the policy step, in sequence or beside
+            row["learner"] = row["total"] - row["sampling"] - row.get("advantages", 0.0)
+        else:  # an SB3 iteration: its rollout, then train() (policy step and critic)
             row["train"] = row["total"] - row["sampling"]
         if "fisher_products" in progress:
             row["fisher_products_per_step"] = float(progress["fisher_products"].mean())
@@ -68,12 +73,13 @@ def main(argv: list[str] | None = None) -> int:
         "# Where training runs spent their time",
         "",
         f"`{command}`: seconds per 1M env steps, mean over seeds, as the runs logged them in progress.csv "
-        "(under their sweep's conditions). An sb3-contrib iteration logs its rollout; `train` is the rest "
-        "(its policy step and critic fit).",
+        "(under their sweep's conditions). `learner` is an engine iteration's wall time after its advantages: "
+        "the value fit and the policy step, in sequence, or side by side with the critic in its own thread. "
+        "An sb3-contrib iteration logs its rollout; `train` is the rest (its policy step and critic fit).",
         "",
-        "| env | label | seeds | total | sampling | advantages | value fit | policy step | train | Fisher products "
-        "per step |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| env | label | seeds | total | sampling | advantages | value fit | policy step | learner | train | "
+        "Fisher products per step |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
 
     def cell(r: dict[str, float], key: str, digits: int = 0) -> str:
@@ -83,7 +89,8 @@ def main(argv: list[str] | None = None) -> int:
         env, label = name.split("/")
         lines.append(
             f"| {env} | {label} | {r['seeds']} | {cell(r, 'total')} | {cell(r, 'sampling')} | "
-            f"{cell(r, 'advantages')} | {cell(r, 'value')} | {cell(r, 'policy')} | {cell(r, 'train')} | "
+            f"{cell(r, 'advantages')} | {cell(r, 'value')} | {cell(r, 'policy')} | {cell(r, 'learner')} | "
+            f"{cell(r, 'train')} | "
             f"{cell(r, 'fisher_products_per_step', 1)} |"
         )
     RESULTS.mkdir(exist_ok=True)
