@@ -51,6 +51,29 @@ def test_terminations_end_episodes_at_the_step_they_happen():
     assert sum(batch.episode_lengths) <= 4 * 300
 
 
+def test_envpools_in_sampling_workers_step_the_envs_as_one_pool_does():
+    """A worker's EnvPool holds its slice of the envs, seeded from the slice's first index: two workers of
+    two envs each give one four-env pool's transitions, episode ends included."""
+    from functools import partial
+
+    from qntrpo.rl.envpool_sampler import EnvPoolSampler
+    from qntrpo.rl.sampler import ParallelSampler
+
+    one, policy, info = sampler_and_policy("Hopper-v5", 4)
+    group = partial(EnvPoolSampler, "Hopper-v5", 4, 0, 1, info.action_low, info.action_high)
+    split = ParallelSampler("Hopper-v5", 4, 0, 2, info.action_low, info.action_high, group=group)
+    normalizer = RunningMeanStd(info.obs_dim)
+    try:
+        batches = [sampler.collect(policy, normalizer, 150) for sampler in (one, split) for _ in range(2)]
+    finally:
+        one.close()
+        split.close()
+    for whole, parts in ((batches[0], batches[2]), (batches[1], batches[3])):
+        for field in ("raw_obs", "actions", "rewards", "terminated", "truncated", "final_obs"):
+            np.testing.assert_array_equal(getattr(parts, field), getattr(whole, field), err_msg=field)
+        assert parts.episode_returns == whole.episode_returns and parts.terminated.any()
+
+
 @pytest.mark.slow
 def test_qntrpo_trained_on_envpool_solves_inverted_pendulum_evaluated_on_gymnasium():
     agent = QNTRPO(

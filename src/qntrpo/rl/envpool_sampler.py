@@ -55,7 +55,10 @@ def check_envpool_task(env_id: str) -> None:
 
 
 class EnvPoolSampler(EnvGroup):
-    """All ``n_envs`` envs in one EnvPool with ``n_threads`` threads (the module docstring).
+    """All ``n_envs`` envs in one EnvPool with ``n_threads`` threads (the module docstring), or the envs of
+    ``indices`` only (consecutive global indices, as :func:`~qntrpo.rl.sampler.env_chunks` gives a sampling
+    worker): EnvPool seeds its env j with its seed + j, so a pool seeded with ``seed + indices[0]`` steps
+    those envs as the whole pool would, and their action noise is drawn from the same streams.
 
     A :class:`~qntrpo.rl.backends.SamplerBackend` that cannot resume exactly: ``get_state`` returns nothing
     (no env states to save) and ``set_state`` ignores what it is given.
@@ -81,20 +84,27 @@ class EnvPoolSampler(EnvGroup):
         n_threads: int,
         action_low: np.ndarray | None = None,
         action_high: np.ndarray | None = None,
+        indices: list[int] | None = None,
     ):
-        self.env_id, self.indices, self.n_envs = env_id, list(range(n_envs)), n_envs
+        self.env_id, self.n_envs = env_id, n_envs
+        self.indices = list(range(n_envs)) if indices is None else list(indices)
+        if self.indices != list(range(self.indices[0], self.indices[0] + len(self.indices))):
+            raise ValueError(f"an EnvPool holds consecutive envs, not {self.indices}")
         self.action_low, self.action_high = action_low, action_high
         self.physics_seconds = 0.0
-        self.pool = _envpool().make_gymnasium(env_id, num_envs=n_envs, num_threads=n_threads, seed=seed)
+        self.pool = _envpool().make_gymnasium(
+            env_id, num_envs=len(self.indices), num_threads=n_threads, seed=seed + self.indices[0]
+        )
         self.envs: list[Any] = []
         self.reset(seed, n_envs)
 
     def reset(self, seed: int, n_envs: int) -> None:
-        self.rngs = env_streams(seed, n_envs)[1]
+        rngs = env_streams(seed, n_envs)[1]
+        self.rngs = [rngs[i] for i in self.indices]
         obs, info = self.pool.reset()
         self._obs = self._ordered(np.asarray(obs, dtype=np.float64), info)
-        self._ep_return = np.zeros(n_envs)
-        self._ep_length = np.zeros(n_envs, dtype=np.int64)
+        self._ep_return = np.zeros(len(self.indices))
+        self._ep_length = np.zeros(len(self.indices), dtype=np.int64)
 
     @staticmethod
     def _ordered(values: np.ndarray, info: dict[str, Any]) -> np.ndarray:
@@ -106,7 +116,7 @@ class EnvPoolSampler(EnvGroup):
     def step(
         self, actions: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        obs, reward, term, trunc, info = self.pool.step(np.asarray(actions), np.arange(self.n_envs))
+        obs, reward, term, trunc, info = self.pool.step(np.asarray(actions), np.arange(len(self.indices)))
         obs = self._ordered(np.asarray(obs, dtype=np.float64), info)
         reward, term, trunc = (self._ordered(np.asarray(x), info) for x in (reward, term, trunc))
         reward = reward.astype(np.float64)

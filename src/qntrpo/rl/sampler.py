@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import time
+from collections.abc import Callable
 from multiprocessing.connection import Connection
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -401,24 +402,15 @@ class Sampler:
         self.group.close()
 
 
-def _worker(
-    conn: Connection,
-    env_id: str,
-    indices: list[int],
-    n_envs: int,
-    seed: int,
-    low: np.ndarray | None,
-    high: np.ndarray | None,
-    time_physics: bool,
-) -> None:
-    """A sampling process: owns some envs, collects whole segments on request."""
+def _worker(conn: Connection, make_group: Callable[[], EnvGroup]) -> None:
+    """A sampling process: owns some envs (the group ``make_group`` builds), collects whole segments on request."""
     import traceback
 
     from ..processes import die_with_parent
 
     die_with_parent()
     try:
-        group = EnvGroup(env_id, indices, n_envs, seed, low, high, time_physics)
+        group = make_group()
         conn.send(("ready", None))
     except Exception:
         conn.send(("error", traceback.format_exc()))
@@ -443,12 +435,26 @@ def _worker(
             conn.send(("error", traceback.format_exc()))
 
 
+def _gymnasium_group(
+    env_id: str,
+    n_envs: int,
+    seed: int,
+    low: np.ndarray | None,
+    high: np.ndarray | None,
+    time_physics: bool,
+    indices: list[int],
+) -> EnvGroup:
+    return EnvGroup(env_id, indices, n_envs, seed, low, high, time_physics)
+
+
 class ParallelSampler:
     """Like :class:`Sampler`, with the envs split over ``n_workers`` processes that each collect a whole segment.
 
     One message each way per iteration (the policy's weights out, the segment back) instead of one per step:
     per-step inter-process pipes cost more than they save on a 2-core machine. For the same seed the
     transitions are those of :class:`Sampler` (per-env seeds and noise streams). Workers die with the parent.
+    ``group`` builds a worker's envs from their global indices (default: an :class:`EnvGroup` of Gymnasium
+    envs); another group that keeps the per-env seeds, such as an EnvPool of those envs, keeps that rule.
     """
 
     name: ClassVar[str] = "processes"
@@ -472,10 +478,14 @@ class ParallelSampler:
         action_low: np.ndarray | None = None,
         action_high: np.ndarray | None = None,
         time_physics: bool = False,
+        group: Callable[[list[int]], EnvGroup] | None = None,
     ):
+        import functools
         import multiprocessing as mp
 
         self.n_envs = n_envs
+        if group is None:
+            group = functools.partial(_gymnasium_group, env_id, n_envs, seed, action_low, action_high, time_physics)
         # fork: no re-import of the user's __main__ (no guard needed) and a fast start. The workers use
         # only NumPy and the environments, never torch, so torch's threads in the parent do not matter.
         context = mp.get_context("fork")
@@ -484,11 +494,7 @@ class ParallelSampler:
         self.workers, self.conns = [], []
         for chunk in chunks:
             parent, child = context.Pipe()
-            proc = context.Process(
-                target=_worker,
-                args=(child, env_id, chunk, n_envs, seed, action_low, action_high, time_physics),
-                daemon=True,
-            )
+            proc = context.Process(target=_worker, args=(child, functools.partial(group, chunk)), daemon=True)
             proc.start()
             child.close()
             self.workers.append(proc)
