@@ -109,10 +109,12 @@ def test_the_class_learns_the_statistics_once_per_rollout_by_default_from_what_t
     for before, rollout in itertools.pairwise(rollouts):
         assert (rollout == rollout[0]).all()  # one set of statistics normalises a whole rollout
         assert not np.allclose(rollout[0], before[0])  # and the rollout before it was then folded in
+    # After learn, SB3's own statistics again, holding every observation VecNormalize gave: the reset
+    # before learn and 2 per step; so stepping the env outside learn updates them at once, as SB3's do.
     stats = env.obs_rms
-    assert isinstance(stats, RolloutMeanStd) and stats.pending == []
-    # every observation VecNormalize gave it: the reset before learn and 2 per step, folded in
-    assert stats.count == pytest.approx(learned[1] + 2 + 3 * 2 * 64)
+    assert type(stats) is SB3RunningMeanStd and stats.count == pytest.approx(learned[1] + 2 + 3 * 2 * 64)
+    env.step(np.zeros((2, 1), dtype=np.float32))
+    assert env.obs_rms.count == pytest.approx(learned[1] + 2 + 3 * 2 * 64 + 2)
 
 
 def test_the_class_with_step_learns_as_vecnormalize_does_and_both_load_with_their_timing(tmp_path):
@@ -125,9 +127,25 @@ def test_the_class_with_step_learns_as_vecnormalize_does_and_both_load_with_thei
     assert QNTRPO.load(tmp_path / "step.zip", device="cpu").obs_norm_update == "step"
 
 
-def test_another_timing_is_refused_naming_the_argument():
+def test_statistics_pickle_as_sb3s_own_so_a_saved_vecnormalize_loads_without_qntrpo(tmp_path):
+    stats = RolloutMeanStd.holding(_pendulums(steps_before=20).obs_rms)
+    stats.update(np.ones((2, 3)))  # a rollout under way: its observations are not the statistics yet
+    loaded = pickle.loads(pickle.dumps(stats))
+    assert type(loaded) is SB3RunningMeanStd and b"qntrpo" not in pickle.dumps(stats)
+    np.testing.assert_array_equal(loaded.mean, stats.mean)
+    np.testing.assert_array_equal(loaded.var, stats.var)
+    assert loaded.count == stats.count
+
+
+def test_another_timing_is_refused_naming_the_argument_and_a_model_saved_before_it_trains_per_step(tmp_path):
     with pytest.raises(ConfigError, match=r"obs_norm_update must be 'rollout' .* or 'step' .*, not 'batch'"):
         QNTRPO("MlpPolicy", "Pendulum-v1", device="cpu", obs_norm_update="batch")
+    model = QNTRPO("MlpPolicy", "Pendulum-v1", device="cpu")
+    model.save(tmp_path / "model.zip", exclude=["obs_norm_update"])  # as a model saved before the setting
+    assert QNTRPO.load(tmp_path / "model.zip", device="cpu").obs_norm_update == "step"
+    assert QNTRPO.load(tmp_path / "model.zip", device="cpu", obs_norm_update="rollout").obs_norm_update == "rollout"
+    with pytest.raises(ConfigError, match="not 'batch'"):
+        QNTRPO.load(tmp_path / "model.zip", device="cpu", obs_norm_update="batch")
 
 
 def test_a_peer_run_learns_its_statistics_per_rollout_by_default_and_refuses_to_resume_with_the_other_timing(
@@ -140,7 +158,7 @@ def test_a_peer_run_learns_its_statistics_per_rollout_by_default_and_refuses_to_
     assert res.returncode == 0, res.stderr
     assert json.loads((out / "config.json").read_text())["hyperparameters"]["obs_norm_update"] == "rollout"
     stats = pickle.loads((out / "model-vecnormalize.pkl").read_bytes()).obs_rms  # made here, by this test
-    assert isinstance(stats, RolloutMeanStd) and stats.pending == [] and stats.count > 512
+    assert type(stats) is SB3RunningMeanStd and stats.count > 512  # SB3's own: loads without qntrpo
     res = subprocess.run(
         [*cmd, "--total-steps", "1024", "--resume", "--obs-norm-update", "step"], capture_output=True, text=True
     )
@@ -153,7 +171,8 @@ def test_a_dict_space_learns_statistics_per_rollout_for_each_key_it_normalises()
     from stable_baselines3.common.env_util import make_vec_env
 
     env = VecNormalize(make_vec_env("CueDict-v0", n_envs=2, seed=0), norm_obs_keys=["noise"])
-    QNTRPO("MultiInputPolicy", env, n_steps=64, batch_size=64, n_critic_updates=1, device="cpu").learn(256)
-    stats = env.obs_rms["noise"]
-    assert list(env.obs_rms) == ["noise"] and isinstance(stats, RolloutMeanStd)
-    assert stats.pending == [] and stats.count == pytest.approx(1e-4 + 2 + 2 * 128)
+    model = QNTRPO("MultiInputPolicy", env, n_steps=64, batch_size=64, n_critic_updates=1, device="cpu")
+    seen = []
+    model.learn(256, callback=lambda local, _: seen.append(dict(env.obs_rms)) or True)
+    assert list(env.obs_rms) == ["noise"] and all(isinstance(stats["noise"], RolloutMeanStd) for stats in seen)
+    assert env.obs_rms["noise"].count == pytest.approx(1e-4 + 2 + 2 * 128)

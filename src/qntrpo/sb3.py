@@ -255,6 +255,13 @@ class RolloutMeanStd(RunningMeanStd):
         super().__init__(shape=shape)
         self.pending: list[np.ndarray] = []
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Pickled (a saved VecNormalize, a deep copy for an evaluation env) as SB3's own statistics, holding
+        the mean, variance and count that normalise the present rollout, so that the file loads without
+        qntrpo; what is pending belongs to a rollout not yet ended."""
+        state = {"mean": self.mean.copy(), "var": self.var.copy(), "count": self.count}
+        return (RunningMeanStd, (1e-4, self.mean.shape), state)
+
     @classmethod
     def holding(cls, statistics: RunningMeanStd) -> RolloutMeanStd:
         """Statistics per rollout that start from what ``statistics`` has learned."""
@@ -315,6 +322,15 @@ def end_rollout(vecnorm: VecNormalize | None) -> None:
     _retime(vecnorm, fold)
 
 
+def _check_obs_norm_update(value: Any) -> None:
+    if value not in OBS_NORM_UPDATES:
+        raise ConfigError(
+            f"qntrpo.sb3.QNTRPO: obs_norm_update must be 'rollout' (the observation statistics learn once per "
+            f"rollout, as the engine's) or 'step' (at every step, VecNormalize's own), not {value!r}",
+            ("obs_norm_update",),
+        )
+
+
 class QNTRPO(TRPO):
     """sb3-contrib's TRPO with QNTRM as its policy step.
 
@@ -326,10 +342,12 @@ class QNTRPO(TRPO):
         obs_norm_update: when a ``VecNormalize`` around ``env`` learns its observation statistics.
             ``"rollout"`` (the default): once per rollout, from all of its observations, so that a rollout is
             normalised by the statistics from before it, as the engine normalises a batch
-            (:class:`RolloutMeanStd`, set on the VecNormalize when ``learn`` starts, keeping what it has
-            learned). ``"step"``: at every step, VecNormalize's own timing, as sb3-contrib's TRPO learns.
-            On Hopper-v5 and Walker2d-v5 the default learns as the engine does and ``"step"`` learns less
-            (``docs/results/sb3-rollout-norm/``).
+            (:class:`RolloutMeanStd`, set on the VecNormalize while ``learn`` runs, keeping what it had
+            learned; SB3's own statistics after ``learn`` and in a saved VecNormalize). ``"step"``: at every
+            step, VecNormalize's own timing, as sb3-contrib's TRPO learns. With rl-zoo's settings and a
+            VecNormalize the default learns as the engine's QNTRPO does on Hopper-v5, Walker2d-v5 and
+            HalfCheetah-v5, and ``"step"`` less on the first two (``docs/results/sb3-rollout-norm/``). Saved
+            with the model; one saved before the setting existed trains on with ``"step"``.
         **kwargs: any QNTRM setting of :class:`qntrpo.QNTRPOConfig` (``QNTRPO_STEP_SETTINGS``:
             ``inner_iterations``, ``max_radius``, ``final_kl_limit``, ``inner_kl_limit``, ``ratio_limit``,
             ``guard_stop``, ...), and every argument of sb3-contrib's TRPO (``n_steps``, ``batch_size``, and
@@ -339,13 +357,10 @@ class QNTRPO(TRPO):
     def __init__(
         self, policy: Any, env: Any, *, preset: str | None = None, obs_norm_update: str = "rollout", **kwargs: Any
     ):
-        if obs_norm_update not in OBS_NORM_UPDATES:
-            raise ConfigError(
-                f"qntrpo.sb3.QNTRPO: obs_norm_update must be 'rollout' (the observation statistics learn once per "
-                f"rollout, as the engine's) or 'step' (at every step, VecNormalize's own), not {obs_norm_update!r}",
-                ("obs_norm_update",),
-            )
-        self.obs_norm_update = obs_norm_update
+        _check_obs_norm_update(obs_norm_update)
+        # load() builds the model without setting it up, then restores what was saved over this: a model
+        # saved before the setting existed learned its statistics at every step, and trains on so.
+        self.obs_norm_update = obs_norm_update if kwargs.get("_init_setup_model", True) else "step"
         step = {name: kwargs.pop(name) for name in list(kwargs) if name in QNTRPO_STEP_SETTINGS or name in RETIRED}
         try:
             resolved = resolve(preset, "qntrpo", "any", step)
@@ -363,6 +378,7 @@ class QNTRPO(TRPO):
         """sb3-contrib's, then the step's settings as the validated config ``train()`` uses (``__init__``
         checked them before SB3 built anything; ``load`` sets up here after restoring ``qntrm_settings``)."""
         super()._setup_model()
+        _check_obs_norm_update(self.obs_norm_update)  # as load() restored it, or as given to load()
         # A model saved with a setting since retired (RETIRED) loads, predicts and evaluates; train() refuses.
         self.retired_settings = retired_settings(self.qntrm_settings)
         self.qntrm_config = self._config(self.cg_damping, self.cg_max_steps, retired="ignore")
@@ -394,9 +410,14 @@ class QNTRPO(TRPO):
             raise ConfigError(f"qntrpo.sb3.QNTRPO: cannot train this model on: {named}")
 
     def learn(self, *args: Any, **kwargs: Any) -> QNTRPO:
-        """sb3-contrib's ``learn``, refused before its first rollout where the model holds a retired setting."""
+        """sb3-contrib's ``learn``, refused before its first rollout where the model holds a retired setting.
+        Its VecNormalize learns its statistics per rollout while it learns, and at every step again after
+        (SB3's own statistics, holding all it was given), so that stepping it outside ``learn`` updates them."""
         self._refuse_retired()
-        return super().learn(*args, **kwargs)
+        try:
+            return super().learn(*args, **kwargs)
+        finally:
+            statistics_per_step(self.get_vec_normalize_env())
 
     def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
         """sb3-contrib's, after giving a VecNormalize around the env the statistics ``obs_norm_update`` asks

@@ -285,6 +285,8 @@ def main(argv: list[str] | None = None) -> int:
         vecnorm = pickle.loads((checkpoints / "latest-vecnormalize.pkl").read_bytes())
         vecnorm.set_venv(_vec_env(args.env, n_envs, args.seed + 7919))
         train_env = vecnorm
+        if obs_norm_update == "rollout":  # saved as SB3's own statistics, from between two rollouts
+            statistics_per_rollout(train_env)
         model = peer_class(args.algo).load(latest, env=train_env, device="cpu", **timing)
         if getattr(model, "retired_settings", None):  # saved with a setting since retired: it cannot go on
             print(f"error: cannot resume {run.path}: {retired_message(model.retired_settings)}", file=sys.stderr)
@@ -390,8 +392,9 @@ def main(argv: list[str] | None = None) -> int:
 def _obs_norm_update(args: argparse.Namespace, run: Any) -> str:
     """When the run's observation statistics learn: ``--obs-norm-update``, else on ``--resume`` the run's own
     (``step`` for one written before the peer recorded it), else the algorithm's default (``rollout`` for
-    sb3-qntrpo, the class's; ``step`` for sb3-trpo, VecNormalize's). A resume with the other timing is refused."""
-    started = run.config_path.exists() and args.resume
+    sb3-qntrpo, the class's; ``step`` for sb3-trpo, VecNormalize's). A resume with the other timing is refused;
+    a run with no checkpoint yet starts afresh, as a new one."""
+    started = args.resume and (run.path / CHECKPOINT_FILES[0]).exists()
     saved = run.read_config()["hyperparameters"].get("obs_norm_update", "step") if started else None
     if saved is not None and args.obs_norm_update not in (None, saved):
         raise ConfigError(
