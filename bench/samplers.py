@@ -2,7 +2,7 @@
 an EnvPool in each local worker process.
 
     python -m bench.samplers [--envs Hopper-v5,Walker2d-v5,HalfCheetah-v5,Humanoid-v5] [--segments 4]
-                             [--n-envs 8] [--batch 15000]
+                             [--n-envs 8] [--batch 15000] [--name samplers]
 
 Each sampler steps the same envs (by default 8 envs, batch 15000, as the paper's; ``--n-envs 2 --batch
 2048`` is the defaults') with 2 workers: ``ParallelSampler``'s forked processes and pipes, ``RaySampler``'s
@@ -52,11 +52,11 @@ def measure(env_id: str, segments: int, n_envs: int, batch_size: int) -> dict[st
     steps = batch_size // n_envs
     low, high = info.action_low, info.action_high
     pool_slice = functools.partial(EnvPoolSampler, env_id, n_envs, 0, 1, low, high)
-    samplers = {
+    samplers = {  # the forked workers first, before this process holds an EnvPool's threads
         "local": ParallelSampler(env_id, n_envs, 0, WORKERS, low, high, time_physics=True),
+        "envpool_workers": ParallelSampler(env_id, n_envs, 0, WORKERS, low, high, group=pool_slice),
         "ray": RaySampler(env_id, n_envs, 0, WORKERS, low, high),
         "envpool": EnvPoolSampler(env_id, n_envs, 0, WORKERS, low, high),
-        "envpool_workers": ParallelSampler(env_id, n_envs, 0, WORKERS, low, high, group=pool_slice),
     }
     seconds = {name: 0.0 for name in samplers}
     physics = 0.0

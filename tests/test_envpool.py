@@ -59,12 +59,17 @@ def test_envpools_in_sampling_workers_step_the_envs_as_one_pool_does():
     from qntrpo.rl.envpool_sampler import EnvPoolSampler
     from qntrpo.rl.sampler import ParallelSampler
 
-    one, policy, info = sampler_and_policy("Hopper-v5", 4)
+    info = inspect_env("Hopper-v5")
     group = partial(EnvPoolSampler, "Hopper-v5", 4, 0, 1, info.action_low, info.action_high)
-    split = ParallelSampler("Hopper-v5", 4, 0, 2, info.action_low, info.action_high, group=group)
+    with pytest.raises(ValueError, match="times none"):  # the physics timer is the Gymnasium group's
+        ParallelSampler("Hopper-v5", 4, 0, 2, time_physics=True, group=group)
+    split = ParallelSampler("Hopper-v5", 4, 0, 2, group=group)  # forked before this process holds EnvPool threads
+    one, policy, info = sampler_and_policy("Hopper-v5", 4)
     normalizer = RunningMeanStd(info.obs_dim)
     try:
         batches = [sampler.collect(policy, normalizer, 150) for sampler in (one, split) for _ in range(2)]
+        with pytest.raises(ValueError, match="cannot be resumed"):  # EnvPools save no env states to resume
+            split.set_state(split.get_state())
     finally:
         one.close()
         split.close()
@@ -72,6 +77,7 @@ def test_envpools_in_sampling_workers_step_the_envs_as_one_pool_does():
         for field in ("raw_obs", "actions", "rewards", "terminated", "truncated", "final_obs"):
             np.testing.assert_array_equal(getattr(parts, field), getattr(whole, field), err_msg=field)
         assert parts.episode_returns == whole.episode_returns and parts.terminated.any()
+        assert parts.episode_lengths == whole.episode_lengths and parts.episode_ends == whole.episode_ends
 
 
 @pytest.mark.slow

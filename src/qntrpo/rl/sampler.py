@@ -453,8 +453,10 @@ class ParallelSampler:
     One message each way per iteration (the policy's weights out, the segment back) instead of one per step:
     per-step inter-process pipes cost more than they save on a 2-core machine. For the same seed the
     transitions are those of :class:`Sampler` (per-env seeds and noise streams). Workers die with the parent.
-    ``group`` builds a worker's envs from their global indices (default: an :class:`EnvGroup` of Gymnasium
-    envs); another group that keeps the per-env seeds, such as an EnvPool of those envs, keeps that rule.
+    ``group`` builds a worker's envs from their global indices, passed as ``indices`` (default: an
+    :class:`EnvGroup` of Gymnasium envs); another group that keeps the per-env seeds, such as an EnvPool of
+    those envs, keeps that rule. Such a group carries its own seed and action bounds, and times no physics; one
+    that cannot save its envs' states (an EnvPool) makes a sampler that cannot resume them (:meth:`set_state`).
     """
 
     name: ClassVar[str] = "processes"
@@ -478,7 +480,7 @@ class ParallelSampler:
         action_low: np.ndarray | None = None,
         action_high: np.ndarray | None = None,
         time_physics: bool = False,
-        group: Callable[[list[int]], EnvGroup] | None = None,
+        group: Callable[..., EnvGroup] | None = None,
     ):
         import functools
         import multiprocessing as mp
@@ -486,6 +488,8 @@ class ParallelSampler:
         self.n_envs = n_envs
         if group is None:
             group = functools.partial(_gymnasium_group, env_id, n_envs, seed, action_low, action_high, time_physics)
+        elif time_physics:
+            raise ValueError("time_physics times the Gymnasium group's physics; a given group times none")
         # fork: no re-import of the user's __main__ (no guard needed) and a fast start. The workers use
         # only NumPy and the environments, never torch, so torch's threads in the parent do not matter.
         context = mp.get_context("fork")
@@ -494,7 +498,7 @@ class ParallelSampler:
         self.workers, self.conns = [], []
         for chunk in chunks:
             parent, child = context.Pipe()
-            proc = context.Process(target=_worker, args=(child, functools.partial(group, chunk)), daemon=True)
+            proc = context.Process(target=_worker, args=(child, functools.partial(group, indices=chunk)), daemon=True)
             proc.start()
             child.close()
             self.workers.append(proc)
@@ -525,6 +529,8 @@ class ParallelSampler:
         return [state for conn in self.conns for state in self._receive(conn, "state")]
 
     def set_state(self, states: list[dict]) -> None:
+        if len(states) != self.n_envs:  # a group that saves no states (an EnvPool) gave get_state nothing
+            raise ValueError(f"{len(states)} env states for {self.n_envs} envs: these envs cannot be resumed")
         offset = 0
         for conn, chunk in zip(self.conns, self.chunks):
             conn.send(("set_state", states[offset : offset + len(chunk)]))
