@@ -152,34 +152,6 @@ def test_float32_fisher_products_of_a_convolutional_policy_change_its_step_by_le
     assert (a - b).norm() <= 1e-4 * (a - p64.theta_old).norm()
 
 
-def test_a_convolutional_policys_linearized_fisher_products_are_the_kl_hessians_and_the_plain_products():
-    """The image policies' J·v by torch.func.linearize, traced once per point (on MinAtar's batches; here
-    switched on for a small one): at θ_old the KL's Hessian, anywhere the products of jvp run afresh, and a
-    whole QNTRPO step the same bit for bit."""
-    from qntrpo.algos.qntrpo import QNTRPOConfig, qntrpo_step
-    from qntrpo.rl.objective import LINEARIZE_ENTRIES
-
-    layout = ObservationLayout(gym.make("CueImageSmall-v0").observation_space)
-    torch.manual_seed(1)
-    policy = CategoricalPolicy(layout.dim, 3, (16,), head_gain=1.0, encoder=Encoder(layout))
-    obs = (torch.rand(200, layout.dim) < 0.2).double()
-    with torch.no_grad():
-        actions = torch.distributions.Categorical(logits=policy(obs)[0]).sample().double()
-    plain = SurrogateProblem(policy, obs, actions, advantages=torch.randn(200, dtype=torch.float64))
-    assert not plain.analytic and not plain.linearize and obs.numel() < LINEARIZE_ENTRIES
-    linearized = plain.twin()
-    linearized.linearize = True
-    v = torch.randn_like(plain.theta_old)
-    theta = plain.theta_old + 0.01 * torch.randn_like(v)
-    torch.testing.assert_close(linearized.fisher_at(theta)(v), plain.fisher_at(theta)(v), rtol=1e-12, atol=0)
-    hessian = plain.fisher_double_backprop(plain.theta_old)(v)
-    torch.testing.assert_close(linearized.fisher_at(plain.theta_old)(v), hessian)
-    config = QNTRPOConfig()
-    steps = [p.twin() for p in (linearized, plain)]  # fresh counters
-    a, b = (qntrpo_step(p, config.qntrm_options(), **config.step_guards()).theta for p in steps)
-    assert torch.equal(a, b) and steps[0].n_fvp == steps[1].n_fvp > 0
-
-
 def test_worker_processes_give_the_in_process_samplers_transitions_with_a_convolutional_policy():
     layout = ObservationLayout(gym.make("CueImageSmall-v0").observation_space)
     torch.manual_seed(0)

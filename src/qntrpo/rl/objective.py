@@ -17,17 +17,14 @@ gradient at a trial point never comes from a graph built elsewhere.
 from __future__ import annotations
 
 import copy
-import warnings
 from collections.abc import Callable
 
 import torch
 from torch import nn
-from torch.func import functional_call, jvp, linearize, vjp
+from torch.func import functional_call, jvp, vjp
 
 from .distributions import Distribution
 from .fisher import analytic_fisher, supports_analytic_fisher
-
-LINEARIZE_ENTRIES = 2**19  # observation entries of the Fisher batch from which an image policy's J·v is traced
 
 
 class FlatParameters:
@@ -128,9 +125,6 @@ class SurrogateProblem(Surrogate):
             self.fisher_obs = obs
         self.n_fun = self.n_fvp = 0
         self.analytic = analytic and supports_analytic_fisher(policy)
-        # Through an image encoder on a large batch (MinAtar's 2048 × 400 entries) the forward pass is most
-        # of a Fisher product: trace J·v once per point instead (fisher_autodiff). Smaller ones do not repay it.
-        self.linearize = getattr(policy, "encoder", None) is not None and self.fisher_obs.numel() >= LINEARIZE_ENTRIES
         self.fisher_dtype = fisher_dtype
         self.entropy_coef = entropy_coef
         self.kl_scale = kl_scale
@@ -207,13 +201,7 @@ class SurrogateProblem(Surrogate):
 
     def fisher_autodiff(self, theta: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
         """v ↦ F(θ)·v by ``torch.func`` Jacobian products (any policy module), in ``fisher_dtype``: the
-        parameters, the observations and the product's arithmetic in that precision, the result in θ's.
-
-        With ``linearize`` (a policy with an image encoder and a Fisher batch of at least
-        ``LINEARIZE_ENTRIES`` observation entries) J·v is ``torch.func.linearize``'s: the forward pass at θ is
-        traced once, so each product runs the tangent pass alone, not the network again beside it. The
-        products are the same, bit for bit; the trace costs a fixed fraction of a second per point, which
-        only products through a convolution on a large batch repay."""
+        parameters, the observations and the product's arithmetic in that precision, the result in θ's."""
         dtype = self.fisher_dtype
         point = theta.detach().to(dtype)
         obs = self.fisher_obs.to(dtype)
@@ -224,19 +212,10 @@ class SurrogateProblem(Surrogate):
 
         outputs, pullback = vjp(params_of, point)[:2]  # no auxiliary output: (outputs, pullback)
         params = tuple(p.detach() for p in outputs)
-        tangent_of: Callable[[torch.Tensor], tuple[torch.Tensor, ...]]
-        if self.linearize:
-            with warnings.catch_warnings():  # torch.fx's constant folding inside linearize, harmless
-                warnings.filterwarnings("ignore", "Attempted to insert a get_attr Node", UserWarning)
-                tangent_of = linearize(params_of, point)[1]
-        else:
-
-            def tangent_of(v: torch.Tensor) -> tuple[torch.Tensor, ...]:
-                return jvp(params_of, (point,), (v,))[1]
 
         def product(v: torch.Tensor) -> torch.Tensor:
             self.n_fvp += 1
-            tangent = tangent_of(v.to(dtype))
+            tangent = jvp(params_of, (point,), (v.to(dtype),))[1]
             (out,) = pullback(self.dist.fisher_weight(params, tangent, n))
             return out.to(theta.dtype)
 
