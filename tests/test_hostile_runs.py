@@ -4,6 +4,7 @@ exit status 2 and nothing touched, or handled without running code from a file."
 
 import os
 import pickle
+import signal
 import subprocess
 import sys
 import time
@@ -143,22 +144,23 @@ def _consistent(run):
 
 def test_two_processes_never_write_one_run(tmp_path, train):
     run = tmp_path / "run"
-    # Long enough to still hold the lock through the three refusals below on an idle machine (20k steps did not).
-    first = train(run, steps=80_000, seed=1, process=True)
+    first = train(run, steps=10_240, seed=1, process=True)
     try:
         deadline = time.monotonic() + 120
         while not (run / "config.json").exists():  # the first holds the lock from before it writes anything
             assert first.poll() is None and time.monotonic() < deadline, first.stderr.read() if first.stderr else ""
             time.sleep(0.05)
+        os.kill(first.pid, signal.SIGSTOP)  # paused mid-run, it still holds the lock through the refusals
         refused(train(run, seed=2), "in use by process", str(first.pid))
         refused(train(run, "--overwrite", seed=2), "in use by process")
-        refused(train(run, "--resume", steps=80_000, seed=1), "in use by process")
+        refused(train(run, "--resume", steps=10_240, seed=1), "in use by process")
     finally:
+        os.kill(first.pid, signal.SIGCONT)
         _, err = first.communicate(timeout=300)
     assert first.returncode == 0, err
     _consistent(run)
     # Finished, the directory is free again: --resume to a larger budget continues the first run's seed.
-    res = train(run, "--resume", steps=80_480, seed=1)
+    res = train(run, "--resume", steps=10_752, seed=1)
     assert res.returncode == 0, res.stderr
     _consistent(run)
 
