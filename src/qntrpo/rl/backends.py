@@ -8,10 +8,11 @@ and the table that chooses one from a run's settings (:func:`backend_for`, first
 | ``processes`` | more than one sampling worker | yes | the same: in-process's transitions |
 | ``in-process`` | otherwise | yes | env i from stream i of the seed |
 
-A backend states its own rules: whether it can save its envs' states for an exact resume
-(``exact_resume``; ``qntrpo train --resume`` refuses a run whose backend cannot), and which env ids it
-takes (``check_task``, before any work). The training loop only opens one (``open``), collects segments,
-saves and restores its state and closes it.
+With several sampling workers the ``envpool`` backend puts an EnvPool in each worker process, for its slice
+of the envs (the same transitions as one pool). A backend states its own rules: whether it can save its
+envs' states for an exact resume (``exact_resume``; ``qntrpo train --resume`` refuses a run whose backend
+cannot), and which env ids it takes (``check_task``, before any work). The training loop only opens one
+(``open``), collects segments, saves and restores its state and closes it.
 """
 
 from __future__ import annotations

@@ -20,6 +20,7 @@ HalfCheetah-v5 are the same to 1e-5; Humanoid-v5's contact-force observations di
 
 from __future__ import annotations
 
+import functools
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -28,7 +29,7 @@ from ..errors import ConfigError
 from .sampler import EnvGroup, env_streams
 
 if TYPE_CHECKING:
-    from .backends import Placement
+    from .backends import Placement, SamplerBackend
 
 
 def _envpool() -> Any:
@@ -72,8 +73,17 @@ class EnvPoolSampler(EnvGroup):
         check_envpool_task(env_id)
 
     @classmethod
-    def open(cls, placement: Placement) -> EnvPoolSampler:
+    def open(cls, placement: Placement) -> SamplerBackend:
+        """With more than one sampling worker, an EnvPool of one thread in each worker process for its slice
+        of the envs, which steps them as one pool would (the same transitions) and was as fast as one pool's
+        threads or faster on the four MuJoCo tasks of ``bench/results/samplers.md``: each process runs its
+        own envs' policy and bookkeeping. With one worker, one pool in this process."""
         p = placement
+        if p.workers > 1 and p.n_envs > 1:
+            from .sampler import ParallelSampler
+
+            group = functools.partial(cls, p.env_id, p.n_envs, p.seed, 1, p.action_low, p.action_high)
+            return ParallelSampler(p.env_id, p.n_envs, p.seed, p.workers, group=group)
         return cls(p.env_id, p.n_envs, p.seed, p.workers, p.action_low, p.action_high)
 
     def __init__(
