@@ -1,18 +1,22 @@
 """QNTRPO's cost at the size of an image policy: parameters, peak memory and time per iteration on MinAtar.
 
-    python -m bench.images [--env MinAtar/Breakout-v1] [--iterations 5] [--repeats 2]
+    python -m bench.images [--env MinAtar/Breakout-v1] [--iterations 5] [--repeats 2] [--lines L1,L2,...]
+                           [--name images]
 
-Four lines, each with its convolutional policy (16 3×3 filters, then two tanh layers of 64, an encoder each
-for the actor and the critic) and the library's defaults (2 envs × 1024 steps, 20 critic epochs of
-minibatch 128, the KL at 0.01): our QNTRPO and TRPO (the engine, sampling in its own process, the critic
-fit after the policy step, so that every line has one core), sb3-contrib's TRPO and ``qntrpo.sb3.QNTRPO``
-with ``CnnPolicy`` and :func:`qntrpo.sb3.image_policy_kwargs`. Each measurement is a fresh process that
-builds the line, trains one warm-up iteration, then ``--iterations`` iterations timed; the lines alternate,
-``--repeats`` times. Memory is the process's resident set: after the warm-up, and its peak over the timed
-iterations (``VmHWM``, reset after the warm-up), so the second minus the first is what the iterations add.
-One torch thread.
+Five lines (``--lines`` chooses among them), each with its convolutional policy (16 3×3 filters, then two
+tanh layers of 64, an encoder each for the actor and the critic) and the library's defaults (2 envs × 1024
+steps, 20 critic epochs of minibatch 128, the KL at 0.01): our QNTRPO and TRPO (the engine, sampling in its
+own process, the critic fit after the policy step, so that every line has one core), sb3-contrib's TRPO and
+``qntrpo.sb3.QNTRPO`` with ``CnnPolicy`` and :func:`qntrpo.sb3.image_policy_kwargs`; and our QNTRPO
+with its Fisher products' J·v traced once per point (``torch.func.linearize``, so that each product runs the
+tangent pass alone; the steps are the same bit for bit) instead of the library's ``torch.func.jvp``, which
+runs the network afresh beside it: the speed-up that tracing buys, and the memory it costs. Each measurement
+is a fresh process that builds the line, trains one warm-up iteration, then ``--iterations`` iterations
+timed; the lines alternate, ``--repeats`` times. Memory is the process's resident set: after the warm-up,
+and its peak over the timed iterations (``VmHWM``, reset after the warm-up), so the second minus the first
+is what the iterations add. One torch thread.
 
-Writes ``bench/results/images.{json,md}``.
+Writes ``bench/results/NAME.{json,md}``.
 """
 
 from __future__ import annotations
@@ -24,11 +28,17 @@ import statistics
 import subprocess
 import sys
 import time
+import warnings
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import torch
 
-LINES = ("qntrpo", "trpo", "sb3-contrib TRPO", "qntrpo.sb3.QNTRPO")
+if TYPE_CHECKING:
+    from qntrpo.rl.objective import SurrogateProblem
+
+LINES = ("qntrpo", "trpo", "sb3-contrib TRPO", "qntrpo.sb3.QNTRPO", "qntrpo (J·v traced)")
 
 
 def _memory_kib(field: str) -> int:
@@ -42,13 +52,40 @@ def _reset_peak() -> None:
     Path("/proc/self/clear_refs").write_text("5")  # Linux: VmHWM starts again from the current VmRSS
 
 
+def _traced_fisher(self: SurrogateProblem, theta: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
+    """``SurrogateProblem.fisher_autodiff`` with J·v from ``torch.func.linearize``: traced once at θ."""
+    from torch.func import linearize, vjp
+
+    dtype = self.fisher_dtype
+    point, obs = theta.detach().to(dtype), self.fisher_obs.to(dtype)
+
+    def params_of(t: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        return self._dist_params(t, obs)
+
+    outputs, pullback = vjp(params_of, point)[:2]
+    params = tuple(p.detach() for p in outputs)
+    with warnings.catch_warnings():  # torch.fx's constant folding inside linearize, harmless
+        warnings.filterwarnings("ignore", "Attempted to insert a get_attr Node", UserWarning)
+        tangent_of = linearize(params_of, point)[1]
+
+    def product(v: torch.Tensor) -> torch.Tensor:
+        self.n_fvp += 1
+        (out,) = pullback(self.dist.fisher_weight(params, tangent_of(v.to(dtype)), obs.shape[0]))
+        return out.to(theta.dtype)
+
+    return product
+
+
 def measure(line: str, env_id: str, iterations: int) -> dict[str, float]:
     """One line in this process: its parameter counts, seconds per iteration and resident memory."""
     torch.set_num_threads(1)
-    if line in ("qntrpo", "trpo"):
+    if line in ("qntrpo", "trpo", "qntrpo (J·v traced)"):
         from qntrpo.algos import ALGORITHMS
+        from qntrpo.rl.objective import SurrogateProblem
 
-        agent = ALGORITHMS[line](env_id, seed=0, n_workers=1, critic_thread=False)
+        if line == "qntrpo (J·v traced)":
+            SurrogateProblem.fisher_autodiff = _traced_fisher
+        agent = ALGORITHMS[line.split(" ")[0]](env_id, seed=0, n_workers=1, critic_thread=False)
         actor = sum(p.numel() for p in agent.policy.parameters())
         critic = sum(p.numel() for p in agent.value.parameters())
         agent.train_iteration()  # warm-up
@@ -98,6 +135,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--iterations", type=int, default=5)
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("bench/results"))
+    parser.add_argument("--lines", default=",".join(LINES), help="the lines to measure, our TRPO among them")
+    parser.add_argument("--name", default="images", help="writes OUT/NAME.{md,json}")
     parser.add_argument("--line", choices=LINES, help=argparse.SUPPRESS)  # one measurement, in a child process
     args = parser.parse_args(argv)
     if args.line is not None:
@@ -105,9 +144,12 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     from qntrpo.rl.agent import machine
 
-    runs: dict[str, list[dict[str, float]]] = {line: [] for line in LINES}
+    chosen = [line for line in LINES if line in args.lines.split(",")]
+    if "trpo" not in chosen or len(chosen) != len(args.lines.split(",")):
+        parser.error(f"--lines: a comma-separated choice of {', '.join(LINES)}, trpo among them")
+    runs: dict[str, list[dict[str, float]]] = {line: [] for line in chosen}
     for _ in range(args.repeats):
-        for line in LINES:
+        for line in chosen:
             cmd = [sys.executable, "-m", "bench.images", "--line", line, "--env", args.env]
             child = subprocess.run([*cmd, "--iterations", str(args.iterations)], capture_output=True, text=True)
             if child.returncode != 0:
@@ -115,11 +157,15 @@ def main(argv: list[str] | None = None) -> int:
             runs[line].append(json.loads(child.stdout.strip().splitlines()[-1]))
     medians = {line: {key: statistics.median(r[key] for r in rs) for key in rs[0]} for line, rs in runs.items()}
     trpo = medians["trpo"]["per_iteration"]
+    command = f"python -m bench.images --env {args.env} --iterations {args.iterations} --repeats {args.repeats}"
+    if chosen != list(LINES):
+        command += f" --lines '{args.lines}'"
+    if args.name != "images":
+        command += f" --name {args.name}"
     lines = [
         f"# QNTRPO at the size of an image policy ({args.env})",
         "",
-        f"`python -m bench.images --env {args.env} --iterations {args.iterations} --repeats {args.repeats}` on "
-        f"{machine()} (Python {platform.python_version()}, torch {torch.__version__}).",
+        f"`{command}` on {machine()} (Python {platform.python_version()}, torch {torch.__version__}).",
         "",
         "The library's defaults and the convolutional policy of every line (16 3×3 filters, two tanh layers of "
         "64; an encoder each for the actor and the critic); seconds per iteration of 2048 steps, medians over "
@@ -130,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
         "peak MiB | peak − resident MiB |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for line in LINES:
+    for line in chosen:
         m = medians[line]
         lines.append(
             f"| {line} | {m['actor_parameters']:,.0f} | {m['critic_parameters']:,.0f} | {m['per_iteration']:.2f} | "
@@ -138,9 +184,9 @@ def main(argv: list[str] | None = None) -> int:
             f"{m['peak_mib'] - m['rss_mib']:.0f} |"
         )
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "images.md").write_text("\n".join(lines) + "\n")
+    (args.out / f"{args.name}.md").write_text("\n".join(lines) + "\n")
     record = {"env": args.env, "iterations": args.iterations, "machine": machine(), "runs": runs, "medians": medians}
-    (args.out / "images.json").write_text(json.dumps(record, indent=2) + "\n")
+    (args.out / f"{args.name}.json").write_text(json.dumps(record, indent=2) + "\n")
     print("\n".join(lines))
     return 0
 
