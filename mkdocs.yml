@@ -14,6 +14,8 @@ nav:
       - Findings, study by study: results/findings.md
       - "The benchmark: the MuJoCo v5 suite": results/benchmark/report.md
       - "The benchmark: a reading": results/benchmark/reading.md
+      - "Images: MinAtar": results/minatar/report.md
+      - "Images: MinAtar, a reading": results/minatar/reading.md
       - "Headline: QNTRPO against both TRPOs": results/headline/report.md
       - "Headline: a reading": results/headline/reading.md
       - "The step screen: guards that free the step": results/step-screen/report.md
