@@ -275,9 +275,9 @@ def qntrpo_step(
         inner_guarded=sum(r.reason in GUARDS for r in result.history),
         bfgs_updates=result.n_bfgs_updates,
         curvature_positive=sum(r.curvature > 0 for r in result.history),
-        steps_qn=kinds[QN],
-        steps_gd=kinds[GD],
-        steps_dogleg=kinds[DOGLEG],
+        steps_qn=kinds.get(QN, 0),
+        steps_gd=kinds.get(GD, 0),
+        steps_dogleg=kinds.get(DOGLEG, 0),
         final_radius=result.radius,
         solver_status=result.status,
     )

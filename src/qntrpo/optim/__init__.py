@@ -1,6 +1,9 @@
 """Trust-region optimisation on flat vectors, with no knowledge of reinforcement learning.
 
-* :func:`minimize_qntrm` — the Quasi-Newton Trust Region Method (the paper's Algorithm 2);
+* :func:`minimize_trust_region` — one trust-region loop in a metric, taking a :class:`Model` and a
+  :class:`Subproblem` as objects;
+* :func:`minimize_qntrm` — the Quasi-Newton Trust Region Method (the paper's Algorithm 2): the loop with
+  the BFGS model and the dogleg;
 * :class:`DoglegSubproblem` — its dogleg step in a metric given by a product (Algorithm 1), whose kind is
   one of :data:`QN`, :data:`GD` and :data:`DOGLEG`;
 * :class:`CompactBFGS` — the BFGS model in compact, limited-memory form;
@@ -10,7 +13,16 @@
 from .bfgs import CompactBFGS, OperatorHessian, ScaledIdentity
 from .cg import CGResult, MatVec, conjugate_gradient
 from .dogleg import DOGLEG, GD, QN, DoglegStep, DoglegSubproblem
-from .qntrm import IterationRecord, OptionError, QNTRMOptions, QNTRMResult, minimize_qntrm
+from .qntrm import QNTRMOptions, QNTRMResult, minimize_qntrm
+from .trust_region import (
+    IterationRecord,
+    Model,
+    OptionError,
+    Subproblem,
+    TrustRegionOptions,
+    TrustRegionResult,
+    minimize_trust_region,
+)
 
 __all__ = [
     "DOGLEG",
@@ -22,11 +34,16 @@ __all__ = [
     "DoglegSubproblem",
     "IterationRecord",
     "MatVec",
+    "Model",
     "OperatorHessian",
     "OptionError",
     "QNTRMOptions",
     "QNTRMResult",
     "ScaledIdentity",
+    "Subproblem",
+    "TrustRegionOptions",
+    "TrustRegionResult",
     "conjugate_gradient",
     "minimize_qntrm",
+    "minimize_trust_region",
 ]

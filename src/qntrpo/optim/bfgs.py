@@ -24,6 +24,10 @@ conjugate gradients on B.
 With at most ``max_pairs`` pairs kept (the oldest dropped first) this is L-BFGS; with ``max_pairs`` at
 least the number of updates (QNTRM's K) it is exactly the paper's dense BFGS.
 
+:class:`CompactBFGS` is a model of the trust-region loop (:class:`qntrpo.optim.trust_region.Model`): built
+without B₀, it takes the damped metric at x₀ as B₀ when the loop starts it; the metrics of later iterates
+do not change it.
+
 Two choices decide how much the model learns (:meth:`CompactBFGS.update`):
 
 * the **curvature test** a pair must pass. The paper's ``"absolute"`` sᵀy ≥ κ depends on the length of
@@ -82,19 +86,22 @@ class CompactBFGS:
     """BFGS approximation B of a Hessian, stored as B₀ plus the secant pairs.
 
     Args:
-        initial: B₀, a :class:`ScaledIdentity` or an :class:`OperatorHessian`.
+        initial: B₀, a :class:`ScaledIdentity` or an :class:`OperatorHessian`; ``None`` for the damped metric
+            at x₀, given by :meth:`start`.
         max_pairs: how many (s, y) pairs to keep; ``None`` keeps all (exact BFGS).
         curvature_test: ``"absolute"`` (sᵀy ≥ κ, the paper), ``"cosine"`` (sᵀy ≥ κ‖s‖‖y‖), ``"model"``
             (sᵀy ≥ κ·sᵀBs) or ``"powell"`` (every pair, Powell-damped).
+        min_curvature: κ of the curvature test (1e-3), unless :meth:`update` is given one.
         scale_initial: rescale B₀ with the first pair that enters (see the module docstring).
         cg_max_iter, cg_tol: conjugate-gradient settings for B⁻¹v when B₀ is an operator.
 
     Counters ``initial_products`` and ``cg_iterations`` record the work done with B₀.
     """
 
-    initial: ScaledIdentity | OperatorHessian
+    initial: ScaledIdentity | OperatorHessian | None = None
     max_pairs: int | None = None
     curvature_test: str = "absolute"
+    min_curvature: float = 1e-3
     scale_initial: bool = False
     cg_max_iter: int = 50
     cg_tol: float = 1e-10
@@ -108,16 +115,28 @@ class CompactBFGS:
     def num_pairs(self) -> int:
         return len(self.s)
 
+    def start(self, metric: MatVec) -> None:
+        """Take the damped metric at x₀ as B₀ if none was given."""
+        if self.initial is None:
+            self.initial = OperatorHessian(metric)
+
+    def moved(self, metric: MatVec) -> None:
+        """A new iterate: B keeps B₀ and its pairs."""
+
     def _b0(self, v: torch.Tensor) -> torch.Tensor:
+        if self.initial is None:
+            raise RuntimeError("CompactBFGS has no B₀: give initial, or start() it with the metric")
         self.initial_products += isinstance(self.initial, OperatorHessian)
         return self.initial.matvec(v)
 
-    def update(self, s: torch.Tensor, y: torch.Tensor, min_curvature: float) -> bool:
-        """Add the pair (s, y) if it passes the curvature test with κ = ``min_curvature``; sᵀy > 0 is always
-        required, which keeps B positive definite.
+    def update(self, s: torch.Tensor, y: torch.Tensor, min_curvature: float | None = None) -> bool:
+        """Add the pair (s, y) if it passes the curvature test with κ = ``min_curvature`` (the model's own
+        when not given); sᵀy > 0 is always required, which keeps B positive definite.
 
         Returns whether the update was made; a skipped update leaves B unchanged (B_{k+1} = B_k).
         """
+        if min_curvature is None:
+            min_curvature = self.min_curvature
         curvature = float(torch.dot(s, y))
         if self.curvature_test == "powell":
             bs = self.matvec(s)
@@ -152,7 +171,7 @@ class CompactBFGS:
     def _rescale(self, s: torch.Tensor, y: torch.Tensor, curvature: float) -> None:
         if isinstance(self.initial, ScaledIdentity):
             self.initial.sigma = float(torch.dot(y, y)) / curvature
-        else:
+        elif self.initial is not None:
             self.initial.scale *= curvature / float(torch.dot(s, self._b0(s)))
 
     def _stacked(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:

@@ -17,17 +17,21 @@ Writing M = LLᵀ turns this into a standard Euclidean trust region in Δ̂ = L�
 
 M⁻¹g is computed by conjugate gradients. If the quasi-Newton direction is unusable (not finite or not a
 descent direction, e.g. an unconverged B-solve) the scaled gradient step is taken, cut to the boundary.
+
+As a subproblem of the trust-region loop (:class:`qntrpo.optim.trust_region.Subproblem`),
+:meth:`DoglegSubproblem.step` keeps M⁻¹g while the iterate stays (a rejected step changes neither g nor M)
+and starts the next CG from it after a move.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch
 
-from .bfgs import CompactBFGS
 from .cg import MatVec, conjugate_gradient
+from .trust_region import Model
 
 QN, GD, DOGLEG = "QN", "GD", "DOGLEG"
 
@@ -58,7 +62,7 @@ class DoglegStep:
     cg_iterations: int
 
 
-@dataclass(frozen=True)
+@dataclass
 class DoglegSubproblem:
     """Algorithm 1 (Dogleg Method) of the paper.
 
@@ -71,11 +75,26 @@ class DoglegSubproblem:
     cg_max_iter: int = 10
     cg_tol: float = 1e-10
     boundary_rtol: float = 1e-6
+    # The loop's memory of the current iterate: where the last CG for M⁻¹g ended, and (M⁻¹g, M·M⁻¹g) while
+    # g and M stay the same.
+    _warm_start: torch.Tensor | None = field(default=None, init=False, repr=False, compare=False)
+    _known: tuple[torch.Tensor, torch.Tensor] | None = field(default=None, init=False, repr=False, compare=False)
+
+    def step(self, grad: torch.Tensor, model: Model, metric: MatVec, bound: float) -> DoglegStep:
+        """The dogleg step at the loop's current iterate (:meth:`solve`, reusing M⁻¹g while the iterate stays)."""
+        step, solved = self.solve(grad, model, metric, bound, warm_start=self._warm_start, known=self._known)
+        if solved is not None:
+            self._warm_start, self._known = solved[0], solved
+        return step
+
+    def moved(self) -> None:
+        """The iterate moved: g and M changed, so M⁻¹g is solved afresh, from the last one."""
+        self._known = None
 
     def solve(
         self,
         grad: torch.Tensor,
-        model: CompactBFGS,
+        model: Model,
         metric: MatVec,
         bound: float,
         warm_start: torch.Tensor | None = None,
@@ -138,7 +157,7 @@ class DoglegSubproblem:
         kind: str,
         metric_norm_sq: float,
         grad: torch.Tensor,
-        model: CompactBFGS,
+        model: Model,
         bound: float,
         beta: float | None,
         tau: float | None,
