@@ -7,6 +7,9 @@
 * :class:`DoglegSubproblem` — its dogleg step in a metric given by a product (Algorithm 1), whose kind is
   one of :data:`QN`, :data:`GD` and :data:`DOGLEG`;
 * :class:`CompactBFGS` — the BFGS model in compact, limited-memory form;
+* :class:`StructuredModel` — B = λM + S, the metric scaled by TRPO's λ plus an SR1 correction, and
+  :class:`SteihaugCG`, the Steihaug–Toint CG subproblem in the metric, which follows negative curvature
+  to the boundary;
 * :func:`conjugate_gradient` — CG for symmetric positive definite products.
 """
 
@@ -14,6 +17,7 @@ from .bfgs import CompactBFGS, OperatorHessian, ScaledIdentity
 from .cg import CGResult, MatVec, conjugate_gradient
 from .dogleg import DOGLEG, GD, QN, DoglegStep, DoglegSubproblem
 from .qntrm import QNTRMOptions, QNTRMResult, minimize_qntrm
+from .structured import SteihaugCG, SteihaugStep, StructuredModel, trpo_scale
 from .trust_region import (
     IterationRecord,
     Model,
@@ -40,10 +44,14 @@ __all__ = [
     "QNTRMOptions",
     "QNTRMResult",
     "ScaledIdentity",
+    "SteihaugCG",
+    "SteihaugStep",
+    "StructuredModel",
     "Subproblem",
     "TrustRegionOptions",
     "TrustRegionResult",
     "conjugate_gradient",
     "minimize_qntrm",
     "minimize_trust_region",
+    "trpo_scale",
 ]
