@@ -15,21 +15,22 @@ $(BIN)/python:
 
 # One stamp per set of extras: `make run` installs the package alone, `make test` adds what the tests use
 # (pytest and hypothesis, sb3-contrib for the peer, Ray for the cluster tests, EnvPool for its backend),
-# `make check` the linters.
-$(VENV)/.installed-run: pyproject.toml | $(BIN)/python
-	$(BIN)/pip install --quiet -e .
+# `make check` the linters. Every install takes the exact versions of constraints.txt (the CPU torch).
+PIP_INSTALL := $(BIN)/pip install --quiet -c constraints.txt
+$(VENV)/.installed-run: pyproject.toml constraints.txt | $(BIN)/python
+	$(PIP_INSTALL) -e .
 	touch $@
 
-$(VENV)/.installed-test: pyproject.toml | $(BIN)/python
-	$(BIN)/pip install --quiet -e '.[test,sb3,ray,tensorboard,video,zoo,envpool,minatar]'
+$(VENV)/.installed-test: pyproject.toml constraints.txt | $(BIN)/python
+	$(PIP_INSTALL) -e '.[test,sb3,ray,tensorboard,video,zoo,envpool,minatar]'
 	touch $@
 
-$(VENV)/.installed-check: pyproject.toml | $(BIN)/python
-	$(BIN)/pip install --quiet -e '.[dev]'
+$(VENV)/.installed-check: pyproject.toml constraints.txt | $(BIN)/python
+	$(PIP_INSTALL) -e '.[dev]'
 	touch $@
 
-$(VENV)/.installed-docs: pyproject.toml | $(BIN)/python
-	$(BIN)/pip install --quiet -e '.[docs]'
+$(VENV)/.installed-docs: pyproject.toml constraints.txt | $(BIN)/python
+	$(PIP_INSTALL) -e '.[docs]'
 	touch $@
 
 run: $(VENV)/.installed-run
