@@ -22,6 +22,44 @@ def _in_tmp_cwd(tmp_path, monkeypatch):
     os.environ.setdefault("MPLBACKEND", "Agg")
 
 
+TRACEBACK = "Traceback (most recent call last)"
+
+
+@pytest.fixture(autouse=True)
+def _no_traceback_in_hostile_tests(request, monkeypatch):
+    """In tests/test_hostile_*.py a traceback anywhere fails the test: in what a test reads with capsys or
+    capfd (collected here as it is read) and in what it leaves captured (checked by the report hook below).
+    A hostile input must get one line, never a stack."""
+    if not request.node.path.name.startswith("test_hostile_"):
+        yield
+        return
+    from _pytest.capture import CaptureFixture
+
+    read: list[str] = []
+    original = CaptureFixture.readouterr
+
+    def recording(self):
+        result = original(self)
+        read.extend([result.out, result.err])
+        return result
+
+    monkeypatch.setattr(CaptureFixture, "readouterr", recording)
+    yield
+    shown = next((text for text in read if TRACEBACK in text), None)
+    assert shown is None, f"a traceback in a hostile test's output:\n{shown}"
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    if item.path.name.startswith("test_hostile_") and report.when == "call" and report.passed:
+        left = "".join(text for _, text in report.sections if "Captured std" in _)
+        if TRACEBACK in left:
+            report.outcome = "failed"
+            report.longrepr = f"a traceback in a hostile test's captured output:\n{left}"
+
+
 RAY_BIN = str(Path(sys.executable).parent / "ray")
 
 

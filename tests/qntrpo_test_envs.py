@@ -197,3 +197,87 @@ CUES = {
 for _name, _kwargs in CUES.items():
     if _name not in gym.envs.registry:
         gym.register(_name, entry_point=_CueEnv, kwargs=_kwargs)
+
+
+# Hostile environments (tests/test_hostile_envs.py). Episodes of _ScriptedEnv are 20 steps; ``total`` counts
+# one env's steps over the run, so with --batch-size 64 --n-envs 1 a fault at total 100 is in iteration 2.
+def _huge_reward(total, obs, reward):
+    return obs, (1e308 if total == 100 else reward)
+
+
+def _huge_obs(total, obs, reward):
+    if total == 100:
+        obs = obs.astype("float64")  # a float32 would round 1e308 to inf
+        obs[1] = 1e308
+    return obs, reward
+
+
+def _shape_change(total, obs, reward):
+    import numpy as np
+
+    return (np.zeros(4, dtype=np.float32) if total == 100 else obs), reward
+
+
+def _exit_late(total, obs, reward):
+    if total == 150:  # in the third iteration of --batch-size 64 --n-envs 1, after two checkpoints
+        raise SystemExit(0)
+    return obs, reward
+
+
+class EnvAbort(BaseException):
+    """A BaseException of an env's own, as some frameworks raise to unwind: not an Exception."""
+
+
+def _abort(total, obs, reward):
+    if total == 10:
+        raise EnvAbort("gave up")
+    return obs, reward
+
+
+for _name, _kwargs in {
+    "AbortingStep-v0": {"fault": _abort},
+    "HugeReward-v0": {"fault": _huge_reward},
+    "HugeObservation-v0": {"fault": _huge_obs},
+    "ShapeChange-v0": {"fault": _shape_change},
+    "ExitingStep-v0": {"fault": _exit_late},
+}.items():
+    if _name not in gym.envs.registry:
+        gym.register(_name, entry_point=_ScriptedEnv, kwargs=_kwargs)
+
+
+class _LazySpaceEnv(_SpaceEnv):
+    """A :class:`_SpaceEnv` whose spaces are built when the env is (some are too large to build on import)."""
+
+    def __init__(self, spaces):
+        super().__init__(*spaces())
+
+
+def _box(*shape, dtype="float32"):
+    return gym.spaces.Box(0, 255, shape, dtype=dtype) if dtype == "uint8" else gym.spaces.Box(-1.0, 1.0, shape)
+
+
+# Spaces whose networks or batch could not be allocated, or that no network can read: name → spaces.
+UNFIT = {
+    "HugeDiscreteAct-v0": lambda: (_box(3), gym.spaces.Discrete(2**40)),
+    "HugeDiscreteObs-v0": lambda: (gym.spaces.Discrete(2**40), gym.spaces.Discrete(2)),
+    "HugeBoxObs-v0": lambda: (_box(20_000_000), gym.spaces.Discrete(2)),
+    "HugeBoxAct-v0": lambda: (_box(3), _box(20_000_000)),
+    "HugeImageObs-v0": lambda: (_box(2000, 2000, 3, dtype="uint8"), gym.spaces.Discrete(2)),
+    "TinyImageObs-v0": lambda: (_box(2, 2, 3, dtype="uint8"), gym.spaces.Discrete(2)),
+    "TinyImageInDict-v0": lambda: (
+        gym.spaces.Dict({"screen": _box(40, 2, 1, dtype="uint8"), "x": _box(2)}),
+        gym.spaces.Discrete(2),
+    ),
+    "EmptyBoxAct-v0": lambda: (_box(3), _box(0)),
+    "EmptyMultiDiscreteAct-v0": lambda: (_box(3), gym.spaces.MultiDiscrete([])),
+    "EmptyBoxObs-v0": lambda: (_box(0), gym.spaces.Discrete(2)),
+}
+for _name, _spaces in UNFIT.items():
+    if _name not in gym.envs.registry:
+        gym.register(_name, entry_point=_LazySpaceEnv, kwargs={"spaces": _spaces})
+
+# 200k observation entries: networks of 0.4 GB, a batch of 6.4 MB a step; fits at small batch sizes only.
+if "WideBoxObs-v0" not in gym.envs.registry:
+    gym.register(
+        "WideBoxObs-v0", entry_point=_LazySpaceEnv, kwargs={"spaces": lambda: (_box(200_000), gym.spaces.Discrete(2))}
+    )

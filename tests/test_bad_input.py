@@ -261,7 +261,7 @@ def test_seeds_beyond_64_bits_are_refused(tmp_path, capsys):
     """torch's generators take a seed of at most 2**64 - 1; a larger one is refused before any work, from the
     command line and from Python, and the largest one is read exactly (not through a float) and trains."""
     out = tmp_path / "run"
-    for seed in (str(2**70), str(2**64), "1e30"):
+    for seed in (str(2**70), str(2**64)):  # in digits: 1e30 is no seed at all (tests/test_hostile_cli.py)
         line = refusal(capsys, train_argv(out, "--seed", seed))
         assert "--seed must be ≤ 18446744073709551615" in line and "64-bit" in line, line
         assert not out.exists()

@@ -255,3 +255,12 @@ def test_readme_lists_the_progress_columns_and_a_run_writes_exactly_them(tmp_pat
         )
         assert res.returncode == 0, res.stderr
         assert list(pd.read_csv(out / "progress.csv").columns) == column_names(algo)
+
+
+def test_train_without_algo_trains_qntrpo(tmp_path, capsys):
+    """A tool named for one algorithm runs it by default: ``qntrpo train --env ...`` is QNTRPO."""
+    out = tmp_path / "run"
+    args = ["train", "--env", "CartPole-v1", "--total-steps", 512, "--batch-size", 256, "--no-progress"]
+    code, err = in_process(capsys, *args, "--out", out)
+    assert code == 0, err
+    assert json.loads((out / "config.json").read_text())["algo"] == "qntrpo"

@@ -8,11 +8,13 @@ unpickled.
 """
 
 import copy
+import gzip
 import hashlib
 import io
 import json
 import os
 import pickle
+import shutil
 import subprocess
 import sys
 import tarfile
@@ -21,6 +23,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
+import torch
 
 from qntrpo.cli import main
 from qntrpo.run import RunDirectory
@@ -98,14 +101,15 @@ def listed(manifest: dict, name: str, data: bytes) -> None:
 
 def refused_in_one_line(capsys, archive: Path, tmp_path: Path, needle: str) -> str:
     """Unpack ``archive`` into a path whose parents do not exist yet; check it is refused with exit status
-    2 in one line holding ``needle``, and that nothing at all was written."""
+    2 in one line holding ``needle``, and that nothing at all was written: ``tmp_path`` holds what it held."""
     out = tmp_path / "new" / "parent" / "out"
+    before = sorted(tmp_path.rglob("*"))
     capsys.readouterr()
     assert main(["unpack", str(archive), "--out", str(out)]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0], lines
     assert not (tmp_path / "new").exists()  # no out, no staging directory, no parent made
-    assert not list(tmp_path.glob(".*unpacking*"))
+    assert sorted(tmp_path.rglob("*")) == before
     return lines[0]
 
 
@@ -178,6 +182,50 @@ def _member_now(name, data):
     return change
 
 
+DEEP = b"[" * 200_000 + b"]" * 200_000  # json.loads recurses once a level: a RecursionError unbounded
+
+
+def _checkpoint_now(make):
+    """The run's checkpoint replaced by ``make(its bytes)``, listed with its true size and checksum."""
+
+    def change(manifest, members):
+        name = next(n for n, _ in members if "/checkpoints/" in n)
+        data = make(dict(members)[name])
+        listed(manifest, name, data)
+        return manifest, [(n, data if n == name else d) for n, d in members]
+
+    return change
+
+
+def _saved(state):
+    buffer = io.BytesIO()
+    torch.save(state, buffer)
+    return buffer.getvalue()
+
+
+def _with_critic_bytes(data):
+    state = torch.load(io.BytesIO(data), weights_only=True)
+    return _saved({**state, "critic": {"payload": pickle.dumps(_Payload("/tmp/qntrpo-hostile-ran"))}})
+
+
+def _spec_now(text):
+    """The archive's spec.yaml replaced by ``text``, listed with its true size and checksum."""
+
+    def change(manifest, members):
+        data = text.encode()
+        listed(manifest, "spec.yaml", data)
+        return manifest, [(n, data if n == "spec.yaml" else d) for n, d in members]
+
+    return change
+
+
+LAUGHS = "a: &a [x, x, x, x, x, x, x, x, x, x]\n" + "".join(
+    f"{b}: &{b} [{', '.join([f'*{a}'] * 10)}]\n" for a, b in zip("abcdefgh", "bcdefghi")
+)  # nine lines, 10**9 values once its aliases are expanded
+VALUES = ", ".join(str(0.01 * i) for i in range(1, 21))
+GRID = ", ".join(f"{key}: [{VALUES}]" for key in ("max_kl", "gamma", "gae_lambda", "cg_damping"))  # 160,000 labels
+
+
 def _without_checkpoints(manifest, members):
     manifest["files"] = {n: e for n, e in manifest["files"].items() if "/checkpoints/" not in n}
     return manifest, [(n, data) for n, data in members if "/checkpoints/" not in n]
@@ -212,8 +260,44 @@ def _without_checkpoints(manifest, members):
         pytest.param(_replace_member("progress.csv", _flipped), "progress.csv does not match its checksum", id="flip"),
         pytest.param(_replace_member("progress.csv", _longer), "progress.csv' holds", id="longer"),
         pytest.param(lambda m, members: (m, [*members, members[-1]]), "appears twice", id="twice"),
-        pytest.param(_member_now("config.json", b"[]"), "config.json names no algorithm", id="config-list"),
+        pytest.param(
+            _member_now("config.json", b"[]"), "config.json holds a JSON list, not an object", id="config-list"
+        ),
         pytest.param(_member_now("config.json", b"{algo"), "config.json is not valid JSON", id="config-not-json"),
+        pytest.param(
+            _member_now("config.json", b'{"algo": "trpo", "x": ' + DEEP + b"}"),
+            f"{RUN}/config.json is nested more than 64 deep",
+            id="config-deep",
+        ),
+        pytest.param(
+            _with_member(f"{RUN}/eval.json", data=DEEP), "eval.json is nested more than 64 deep", id="eval-deep"
+        ),
+        pytest.param(_with_member(f"{RUN}/eval.json", data=b"[1]"), "eval.json holds a JSON list", id="eval-list"),
+        pytest.param(
+            _checkpoint_now(
+                lambda data: _saved({"format": "qntrpo-checkpoint", "x": _Payload("/tmp/qntrpo-hostile-ran")})
+            ),
+            "iter-000002.pt holds Python objects other than tensors and numbers",
+            id="checkpoint-pickle",
+        ),
+        pytest.param(
+            _checkpoint_now(_with_critic_bytes),
+            "iter-000002.pt holds raw bytes (['critic']['payload']), which a qntrpo checkpoint holds only as an env",
+            id="checkpoint-bytes",
+        ),
+        pytest.param(_checkpoint_now(lambda data: data[:1000]), "iter-000002.pt is corrupt or truncated", id="torn"),
+        pytest.param(_spec_now(LAUGHS), "holds more than 100000 values, its aliases expanded", id="spec-laughs"),
+        pytest.param(_spec_now("[" * 10_000 + "]" * 10_000), "is nested more than 32 deep", id="spec-deep"),
+        pytest.param(
+            _spec_now(SPEC + "colour: red\n"),
+            "its spec.yaml is not one qntrpo reads: unknown key 'colour' in spec spec.yaml",
+            id="spec-unknown-key",
+        ),
+        pytest.param(
+            _spec_now(SPEC.replace("algos: [trpo]", f"algos: {{trpo: {{grid: {{{GRID}}}}}}}")),
+            "spec algos.trpo.grid makes more than 10000 labels",
+            id="spec-grid",
+        ),
         pytest.param(
             _member_now("config.json", b'{"algo": "sb3-trpo"}'),
             "is an 'sb3-trpo' run but holds the final state of another kind of run",
@@ -265,6 +349,16 @@ def _file_entry(key, value):
 MALFORMED = [  # (how the manifest is changed, what the refusal says, the case's name)
     (lambda m, members: ([m], members), "holds a JSON list, not an object", "a-list"),
     (lambda m, members: (b"{not json", members), "is not valid JSON", "not-json"),
+    (lambda m, members: (DEEP, members), "its MANIFEST.json is nested more than 64 deep", "deep"),
+    (lambda m, members: (b'{"format": "\xff"}', members), "its MANIFEST.json is not UTF-8 text", "not-utf8"),
+    (
+        lambda m, members: (
+            {**m, "files": {**m["files"], f"{RUN}/config.json": {"size": 2**21, "sha256": "0" * 64}}},
+            members,
+        ),
+        f"lists '{RUN}/config.json' with 2097152 bytes, more than a config.json may be (1048576)",
+        "config-huge",
+    ),
     (lambda m, members: (b'{"format": 1, "format": 2}', members), "'format' is given twice", "json-twice"),
     (_manifest_set("format", "zip"), "names the format 'zip'", "format"),
     (_manifest_set("version", "1"), "gives the version '1', not a positive integer", "version-text"),
@@ -418,6 +512,7 @@ def test_an_unpacked_peer_run_is_reported_from_its_json_but_never_unpickled(tmp_
     assert main(["unpack", str(tmp_path / "theirs.tar.gz"), "--out", str(tmp_path / "ours")]) == 0
     unpacked = tmp_path / "ours" / "CartPole-v1" / "sb3-trpo" / "seed-0"
     assert (unpacked / "checkpoints" / "latest.zip").exists()  # a finished peer run resumes from its final state
+    assert not list((tmp_path / "ours").rglob("*.pkl"))  # its VecNormalize statistics, a pickle, are not written
     capsys.readouterr()
     # Its eval.json is not for its model: the report would have to evaluate it, and refuses.
     assert main(["report", str(tmp_path / "ours"), "--out", str(tmp_path / "report")]) == 2
@@ -438,8 +533,9 @@ def test_an_unpacked_peer_run_is_reported_from_its_json_but_never_unpickled(tmp_
 
 
 def test_an_unfinished_peer_run_unpacks_unfinished_with_its_checkpoint_where_it_was(tmp_path, capsys):
-    """pack stores an unfinished peer run's latest checkpoint as its model.zip and statistics; unpacked,
-    they go back to checkpoints/, marked, so that the run neither looks finished nor is resumed from them."""
+    """pack stores an unfinished peer run's latest checkpoint as its model.zip and statistics; unpacked, the
+    model goes back to checkpoints/, marked, so that the run neither looks finished nor is resumed from it,
+    and the statistics, a pickle, are checked against the manifest and not written."""
     run = tmp_path / "theirs" / "CartPole-v1" / "sb3-trpo" / "seed-0"
     (run / "checkpoints").mkdir(parents=True)
     (run / "config.json").write_text(json.dumps({"algo": "sb3-trpo", "env_id": "CartPole-v1", "seed": 0}))
@@ -450,10 +546,8 @@ def test_an_unfinished_peer_run_unpacks_unfinished_with_its_checkpoint_where_it_
     assert main(["unpack", str(tmp_path / "theirs.tar.gz"), "--out", str(tmp_path / "ours")]) == 0
     unpacked = RunDirectory(tmp_path / "ours" / "CartPole-v1" / "sb3-trpo" / "seed-0")
     assert not unpacked.is_complete() and (unpacked.checkpoint_dir / "latest.zip").read_bytes() == b"a zip"
-    assert json.loads(unpacked.untrusted_path.read_text()) == [
-        "checkpoints/latest-vecnormalize.pkl",
-        "checkpoints/latest.zip",
-    ]
+    assert json.loads(unpacked.untrusted_path.read_text()) == ["checkpoints/latest.zip"]
+    assert not list((tmp_path / "ours").rglob("*.pkl"))
 
 
 def _spec(tmp_path, text):
@@ -565,3 +659,185 @@ def test_a_train_label_that_is_a_path_is_refused_before_any_work(tmp_path, capsy
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and "--label" in lines[0] and "not a safe name" in lines[0], lines
     assert not out.exists() and not (tmp_path / "board").exists() and not (tmp_path / "evil").exists()
+
+
+def _header(name, kind, size):
+    """One 512-byte tar header block, as tarfile writes it."""
+    info = tarfile.TarInfo(name)
+    info.type, info.size = kind, size
+    return info.tobuf(format=tarfile.USTAR_FORMAT)
+
+
+def _blocks(data):
+    return data + b"\0" * (-len(data) % tarfile.BLOCKSIZE)
+
+
+def _members(entries):
+    """The tar blocks of ``entries``, (name, bytes) pairs, each a regular file."""
+    return b"".join(_header(name, tarfile.REGTYPE, len(data)) + _blocks(data) for name, data in entries)
+
+
+def _raw_archive(path, *parts):
+    """A .tar.gz of the tar blocks ``parts`` as they are, then the end-of-archive blocks."""
+    path.write_bytes(gzip.compress(b"".join(parts) + b"\0" * 2 * tarfile.BLOCKSIZE, compresslevel=1))
+    return path
+
+
+PAX = "././@PaxHeader"
+
+
+@pytest.mark.parametrize(
+    ("where", "header", "needle"),
+    [
+        pytest.param(  # tarfile reads it whole and searches it in quadratic time (minutes unbounded, 3.11.7)
+            "before",
+            _header(PAX, tarfile.XHDTYPE, 2**20) + b"1" * 2**20,
+            "it holds a tar extended header of 1048576 bytes, more than qntrpo pack writes (2048)",
+            id="pax-digits-before-the-manifest",
+        ),
+        pytest.param(  # only the header is there: it is refused before tarfile would read 1 GiB into memory
+            "after",
+            _header(PAX, tarfile.XHDTYPE, 2**30) + b"1" * 2**16,
+            "it holds a tar extended header of 1073741824 bytes, more than qntrpo pack writes (2048)",
+            id="pax-of-a-gigabyte-after-the-manifest",
+        ),
+        pytest.param(
+            "after",
+            _header("././@LongLink", tarfile.GNUTYPE_LONGNAME, 2**20) + b"a" * 2**20,
+            "it holds a tar extended header of 1048576 bytes",
+            id="gnu-long-name",
+        ),
+        pytest.param(  # tarfile recurses once a chained header: a RecursionError unbounded
+            "before",
+            (_header(PAX, tarfile.XHDTYPE, 12) + _blocks(b"12 path=abc\n")) * 3000,
+            "it holds a tar extended header after another, which qntrpo pack never writes",
+            id="pax-chain",
+        ),
+        pytest.param(
+            "before",
+            _header(PAX, tarfile.XGLTYPE, 13) + _blocks(b"13 comment=x\n"),
+            "it holds a global PAX header, which qntrpo pack never writes",
+            id="global-pax",
+        ),
+    ],
+)
+def test_an_extended_tar_header_is_refused_by_its_size_before_tarfile_reads_it_and_nothing_is_left(
+    packed, tmp_path, capsys, where, header, needle
+):
+    """The refusal names the header's size (or kind), read from its 512-byte block: tarfile never reads
+    the payload (without the check, each of these is another message, a RecursionError, or minutes of
+    CPU). After the manifest, the staging directory exists when it is refused: it is removed."""
+    manifest = _members([("MANIFEST.json", json.dumps(packed.manifest).encode())])
+    members = _members(packed.members)
+    parts = (header, manifest, members) if where == "before" else (manifest, header, members)
+    refused_in_one_line(capsys, _raw_archive(tmp_path / "crafted.tar.gz", *parts), tmp_path, needle)
+
+
+def test_the_longest_names_pack_writes_have_an_extended_header_within_the_limit(packed, tmp_path):
+    """An env and a label of 100 characters each (the longest a spec allows): tarfile writes each name in
+    a PAX header, which unpack reads."""
+    path = f"{'E' * 100}/{'l' * 100}/seed-4294967295"
+    manifest = copy.deepcopy(packed.manifest)
+    manifest["runs"][0]["path"] = path
+    manifest["files"] = {n.replace(RUN, path): entry for n, entry in manifest["files"].items()}
+    members = [(n.replace(RUN, path), data) for n, data in packed.members]
+    archive = craft(tmp_path / "long.tar.gz", manifest, members)
+    with tarfile.open(archive) as tar:
+        assert any(len(name) > 100 for name in tar.getnames())  # past ustar's 100: a PAX "path" record
+    assert main(["unpack", str(archive), "--out", str(tmp_path / "out")]) == 0
+    assert (tmp_path / "out" / path / "model.pt").exists()
+
+
+def test_a_checkpoint_whose_env_states_are_pickles_unpacks_without_them_so_that_a_copy_resumes_fresh(
+    packed, tmp_path, capsys
+):
+    """The archive's checkpoint carries, as its envs' states, pickles that create a file when unpickled (a
+    CartPole env's state is carried pickled). unpack writes every checkpoint again without them, so that
+    a copy of the run's visible files (``cp -r RUN/* mine/``, which leaves the hidden ``.untrusted`` marker
+    behind) resumes with fresh episodes, and the payload never runs. The control: sealed with this user's
+    key, in one's own run directory, the same checkpoint does run it."""
+    from qntrpo.io import load_checkpoint
+    from test_reliability import _Payload as Touching
+
+    marker = tmp_path / "payload-ran"
+    name = next(n for n, _ in packed.members if "/checkpoints/" in n)
+    state = torch.load(io.BytesIO(dict(packed.members)[name]), weights_only=True)
+    assert len(state["sampler"]) == 2 and all("pickle" in env["env"] for env in state["sampler"])
+    for env in state["sampler"]:
+        env["env"]["pickle"] = pickle.dumps(Touching(marker))
+    hostile = _saved(state)
+    manifest = copy.deepcopy(packed.manifest)
+    listed(manifest, name, hostile)
+    archive = craft(
+        tmp_path / "hostile.tar.gz", manifest, [(n, hostile if n == name else d) for n, d in packed.members]
+    )
+    theirs, mine = tmp_path / "theirs", tmp_path / "mine"
+    assert main(["unpack", str(archive), "--out", str(theirs)]) == 0
+    assert not [p for p in theirs.rglob("*") if p.is_file() and b"payload-ran" in p.read_bytes()]  # not written
+    mine.mkdir()
+    for path in (theirs / RUN).iterdir():  # the shell's * leaves hidden files out
+        if not path.name.startswith("."):
+            (shutil.copytree if path.is_dir() else shutil.copyfile)(path, mine / path.name)
+    assert (theirs / RUN / ".untrusted").exists() and not (mine / ".untrusted").exists()
+    for checkpoint in [mine / "model.pt", *(mine / "checkpoints").iterdir()]:
+        assert load_checkpoint(checkpoint)["sampler"] is None  # the rest of the state is there
+    config = json.loads((mine / "config.json").read_text())
+    at = config["command"].index("train")
+    command = [*config["command"][at:], "--resume"]
+    command[command.index("--total-steps") + 1] = "512"
+    command[command.index("--out") + 1] = str(mine)
+    capsys.readouterr()
+    assert main(command) == 0, capsys.readouterr().err
+    assert not marker.exists()
+    assert list(RunDirectory(mine).read_progress()["iteration"]) == [1, 2, 3, 4]  # the run went on
+    # The control: the same checkpoint sealed with this user's key (as only this user's own runs are),
+    # newest in one's own run directory, is unpickled on resume.
+    from qntrpo.io import seal
+
+    for env in state["sampler"]:
+        env["env"]["seal"] = seal(env["env"]["pickle"])
+    own = tmp_path / "own"
+    shutil.copytree(packed.sweep / RUN, own)
+    (own / name.removeprefix(f"{RUN}/")).write_bytes(_saved(state))
+    command[command.index("--out") + 1] = str(own)
+    subprocess.run([QNTRPO_BIN, *command], capture_output=True, timeout=300)
+    assert marker.exists()
+
+
+SPEC_PATHS = [
+    pytest.param(SPEC + "tensorboard: ../../x  # where the events go\n", "tensorboard: null  # where", id="relative"),
+    pytest.param(
+        "{envs: [CartPole-v1], algos: [trpo], seeds: [0], total_steps: 256, batch_size: 128, n_envs: 2, "
+        "checkpoint_every: 1, eval_episodes: 1, tensorboard: /tmp/x, budgets: [128]}",
+        "eval_episodes: 1, tensorboard: null, budgets",
+        id="flow",
+    ),
+    pytest.param(SPEC + "tensorboard: |\n  ../../x\n", "tensorboard: null", id="block-scalar"),
+    pytest.param(SPEC + "<<: {tensorboard: ../../x}\n", "tensorboard: null\n", id="merged"),  # written again
+]
+
+
+@pytest.mark.parametrize(("text", "written"), SPEC_PATHS)
+def test_a_path_in_an_archived_spec_is_set_to_null_so_that_its_sweep_writes_only_inside_its_out(
+    packed, tmp_path, capsys, monkeypatch, text, written
+):
+    """A spec's ``tensorboard`` is resolved from wherever the sweep starts, so the archive's could put event
+    files anywhere: unpack sets it to null (the rest of the spec as it was), and a sweep of the unpacked
+    spec, started two levels down, writes nothing outside its out."""
+    from qntrpo.experiments.spec import load_spec
+
+    manifest, members = _spec_now(text)(copy.deepcopy(packed.manifest), list(packed.members))
+    out = tmp_path / "out"
+    assert main(["unpack", str(craft(tmp_path / "spec.tar.gz", manifest, members)), "--out", str(out)]) == 0
+    unpacked = (out / "spec.yaml").read_text()
+    assert written in unpacked and "../../x" not in unpacked and "/tmp/x" not in unpacked
+    spec = load_spec(out / "spec.yaml")
+    assert [c.tensorboard for c in spec.cells] == [None] and spec.budgets == [128]
+    started = tmp_path / "a" / "b"
+    started.mkdir(parents=True)
+    monkeypatch.chdir(started)
+    before = sorted(p for p in tmp_path.rglob("*") if out not in p.parents)
+    capsys.readouterr()
+    assert main(["sweep", str(out / "spec.yaml"), "--out", str(out)]) == 0, capsys.readouterr().err
+    assert "skipped CartPole-v1/trpo/seed-0" in capsys.readouterr().out  # finished: nothing to train
+    assert sorted(p for p in tmp_path.rglob("*") if out not in p.parents) == before

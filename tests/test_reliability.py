@@ -271,9 +271,16 @@ def test_a_model_file_from_elsewhere_never_unpickles_its_env_state(tmp_path, cap
 
     assert load_checkpoint(tmp_path / "shared" / "model.pt")["sampler"] is None
     capsys.readouterr()
-    # One's own run directory is trusted: --resume continues the saved episodes exactly (the unpickling
-    # is what makes that possible), which is why a run directory must not come from elsewhere.
-    assert QNTRPO.load(model, trusted=True)._sampler_state is not None
+    # Even loaded as one's own (trusted, as --resume loads), the payload carries no seal of this user's key
+    # and is never unpickled; a checkpoint this user saved is sealed, and continues its episodes exactly.
+    assert QNTRPO.load(model, trusted=True)._sampler_state is None
+    own = tmp_path / "own.pt"
+    agent = QNTRPO("CartPole-v1", seed=0, batch_size=64, n_envs=2, n_workers=1)
+    agent.learn(64)
+    agent.save(own)
+    agent.close()
+    assert QNTRPO.load(own, trusted=True)._sampler_state is not None
+    assert QNTRPO.load(own)._sampler_state is None  # a model file, not a run to resume: fresh episodes
 
 
 @pytest.mark.slow

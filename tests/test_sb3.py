@@ -1,5 +1,7 @@
 """qntrpo.sb3.QNTRPO: sb3-contrib's TRPO with QNTRM as its policy step, in Stable-Baselines3's own tools."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -299,7 +301,8 @@ def test_its_policy_step_on_an_sb3_rollout_is_the_engines_step_on_the_same_batch
     engine_order = torch.cat([moved[as_engine[name]].reshape(-1) for name, _ in engine.named_parameters()])
     expected = reference.theta - theirs.theta_old
     assert step.accepted and reference.accepted and step.details.inner_iterations > 1
-    assert step.details == reference.details
+    assert dataclasses.replace(step.details, model_ratio=0.0) == dataclasses.replace(reference.details, model_ratio=0.0)
+    assert step.details.model_ratio == pytest.approx(reference.details.model_ratio, rel=1e-4)  # float32 against 64
     assert float((engine_order - expected).norm()) < 1e-4 * float(expected.norm())
     assert step.kl == pytest.approx(reference.kl, rel=1e-4)
     assert step.surrogate_after == pytest.approx(reference.surrogate_after, rel=1e-4)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import fields
@@ -26,6 +27,11 @@ if TYPE_CHECKING:
 
 MAX_TORCH_THREADS = 1024  # torch takes more, then OpenMP fails to start them (out of memory at 10⁵) or overflows
 MODEL_HELP = "a run directory (model.pt, else its newest checkpoint), a folder of qntrpo export, or a .pt file"
+ENV_HELP = (
+    "the model's environment id, to allow importing its module: a model trained on a module:EnvId id "
+    "(e.g. my_package.envs:MyEnv-v0) loads only when it is named, as an id read from a file never imports a "
+    "module; registered ids need none"
+)
 
 
 class UsageError(Exception):
@@ -53,6 +59,26 @@ def _hyperparameter_fields() -> list:
     return list(seen.values())
 
 
+INTEGER = re.compile(r"[+-]?[0-9]+(?:_[0-9]+)*")  # digits, as Python writes an integer (100_000)
+SCIENTIFIC = re.compile(r"\+?[0-9]+(?:\.[0-9]+)?[eE]\+?[0-9]+")  # 1e6, 2.5e5: a count written as a power of ten
+
+
+def _seed_text(text: str) -> str:
+    """argparse's type of a seed: an integer in digits. ``1e3`` and ``1.0`` are floats' spellings, not the
+    exact integer a seed is; the range is checked where the seed is read."""
+    if not INTEGER.fullmatch(text.strip()):
+        raise argparse.ArgumentTypeError(f"a seed is an integer written in digits, e.g. 1000, got {text!r}")
+    return text
+
+
+def _count_text(text: str) -> str:
+    """argparse's type of a count (steps, episodes, frames, workers, retries): an integer in digits or in
+    scientific notation (1e6); a decimal such as ``1.0`` is refused; the range is checked where it is read."""
+    if not (INTEGER.fullmatch(text.strip()) or SCIENTIFIC.fullmatch(text.strip())):
+        raise argparse.ArgumentTypeError(f"must be an integer, e.g. 1000 or 1e6, got {text!r}")
+    return text
+
+
 def build_parser() -> Parser:
     parser = Parser(
         prog="qntrpo", description="Quasi-Newton Trust Region Policy Optimization (and TRPO) for Gymnasium."
@@ -66,9 +92,11 @@ def build_parser() -> Parser:
         "checkpoints/ and model.pt to --out.",
     )
     train.add_argument("--env", required=True, help="Gymnasium environment id, e.g. Hopper-v5")
-    train.add_argument("--algo", required=True, choices=sorted(CONFIGS), help="policy-step solver")
-    train.add_argument("--total-steps", required=True, help="environment steps to train for (whole iterations)")
-    train.add_argument("--seed", default="0", help="random seed (default 0)")
+    train.add_argument("--algo", default="qntrpo", choices=sorted(CONFIGS), help="policy-step solver (default qntrpo)")
+    train.add_argument(
+        "--total-steps", required=True, type=_count_text, help="environment steps to train for (whole iterations)"
+    )
+    train.add_argument("--seed", default="0", type=_seed_text, help="random seed (default 0)")
     train.add_argument("--out", required=True, help="run directory to create")
     train.add_argument(
         "--label", default=None, help="name of this variant in plots and reports (default: the algorithm)"
@@ -93,6 +121,7 @@ def build_parser() -> Parser:
     train.add_argument(
         "--torch-threads",
         default="1",
+        type=_count_text,
         help="intra-op threads for torch, at most 1024 (default 1: the networks are "
         "small, and more threads than free cores slows every small operation)",
     )
@@ -121,11 +150,15 @@ def build_parser() -> Parser:
         description="Run the deterministic policy (mean action / most likely action) of a run directory.",
     )
     evaluate.add_argument("run_dir", help=MODEL_HELP)
-    evaluate.add_argument("--episodes", default="10", help="number of episodes (default 10)")
+    evaluate.add_argument("--episodes", default="10", type=_count_text, help="number of episodes (default 10)")
     evaluate.add_argument(
-        "--seed", default=None, help="seed of the evaluation episodes (default: the run's seed + 1000003)"
+        "--seed",
+        default=None,
+        type=_seed_text,
+        help="seed of the evaluation episodes (default: the run's seed + 1000003)",
     )
     evaluate.add_argument("--json", action="store_true", help="print one JSON object")
+    evaluate.add_argument("--env", default=None, metavar="ENV", help=ENV_HELP)
 
     record = sub.add_parser(
         "record",
@@ -135,11 +168,19 @@ def build_parser() -> Parser:
     )
     record.add_argument("run_dir", help=MODEL_HELP)
     record.add_argument("--out", required=True, help="the video to write, FILE.mp4")
-    record.add_argument("--episodes", default="1", help="number of episodes, one after the other (default 1)")
     record.add_argument(
-        "--seed", default=None, help="seed of the first episode (default: the run's seed + 1000003, as evaluate)"
+        "--episodes", default="1", type=_count_text, help="number of episodes, one after the other (default 1)"
     )
-    record.add_argument("--fps", default=None, help="frames per second (default: the environment's render_fps)")
+    record.add_argument(
+        "--seed",
+        default=None,
+        type=_seed_text,
+        help="seed of the first episode (default: the run's seed + 1000003, as evaluate)",
+    )
+    record.add_argument(
+        "--fps", default=None, type=_count_text, help="frames per second (default: the environment's render_fps)"
+    )
+    record.add_argument("--env", default=None, metavar="ENV", help=ENV_HELP)
 
     sub.add_parser(
         "zoo",
@@ -156,8 +197,11 @@ def build_parser() -> Parser:
     )
     export.add_argument("run_dir", help="a run directory (uses model.pt, else the newest checkpoint)")
     export.add_argument("--out", required=True, help="the folder to create (new or empty)")
-    export.add_argument("--episodes", default="10", help="evaluation episodes for the card (default 10)")
+    export.add_argument(
+        "--episodes", default="10", type=_count_text, help="evaluation episodes for the card (default 10)"
+    )
     export.add_argument("--no-video", action="store_true", help="leave the video out")
+    export.add_argument("--env", default=None, metavar="ENV", help=ENV_HELP)
 
     sweep = sub.add_parser(
         "sweep",
@@ -167,12 +211,17 @@ def build_parser() -> Parser:
     )
     sweep.add_argument("spec", help="YAML spec (see experiments/1m.yaml)")
     sweep.add_argument("--out", required=True, help="sweep directory")
-    sweep.add_argument("--workers", default=None, help="concurrent runs on the local pool (default: number of cores)")
+    sweep.add_argument(
+        "--workers", default=None, type=_count_text, help="concurrent runs on the local pool (default: number of cores)"
+    )
     sweep.add_argument(
         "--ray", default=None, metavar="ADDRESS", help="run on an existing Ray cluster ('auto' or host:port)"
     )
     sweep.add_argument(
-        "--retries", default="2", help="retries of a run whose process dies, from its checkpoint (default 2)"
+        "--retries",
+        default="2",
+        type=_count_text,
+        help="retries of a run whose process dies, from its checkpoint (default 2)",
     )
     sweep.add_argument(
         "--report", default=None, metavar="REPORT_DIR", help="write the report there when the sweep ends"
@@ -180,6 +229,7 @@ def build_parser() -> Parser:
     sweep.add_argument(
         "--until",
         default=None,
+        type=_count_text,
         metavar="STEPS",
         help="one stage of a long sweep: train every run to STEPS env steps, or to its own total_steps if "
         "fewer (whole iterations, as --total-steps); a later sweep with a larger --until, or none, extends "
@@ -206,6 +256,15 @@ def build_parser() -> Parser:
         default=None,
         help="spec with budgets/thresholds/eval_episodes, whose runs alone are reported "
         "(default: DIR/spec.yaml, every run)",
+    )
+    report.add_argument(
+        "--env",
+        action="append",
+        default=None,
+        metavar="ENV",
+        help="an env id of the runs whose module may be imported to evaluate them (repeatable): runs of a "
+        "module:EnvId id without an eval.json are evaluated only when it is named, as an id read from a file "
+        "never imports a module; registered ids need none",
     )
 
     pack = sub.add_parser(
@@ -244,7 +303,9 @@ def build_parser() -> Parser:
         "one panel per env.",
     )
     plot.add_argument("run_dirs", nargs="+", help="run directories")
-    plot.add_argument("--out", required=True, help="output PNG file")
+    plot.add_argument(
+        "--out", required=True, help="the figure file, in the format its extension names (.png, .pdf, .svg, ...)"
+    )
     plot.add_argument("--title", default=None, help="figure title")
     return parser
 
@@ -277,8 +338,13 @@ def _train(args: argparse.Namespace) -> int:
     # The command line's boundary: the flags become one validated config, the object the engine receives.
     config = config_class.from_dict(resolve(args.preset, args.algo, args.env, given))
     check_env_id(args.env)
-    if args.tensorboard is not None:
-        check_tensorboard(args.tensorboard)
+    if args.tensorboard is not None:  # the run's own event directory, checked before the run directory is made
+        from .run import RunDirectory
+
+        label = args.label or args.algo
+        if args.resume and RunDirectory(args.out).config_path.exists():  # a resumed run logs under its label
+            label = RunDirectory(args.out).read_config().get("label") or label
+        check_tensorboard(args.tensorboard, run_log_dir(args.tensorboard, env_directory(args.env), label, seed))
     agent, run, rows = prepare_run(
         args.out,
         config,
@@ -374,7 +440,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     episodes = parse_int("episodes", args.episodes, 1)
     seed = None if args.seed is None else parse_int("seed", args.seed, 0)
     path = _model_path(args.run_dir)
-    agent = PolicyOptimizer.load(path)
+    agent = PolicyOptimizer.load(path, env=args.env)  # the file's env id imports a module only if named
     returns = agent.evaluate(episodes, seed=seed)
     result = {
         "mean_return": float(np.mean(returns)),
@@ -414,7 +480,7 @@ def _record(args: argparse.Namespace) -> int:
     episodes = parse_int("episodes", args.episodes, 1)
     seed = None if args.seed is None else parse_int("seed", args.seed, 0)
     fps = None if args.fps is None else parse_int("fps", args.fps, 1)
-    agent = PolicyOptimizer.load(_model_path(args.run_dir))
+    agent = PolicyOptimizer.load(_model_path(args.run_dir), env=args.env)  # as evaluate
     video = record(agent, args.out, episodes, seed, fps)  # checks the output and GL before any episode
     returns = ", ".join(f"{r:.1f}" for r in video.returns)
     size = f"{video.width}×{video.height}"
@@ -429,7 +495,7 @@ def _export(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(1)
     episodes = parse_int("episodes", args.episodes, 1)
-    done = export(args.run_dir, args.out, episodes, video=not args.no_video)
+    done = export(args.run_dir, args.out, episodes, video=not args.no_video, env=args.env)
     video = "with" if done.video else "without"
     print(
         f"wrote {done.path}: return {done.mean_return:.1f} ± {done.std_return:.1f} over {done.episodes} "
@@ -523,7 +589,9 @@ def _report(args: argparse.Namespace) -> int:
     else:
         budgets, thresholds, episodes = None, None, 10
     command = f"qntrpo report {args.sweep_dir} --out {args.out}" + (f" --spec {args.spec}" if args.spec else "")
-    written = build_report(args.sweep_dir, args.out, budgets, thresholds, episodes, command, cells, title)
+    command += "".join(f" --env {env}" for env in args.env or [])
+    envs = args.env or []  # the env ids whose modules the evaluations may import: those named here
+    written = build_report(args.sweep_dir, args.out, budgets, thresholds, episodes, command, cells, title, envs)
     print(f"wrote {written}")
     return 0
 

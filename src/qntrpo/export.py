@@ -49,19 +49,29 @@ def check_export(run_dir: str | Path, out: str | Path) -> Path:
     run, out = RunDirectory(run_dir), Path(out)
     if not run.config_path.exists():
         raise ConfigError(f"{run.path} is not a qntrpo run directory (no config.json): give a run to export")
+    if out.is_symlink():  # the folder is renamed into place: it would replace the link, never fill its target
+        raise ConfigError(
+            f"out {out} is a symbolic link (to {os.readlink(out)}): export into a new directory, or give the "
+            f"directory it points to itself ({out.resolve()})",
+            ("out",),
+        )
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise ConfigError(f"{out} exists and is not an empty directory: export into a new directory", ("out",))
     check_writable_directory(out.parent, "export directory")
     return run.latest_model_path()
 
 
-def export(run_dir: str | Path, out: str | Path, episodes: int = 10, video: bool = True) -> Export:
-    """Write the model folder of the run in ``run_dir`` to ``out`` (see the module docstring)."""
+def export(
+    run_dir: str | Path, out: str | Path, episodes: int = 10, video: bool = True, env: str | None = None
+) -> Export:
+    """Write the model folder of the run in ``run_dir`` to ``out`` (see the module docstring). ``env`` names
+    the run's env id where it is ``module:EnvId``, allowing its module to be imported (as for
+    :meth:`~qntrpo.rl.agent.PolicyOptimizer.load`)."""
     from .experiments.plot import plot_runs
 
     model_path = check_export(run_dir, out)
     run, out = RunDirectory(run_dir), Path(out)
-    agent = PolicyOptimizer.load(model_path)
+    agent = PolicyOptimizer.load(model_path, env=env)
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp"))
     try:
@@ -71,7 +81,8 @@ def export(run_dir: str | Path, out: str | Path, episodes: int = 10, video: bool
         shutil.copyfile(run.config_path, staging / "config.json")
         shutil.copyfile(run.progress_path, staging / "progress.csv")
         plot_runs([run.path], staging / "learning-curve.png", title=f"{agent.algo} on {agent.env_id}")
-        result = evaluate_run(RunDirectory(staging), episodes)  # the exported file, as a report evaluates it
+        named = () if env is None else (env,)
+        result = evaluate_run(RunDirectory(staging), episodes, named)  # the exported file, as a report evaluates it
         filmed = video and _film(agent, staging / "video.mp4")
         atomic_write_text(staging / "README.md", model_card(run.read_config(), result, agent.env_steps, filmed))
         staging.chmod(DIRECTORY_MODE)  # shared as a folder made by hand would be, not mkdtemp's 0700

@@ -24,10 +24,19 @@ logged under ``train/`` (``inner_accepted``, ``bfgs_updates``, ``steps_qn``, ``s
 
 from __future__ import annotations
 
+import base64
 import copy
 import dataclasses
+import functools
+import importlib
+import io
+import pathlib
+import pickle
+import warnings
+import zipfile
+import zlib
 from collections.abc import Callable
-from typing import Any
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import torch
@@ -42,6 +51,7 @@ from stable_baselines3.common.distributions import (
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.preprocessing import is_image_space, preprocess_obs
 from stable_baselines3.common.running_mean_std import RunningMeanStd
+from stable_baselines3.common.save_util import open_path
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor, MlpExtractor
 from stable_baselines3.common.utils import explained_variance
 from stable_baselines3.common.vec_env import VecNormalize
@@ -50,7 +60,8 @@ from torch.func import functional_call
 from torch.nn import functional as F
 
 from .algos.qntrpo import QNTRPO_STEP_SETTINGS, QNTRMDetails, QNTRPOConfig, qntrpo_step
-from .errors import ConfigError
+from .errors import CheckpointError, ConfigError
+from .io import JSONError, read_json
 from .rl.config import RETIRED, retired_message, retired_settings
 from .rl.envs import check_env_id
 from .rl.fisher import ACTIVATIONS, mlp_fisher
@@ -331,6 +342,204 @@ def _check_obs_norm_update(value: Any) -> None:
         )
 
 
+# ------------------------------------------------------------------------------------ loading a zip safely
+# SB3's ``load`` cloudpickles back every ``:serialized:`` entry of a zip's ``data``, which runs whatever code
+# the file's maker put there. QNTRPO.load (without trusted=True) reads those entries itself, with an
+# unpickler that knows only the objects SB3 saves in them, and hands SB3 the results as custom_objects.
+MAX_DATA_BYTES = 64 * 2**20  # a model's ``data`` (settings, spaces, the last observations): a few kB to MBs
+
+# (module, name) as a pickle names them, and what the pickle may do with each: "call" it with the pickle's
+# arguments (functions that rebuild arrays, dtypes, random generators and containers), "build" one empty
+# and give it the pickle's state (spaces and schedules, whose constructors could be asked to allocate any
+# size), give its instances a state ("state": arrays, random generators), or only "name" it (the classes a
+# model is made of). A class is never given a state: that would change it for every model in the process.
+_DATA_OBJECTS: dict[tuple[str, str], str] = {
+    ("numpy", "dtype"): "call",
+    ("numpy", "ndarray"): "state",
+    **{(f"numpy.{core}.numeric", "_frombuffer"): "call" for core in ("_core", "core")},
+    **{(f"numpy.{core}.multiarray", name): "call" for core in ("_core", "core") for name in ("_reconstruct", "scalar")},
+    **{("numpy.random._pickle", f"__{kind}_ctor"): "call" for kind in ("generator", "bit_generator", "randomstate")},
+    ("numpy.random.bit_generator", "__pyx_unpickle_SeedSequence"): "call",
+    ("numpy.random.bit_generator", "SeedSequence"): "state",
+    ("numpy.random._generator", "Generator"): "state",
+    ("numpy.random.mtrand", "RandomState"): "state",
+    **{(f"numpy.random._{name.lower()}", name): "state" for name in ("PCG64", "MT19937", "Philox", "SFC64")},
+    ("numpy.random._pcg64", "PCG64DXSM"): "state",
+    ("collections", "deque"): "call",
+    ("collections", "OrderedDict"): "call",
+    **{
+        (f"gymnasium.spaces.{module}", name): "build"
+        for module, name in (
+            ("box", "Box"),
+            ("discrete", "Discrete"),
+            ("multi_discrete", "MultiDiscrete"),
+            ("multi_binary", "MultiBinary"),
+            ("dict", "Dict"),
+            ("tuple", "Tuple"),
+        )
+    },
+    **{("stable_baselines3.common.utils", f"{kind}Schedule"): "build" for kind in ("Float", "Constant", "Linear")},
+    **{
+        ("stable_baselines3.common.policies", name): "name"
+        for name in ("ActorCriticPolicy", "ActorCriticCnnPolicy", "MultiInputActorCriticPolicy")
+    },
+    **{
+        ("stable_baselines3.common.torch_layers", name): "name"
+        for name in ("FlattenExtractor", "NatureCNN", "CombinedExtractor")
+    },
+    **{("stable_baselines3.common.buffers", name): "name" for name in ("RolloutBuffer", "DictRolloutBuffer")},
+    ("qntrpo.sb3", "ImageEncoder"): "name",
+    **{
+        ("torch.nn.modules.activation", name): "name"
+        for name in ("Tanh", "ReLU", "ELU", "LeakyReLU", "GELU", "SiLU", "Sigmoid", "Softplus", "Mish")
+    },
+    **{(f"torch.optim.{name.lower()}", name): "name" for name in ("Adam", "AdamW", "RMSprop", "SGD")},
+}
+
+
+def _data_object(module: str, name: str) -> Any:
+    """The object of an entry of :data:`_DATA_OBJECTS` (its modules are installed packages, never a file's)."""
+    with warnings.catch_warnings():  # numpy 2 warns of numpy.core, the name numpy 1 pickled it under
+        warnings.simplefilter("ignore", DeprecationWarning)
+        return getattr(importlib.import_module(module), name)
+
+
+@functools.cache
+def _stateful_types() -> tuple[type, ...]:
+    """The classes of :data:`_DATA_OBJECTS` whose instances a pickle may give a state."""
+    found = []
+    for (module, name), role in _DATA_OBJECTS.items():
+        if role in ("call", "build", "state"):
+            try:
+                value = _data_object(module, name)
+            except (ImportError, AttributeError):  # a name of another numpy version
+                continue
+            if isinstance(value, type):
+                found.append(value)
+    return tuple(found)
+
+
+class _NotData(pickle.UnpicklingError):
+    """A pickle asked for something beyond :data:`_DATA_OBJECTS`; the message says what."""
+
+
+def _qualified(target: Any) -> str:
+    named = target if isinstance(target, type) or callable(target) else type(target)
+    return f"{getattr(named, '__module__', '?')}.{getattr(named, '__qualname__', type(named).__qualname__)}"
+
+
+_PICKLE_STEPS: dict[int, Callable[[Any], None]] = dict(pickle._Unpickler.dispatch)  # opcode → the plain step
+
+
+class _DataUnpickler(pickle._Unpickler):
+    """An unpickler of the objects SB3 saves in a model's ``data`` and nothing else (:data:`_DATA_OBJECTS`),
+    as ``torch.load(weights_only=True)`` is one of tensors: any other global is refused before it is looked
+    up, a call, a build or a state only where the table allows it, and never the state of a class. It
+    imports no module a file names: the table's are numpy's, gymnasium's, Stable-Baselines3's, torch's and
+    qntrpo's."""
+
+    dispatch: ClassVar[dict[int, Callable[..., None]]] = dict(_PICKLE_STEPS)
+    stack: list[Any]  # pickle._Unpickler's, set as it loads
+
+    def __init__(self, data: bytes):
+        super().__init__(io.BytesIO(data))
+        self.roles: dict[int, str] = {}  # id of each object the pickle looked up → its role
+
+    def find_class(self, module: str, name: str) -> Any:
+        role = _DATA_OBJECTS.get((module, name))
+        if role is None:
+            raise _NotData(f"use {module}.{name}")
+        found = _data_object(module, name)
+        self.roles[id(found)] = role
+        return found
+
+    def _allow(self, target: Any, roles: tuple[str, ...], doing: str) -> None:
+        if self.roles.get(id(target)) not in roles:
+            raise _NotData(f"{doing} {_qualified(target)}")
+
+    def load_reduce(self) -> None:
+        self._allow(self.stack[-2], ("call",), "call")
+        _PICKLE_STEPS[pickle.REDUCE[0]](self)
+
+    def load_newobj(self) -> None:
+        self._allow(self.stack[-2], ("call", "build"), "build")
+        _PICKLE_STEPS[pickle.NEWOBJ[0]](self)
+
+    def load_newobj_ex(self) -> None:
+        self._allow(self.stack[-3], ("call", "build"), "build")
+        _PICKLE_STEPS[pickle.NEWOBJ_EX[0]](self)
+
+    def load_build(self) -> None:
+        target = self.stack[-2]
+        if isinstance(target, type) or not isinstance(target, _stateful_types()):
+            raise _NotData(f"set the state of {_qualified(target)}")
+        _PICKLE_STEPS[pickle.BUILD[0]](self)
+
+    def load_inst(self) -> None:  # pickle protocols 0 and 1 build objects so; SB3 writes neither
+        raise _NotData("build an object by an instruction of pickle protocol 0 or 1")
+
+    dispatch[pickle.REDUCE[0]] = load_reduce
+    dispatch[pickle.NEWOBJ[0]] = load_newobj
+    dispatch[pickle.NEWOBJ_EX[0]] = load_newobj_ex
+    dispatch[pickle.BUILD[0]] = load_build
+    dispatch[pickle.INST[0]] = load_inst
+    dispatch[pickle.OBJ[0]] = load_inst
+
+
+def _safe_objects(raw: bytes, where: str, given: dict[str, Any]) -> dict[str, Any]:
+    """SB3 ``custom_objects`` for every ``:serialized:`` entry of the zip ``raw``'s ``data`` that ``given``
+    does not replace, read by :class:`_DataUnpickler`; an entry it refuses is refused in one line naming it
+    and ``trusted=True``. ``where`` names the file in messages. Nothing where ``raw`` is no zip or has no
+    ``data``: SB3 refuses those itself."""
+    refuse = f"load it with trusted=True only if you trust {where}"
+    try:
+        with zipfile.ZipFile(io.BytesIO(raw)) as archive:
+            if "data" not in archive.namelist():
+                return {}
+            size = archive.getinfo("data").file_size
+            if size > MAX_DATA_BYTES:
+                raise CheckpointError(
+                    f"cannot load {where}: its data entry is {size} bytes, more than the {MAX_DATA_BYTES} a "
+                    f"model's settings take; {refuse}"
+                )
+            text = archive.read("data")
+    except zipfile.BadZipFile:
+        return {}
+    except (RuntimeError, NotImplementedError, EOFError, zlib.error, OSError) as exc:  # encrypted, odd, torn
+        raise CheckpointError(
+            f"cannot load {where}: its data entry cannot be read ({type(exc).__name__}: {exc}); "
+            "use a zip that qntrpo.sb3.QNTRPO.save wrote"
+        ) from None
+    try:
+        data = read_json(text, f"{where}'s data entry", MAX_DATA_BYTES)
+    except JSONError as exc:
+        raise CheckpointError(f"cannot load {where}: its data entry {exc.problem}; {refuse}") from None
+    if not isinstance(data, dict):
+        raise CheckpointError(f"cannot load {where}: its data entry is not a JSON object; {refuse}")
+    # SB3 never saves the env; one named in the data would be made (and its module imported) by SB3's load.
+    objects: dict[str, Any] = {"env": None} if "env" in data else {}
+    for key, item in data.items():
+        if key in given or not (isinstance(item, dict) and ":serialized:" in item):
+            continue
+        try:
+            pickled = base64.b64decode(str(item[":serialized:"]), validate=True)
+            objects[key] = _DataUnpickler(pickled).load()
+        except _NotData as exc:
+            raise CheckpointError(
+                f"cannot load {where}: its data entry {key!r} is a pickle that would {exc}, which is not one of "
+                f"the objects SB3 saves (spaces, arrays, schedules, policy classes) and may run code; {refuse}"
+            ) from None
+        except Exception as exc:  # a damaged or crafted pickle: whatever the unpickler met, no code of the file
+            raise CheckpointError(
+                f"cannot load {where}: its data entry {key!r} is not a pickle qntrpo reads without running it "
+                f"({type(exc).__name__}: {' '.join(str(exc).split())}); {refuse}"
+            ) from None
+    return objects
+
+
+SelfQNTRPO = TypeVar("SelfQNTRPO", bound="QNTRPO")
+
+
 class QNTRPO(TRPO):
     """sb3-contrib's TRPO with QNTRM as its policy step.
 
@@ -385,6 +594,65 @@ class QNTRPO(TRPO):
 
     def _excluded_save_params(self) -> list[str]:  # both rebuilt from qntrm_settings on load
         return [*super()._excluded_save_params(), "qntrm_config", "retired_settings"]
+
+    def save(
+        self,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        exclude: Any = None,
+        include: Any = None,
+    ) -> None:
+        """SB3's ``save``. To a path (``"model"`` is ``model.zip``, as SB3 names it), the zip is written
+        atomically, holding the folder it goes into locked for the write (:func:`qntrpo.io.save_bytes`): a
+        folder a live run holds, in another process, is refused in one line, and nothing is written there."""
+        if not isinstance(path, (str, pathlib.Path)):
+            super().save(path, exclude, include)
+            return
+        from .io import save_bytes
+
+        target = pathlib.Path(path)
+        if target.suffix == "":
+            target = target.with_name(f"{target.name}.zip")
+        buffer = io.BytesIO()
+        super().save(buffer, exclude, include)
+        save_bytes(target, buffer.getvalue())
+
+    @classmethod
+    def load(
+        cls: type[SelfQNTRPO],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: Any = None,
+        device: torch.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        *,
+        trusted: bool = False,
+        **kwargs: Any,
+    ) -> SelfQNTRPO:
+        """sb3-contrib's ``load``, which runs no code from the file unless ``trusted=True``.
+
+        SB3 keeps what JSON cannot hold in the zip's ``data`` as cloudpickles and unpickles them as it loads,
+        which runs whatever code the file's maker put there (its weights, ``policy.pth`` and the others, it
+        reads with ``torch.load(weights_only=True)``). Unless ``trusted=True``, those entries are read here
+        by an unpickler that knows only what SB3 saves in them (spaces, arrays, random generators, schedules
+        and, by name, SB3's, torch's and qntrpo's policy, extractor, buffer, activation and optimizer
+        classes), and a file with any other is refused in one line naming the entry (CheckpointError). A
+        zip this class saved loads so; one whose policy is built of classes of your own, or one from
+        someone you trust, needs ``trusted=True``. An env named in the data (SB3 saves none) is not made.
+        The file is read once: what is checked is what loads. ``custom_objects`` replace entries as in SB3.
+        """
+        if trusted:
+            return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        opened = open_path(path, "r", verbose=0, suffix="zip")  # as SB3 finds it: "model" is model.zip
+        try:
+            raw = opened.read()
+        finally:
+            if isinstance(path, (str, pathlib.Path)):
+                opened.close()
+        where = str(path) if isinstance(path, (str, pathlib.Path)) else "the file"
+        given = dict(custom_objects or {})
+        objects = {**_safe_objects(raw, where, given), **given}
+        return super().load(io.BytesIO(raw), env, device, objects, print_system_info, force_reset, **kwargs)
 
     def _config(self, damping: float, cg_steps: int, retired: str = "refuse") -> QNTRPOConfig:
         values = {**self.qntrm_settings, "cg_damping": damping, "cg_iterations": cg_steps}

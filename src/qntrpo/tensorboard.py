@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import tempfile
 from pathlib import Path
 from typing import Any
 
 from .errors import ConfigError
-from .io import check_writable_directory
 
 ROLLOUT = {"episodes", "dropped_episodes", "return_mean", "return_median", "length_mean", "length_median"}
 TIME = {"iteration", "env_steps"}
@@ -37,8 +38,10 @@ def tag(column: str) -> str:
     return "train/" + column
 
 
-def check_tensorboard(log_dir: str | Path) -> None:
-    """Refuse, before any work, a ``--tensorboard`` that cannot be written or whose package is missing."""
+def check_tensorboard(root: str | Path, log_dir: str | Path | None = None) -> None:
+    """Refuse, before any work, a ``--tensorboard`` root whose package is missing, or where the run's
+    ``log_dir`` under it (default: the root itself) cannot be made and written: a file where one of its
+    directories would go (the env's, the label's, the seed's), a read-only or full place."""
     try:
         import tensorboard  # noqa: F401
     except ImportError:
@@ -47,7 +50,23 @@ def check_tensorboard(log_dir: str | Path) -> None:
             "or leave out tensorboard",
             ("tensorboard",),
         ) from None
-    check_writable_directory(Path(log_dir))
+    target = Path(root) if log_dir is None else Path(log_dir)
+    existing = next(p for p in [target, *target.parents] if p.exists())  # exists() is False below a file
+    if not existing.is_dir():
+        where = "" if existing == target else f", where the directory {target} of this run's events would go"
+        raise ConfigError(
+            f"tensorboard {root}: {existing} is a file{where}: move the file or choose another tensorboard",
+            ("tensorboard",),
+        )
+    try:  # a probe in the deepest directory that exists, where the missing ones would be made
+        fd, probe = tempfile.mkstemp(dir=existing, prefix=".qntrpo-probe.")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ConfigError(
+            f"cannot write tensorboard directory {target}: {exc.strerror or exc}; choose another tensorboard",
+            ("tensorboard",),
+        ) from None
 
 
 def run_log_dir(root: str | Path, env_id: str, label: str, seed: int) -> Path:

@@ -7,14 +7,31 @@ space and its conversion to arguments). :func:`register` adds :class:`qntrpo.sb3
 folders, ``--conf-file``, ``-optimize`` with Optuna, ``enjoy`` — works for ``--algo qntrpo`` unchanged.
 Unless ``--conf-file`` is given, ``--algo qntrpo`` reads the hyperparameters shipped with qntrpo
 (``qntrpo/hyperparams/qntrpo.yml``: the zoo's tuned TRPO entries with QNTRM as the step).
+
+YAML is read as data: a ``--conf-file`` YAML is checked with the safe loader before the zoo starts, and
+while the zoo runs, the YAML it reads with PyYAML's unsafe loader (a log folder's ``config.yml`` and
+``args.yml``, which ``enjoy`` reads) goes through :class:`ZooLoader`, the safe loader with the two Python
+tags the zoo writes there. A Python tag that would import, call or build an object (a file made to run
+code as it is read) is refused in one line, and nothing in it runs. Beyond YAML tags, the zoo treats much
+of what it reads as code, by its design: a ``--conf-file`` as a Python file or module, the strings it
+``eval``s (``policy_kwargs: "dict(...)"``, ``normalize``, ``--hyperparams``), the wrappers and callbacks
+a config names (imported and called), a log folder's ``vecnormalize.pkl`` (unpickled) and the zips of its
+own algorithms (cloudpickled). So a zoo log folder, like a conf file, is code: ``qntrpo zoo enjoy`` only
+what you trained or trust.
 """
 
 from __future__ import annotations
 
+import argparse
+import collections
+import contextlib
+import re
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
+
+import yaml
 
 from .errors import ConfigError
 
@@ -60,13 +77,89 @@ def register() -> None:
     hyperparams_opt.HYPERPARAMS_CONVERTER["qntrpo"] = hyperparams_opt.convert_onpolicy_params
 
 
+class ZooLoader(yaml.SafeLoader):
+    """PyYAML's safe loader with the two Python tags the zoo writes itself in a log folder (its settings as
+    an ``OrderedDict``, and tuples), both plain data; any other Python tag is refused, never constructed."""
+
+
+def _ordered_dict(loader: ZooLoader, node: yaml.Node) -> collections.OrderedDict:
+    arguments = loader.construct_sequence(node, deep=True)  # type: ignore[arg-type]
+    try:
+        return collections.OrderedDict(*arguments)
+    except (TypeError, ValueError):
+        raise yaml.constructor.ConstructorError(
+            None, None, "an OrderedDict that is not a list of key-value pairs", node.start_mark
+        ) from None
+
+
+ZooLoader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict", _ordered_dict)
+ZooLoader.add_constructor(
+    "tag:yaml.org,2002:python/tuple",
+    lambda loader, node: tuple(loader.construct_sequence(node)),  # type: ignore[arg-type]
+)
+
+
+def yaml_problem(exc: yaml.YAMLError, path: str | Path | None = None) -> str:
+    """One line on a YAML file the zoo would read: the file, the line, and the fix."""
+    mark = getattr(exc, "problem_mark", None)
+    name = str(path) if path is not None else getattr(mark, "name", None) or "a YAML file the zoo read"
+    where = f"{name}, line {mark.line + 1}" if mark is not None else name
+    tag = re.search(r"tag '([^']+)'", str(exc))
+    if tag:
+        shown = tag.group(1).replace("tag:yaml.org,2002:", "!!")
+        return (
+            f"{where}: the YAML tag {shown} asks to build a Python object as the file is read (a file made "
+            "to run code does so); qntrpo zoo reads YAML as data: write the value as plain YAML, or remove it"
+        )
+    problem = str(getattr(exc, "problem", None) or exc).splitlines()[0]
+    return f"{where} is not valid YAML ({problem}): fix the file"
+
+
+def _conf_file(args: Sequence[str]) -> str | None:
+    """The ``--conf-file`` (``-conf``) of a zoo command line, as the zoo's own parser reads it, or None."""
+    parser = argparse.ArgumentParser(add_help=False)
+    parser.add_argument("-conf", "--conf-file", default=None)
+    try:
+        known, _ = parser.parse_known_args(list(args))
+    except SystemExit:  # the option without a value: the zoo's parser says so
+        return None
+    return known.conf_file
+
+
+def check_conf_file(args: Sequence[str]) -> None:
+    """Refuse, before the zoo starts, a ``--conf-file`` YAML that cannot be read or is not plain YAML."""
+    conf = _conf_file(args)
+    if conf is None or not conf.endswith((".yml", ".yaml")):
+        return  # a Python file or module is code, by the zoo's design
+    try:
+        text = Path(conf).read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) else "not UTF-8 text"
+        raise ConfigError(f"cannot read conf-file {conf}: {reason}; give the zoo a readable file") from None
+    try:
+        yaml.safe_load(text)  # as the zoo reads it
+    except yaml.YAMLError as exc:
+        raise ConfigError(yaml_problem(exc, conf)) from None
+
+
+@contextlib.contextmanager
+def safe_zoo_yaml() -> Iterator[None]:
+    """For the ``with`` block, PyYAML's unsafe loader (the zoo's, for its log folders) is :class:`ZooLoader`."""
+    unsafe = yaml.UnsafeLoader
+    setattr(yaml, "UnsafeLoader", ZooLoader)  # noqa: B010 (the stubs declare it a class, not a variable)
+    try:
+        yield
+    finally:
+        setattr(yaml, "UnsafeLoader", unsafe)  # noqa: B010
+
+
 def zoo_arguments(script: str, args: Sequence[str]) -> list[str]:
     """The zoo's command line for ``script``: ``args``, with qntrpo's hyperparameter file for ``train
     --algo qntrpo`` unless one is given."""
     args = list(args)
     algo = next((args[i + 1] for i, a in enumerate(args[:-1]) if a == "--algo"), None)
     algo = algo or next((a.split("=", 1)[1] for a in args if a.startswith("--algo=")), None)
-    given = any(a in ("--conf-file", "-conf") or a.startswith("--conf-file=") for a in args)
+    given = _conf_file(args) is not None
     if script == "train" and algo == "qntrpo" and not given:
         args += ["--conf-file", str(HYPERPARAMS)]
     return args
@@ -79,15 +172,19 @@ def main(argv: Sequence[str]) -> int:
             f"qntrpo zoo takes a zoo script, {' or '.join(SCRIPTS)}: "
             "e.g. qntrpo zoo train --algo qntrpo --env Hopper-v5"
         )
+    script, rest = argv[0], zoo_arguments(argv[0], argv[1:])
+    check_conf_file(rest)
     register()
     import importlib
 
-    script, rest = argv[0], zoo_arguments(argv[0], argv[1:])
     entry = getattr(importlib.import_module(f"rl_zoo3.{script}"), script)
     saved = sys.argv
     sys.argv = [f"qntrpo zoo {script}", *rest]  # the zoo's scripts parse sys.argv themselves
     try:
-        entry()
+        with safe_zoo_yaml():
+            entry()
+    except yaml.YAMLError as exc:  # a log folder's file: refused as it was read, before it was used
+        raise ConfigError(yaml_problem(exc)) from None
     finally:
         sys.argv = saved
     return 0

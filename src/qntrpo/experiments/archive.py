@@ -11,24 +11,37 @@ experiment that has ended, keeps each qntrpo run's final policy without its trai
 
 An archive may come from anyone, so unpacking reads it as data and trusts nothing in it:
 
-* ``MANIFEST.json`` must be its first member (at most :data:`MANIFEST_LIMIT` bytes), and is checked whole
-  before any other member is read: its format and version, its runs (each path ``<env>/<label>/seed-<s>``
+* Every tar header is checked before the tar reader reads what it announces (:class:`_CheckedTarInfo`):
+  an extended header (PAX, GNU long name or link) is refused if it holds more than
+  :data:`EXTENDED_HEADER_LIMIT` bytes or follows another, a global PAX header always (pack writes none).
+  tarfile would read such a header whole, recursing once per header chained to another, and parse it in
+  time quadratic in its size on Pythons before 3.11.10 (CVE-2024-6232).
+* ``MANIFEST.json`` must be its first member (at most :data:`MANIFEST_LIMIT` bytes, nested at most
+  :data:`~qntrpo.io.JSON_DEPTH` deep: :func:`~qntrpo.io.read_json`), and is checked whole before any other
+  member is read: its format and version, its runs (each path ``<env>/<label>/seed-<s>``
   listed once, env and label safe names as in a spec, :func:`~qntrpo.experiments.spec.name_problem`), its
   files (each with its size and SHA-256; at most :data:`ARCHIVE_LIMIT` bytes together). Only the names a
   pack writes are accepted: ``spec.yaml`` and, inside a listed run, ``config.json``, ``progress.csv``,
-  ``eval.json``, ``checkpoints/iter-NNNNNN.pt``, ``model.zip`` and ``model-vecnormalize.pkl``. Every run
-  has its ``config.json``, and a finished one its final state.
+  ``eval.json``, ``checkpoints/iter-NNNNNN.pt``, ``model.zip`` and ``model-vecnormalize.pkl``, those read
+  as data no larger than :data:`SPEC_LIMIT`, :data:`CONFIG_LIMIT` and :data:`~qntrpo.io.JSON_LIMIT`. Every
+  run has its ``config.json``, and a finished one its final state.
 * The archive is read as one stream, never further than its manifest accounts for (a tar's own headers
   included): each member must be a regular file its manifest lists, of the size it lists (compared with
   the member's header before its bytes are read), and is copied in chunks, hashed as it goes, into a
   staging directory next to ``DIR``, never held whole in memory.
 * Only a complete, checked tree is moved into place, in one rename; any refusal removes the staging
   directory, so a refused archive leaves nothing behind. Every refusal is one line.
-* The model and checkpoint files of every unpacked run are marked as from elsewhere
-  (:meth:`~qntrpo.run.RunDirectory.mark_untrusted`): qntrpo never unpickles what they carry. A qntrpo
-  checkpoint's pickled env states are left out when it is resumed (its episodes start afresh); a peer's
-  ``model.zip`` and VecNormalize statistics, pickles through and through, are not loaded at all (its
-  report uses the packed ``eval.json``).
+* Nothing unpacked holds a pickle that anything would unpickle, whoever copies the files where: every
+  checkpoint is loaded as data (:func:`~qntrpo.io.load_checkpoint`) and written again without its pickled
+  env states (a run resumed from it starts fresh episodes; MuJoCo states, plain numbers, are kept), and
+  its ``eval.json`` moved onto the new bytes; a peer's VecNormalize statistics, a pickle, are checked
+  against the manifest and not written at all, so that its ``model.zip`` is evaluated or resumed nowhere
+  (its report uses the packed ``eval.json``). The state files are also marked as from elsewhere
+  (:meth:`~qntrpo.run.RunDirectory.mark_untrusted`), which a peer run's refusal to resume names.
+* The spec is read as data and checked as a report reads it (:func:`~qntrpo.experiments.spec.load_spec`);
+  a path in it (``tensorboard``: :data:`~qntrpo.experiments.spec.PATH_KEYS`), which a sweep resolves from
+  wherever it is started, is set to null (:func:`~qntrpo.experiments.spec.without_paths`): a sweep of the
+  unpacked spec writes nothing outside its ``--out``.
 """
 
 from __future__ import annotations
@@ -51,11 +64,20 @@ from typing import IO, Any, BinaryIO, NoReturn, cast
 
 import torch
 
-from ..errors import ConfigError
-from ..io import DIRECTORY_MODE, atomic_write_bytes, check_writable_directory, final_policy, load_checkpoint
+from ..errors import CheckpointError, ConfigError
+from ..io import (
+    DIRECTORY_MODE,
+    JSON_LIMIT,
+    JSONError,
+    atomic_write_bytes,
+    check_writable_directory,
+    final_policy,
+    load_checkpoint,
+    read_json,
+)
 from ..run import RunDirectory
 from .peer import CHECKPOINT_FILES, PEERS
-from .spec import name_problem
+from .spec import SPEC_LIMIT, load_spec, name_problem, without_paths
 
 FORMAT, VERSION = "qntrpo-sweep-archive", 1
 PEER_FILES = ("model.zip", "model-vecnormalize.pkl")
@@ -64,6 +86,14 @@ RUN_FILES = ("config.json", "progress.csv", "eval.json", *PEER_FILES)  # and che
 REPORT_FILES = ("config.json", "progress.csv", "eval.json")  # plain data; a run's other files are its state
 CHECKPOINT_MEMBER = re.compile(r"checkpoints/iter-\d{6,9}\.pt")
 MANIFEST_LIMIT = 4 * 2**20  # bytes of MANIFEST.json (a pack of a thousand runs writes some 300 kB)
+CONFIG_LIMIT = 2**20  # bytes of a run's config.json (a run writes some 5 kB)
+DATA_LIMITS = {"spec.yaml": SPEC_LIMIT, "config.json": CONFIG_LIMIT, "eval.json": JSON_LIMIT}  # files read as data
+NOT_UNPACKED = ("model-vecnormalize.pkl",)  # a run's files that are checked, never written: pickles
+# Bytes of a tar extended header's payload. pack writes one only for a member name over 100 characters: a
+# PAX "path" record of at most some 300 bytes (an env and a label of 100 characters each, a seed, a file).
+EXTENDED_HEADER_LIMIT = 2048
+_EXTENDED_TYPES = (tarfile.XHDTYPE, tarfile.SOLARIS_XHDTYPE, tarfile.GNUTYPE_LONGNAME, tarfile.GNUTYPE_LONGLINK)
+_NESTING = 64  # levels of containers in a checkpoint (a qntrpo one nests some 6 deep)
 ARCHIVE_LIMIT = 4 * 2**30  # bytes of all the files an archive lists, together
 _CHUNK = 2**20  # bytes copied at a time
 _HEADER_ALLOWANCE = 4096  # bytes of tar headers per member: its own, and a PAX header for a long name
@@ -116,7 +146,9 @@ def _final_members(run: RunDirectory, members: dict[str, bytes]) -> dict[str, by
     torch.save(final_policy(load_checkpoint(run.path / checkpoint)), buffer)
     members = {**members, checkpoint: buffer.getvalue()}
     if "eval.json" in members:
-        cached = json.loads(members["eval.json"])
+        cached = read_json(
+            members["eval.json"], str(run.path / "eval.json"), fix="remove it, or report the sweep again"
+        )
         if isinstance(cached, dict) and cached.get("model_sha256") == before:
             cached["model_sha256"] = hashlib.sha256(members[checkpoint]).hexdigest()
             members["eval.json"] = (json.dumps(cached, indent=2, sort_keys=True) + "\n").encode()
@@ -257,6 +289,7 @@ def _check_manifest(manifest: Any, refuse: _Refuse) -> tuple[dict[str, dict[str,
         if not isinstance(digest, str) or not _SHA256.fullmatch(digest):
             refuse(f"its MANIFEST.json gives {_shown(name)} the sha256 {_shown(digest)}, not 64 hexadecimal digits")
         if name == "spec.yaml":
+            _check_data_size(name, name, size, refuse)
             continue
         *parts, rest = name.split("/", 3)
         run = runs.get("/".join(parts)) if len(parts) == 3 else None
@@ -267,6 +300,7 @@ def _check_manifest(manifest: Any, refuse: _Refuse) -> tuple[dict[str, dict[str,
                 f"its member {_shown(name)} is not a file qntrpo pack writes (a run's config.json, progress.csv, "
                 "eval.json, checkpoints/iter-NNNNNN.pt, model.zip or model-vecnormalize.pkl)"
             )
+        _check_data_size(name, rest, size, refuse)
         run.files.add(rest)
     total = sum(entry["size"] for entry in files.values())
     if total > ARCHIVE_LIMIT:
@@ -287,6 +321,48 @@ def _check_manifest(manifest: Any, refuse: _Refuse) -> tuple[dict[str, dict[str,
                 f"{' and '.join(PEER_FILES)})"
             )
     return files, runs
+
+
+def _check_data_size(name: str, kind: str, size: int, refuse: _Refuse) -> None:
+    """Refuse a file read as data (:data:`DATA_LIMITS`, ``kind`` its name in a run) larger than such a file
+    may be, from the size the manifest lists, before a byte of it is read."""
+    if kind in DATA_LIMITS and size > DATA_LIMITS[kind]:
+        refuse(
+            f"its MANIFEST.json lists {_shown(name)} with {size} bytes, more than a {kind} may be ({DATA_LIMITS[kind]})"
+        )
+
+
+class _HeaderProblem(Exception):
+    """A tar header refused before the tar reader reads what it announces (:class:`_CheckedTarInfo`)."""
+
+
+class _CheckedTarInfo(tarfile.TarInfo):
+    """A tar header that is checked before tarfile reads what it announces (tarfile's documented hook,
+    ``_proc_member``, which it calls on each header it has just parsed from its 512-byte block).
+
+    tarfile reads an extended header's payload whole and parses it with regular expressions (quadratic in
+    its size on Pythons before 3.11.10, CVE-2024-6232: 1 MB of digits takes minutes), and reads the header an
+    extended one applies to by recursing (a chain of a few thousand is a RecursionError). So an extended
+    header (PAX, Solaris, GNU long name or long link) of more than :data:`EXTENDED_HEADER_LIMIT` bytes is
+    refused, as is one that follows another and a global PAX header, none of which qntrpo pack writes; a
+    header announcing a negative size is refused as damaged."""
+
+    def _proc_member(self, tar: tarfile.TarFile) -> tarfile.TarInfo:
+        chained = getattr(tar, "_qntrpo_extended_headers", 0)  # extended headers just before this one
+        if self.size < 0:
+            raise _HeaderProblem(f"a tar header announces {self.size} bytes")
+        if self.type == tarfile.XGLTYPE:
+            raise _HeaderProblem("it holds a global PAX header, which qntrpo pack never writes")
+        if self.type in _EXTENDED_TYPES:
+            if self.size > EXTENDED_HEADER_LIMIT:
+                raise _HeaderProblem(
+                    f"it holds a tar extended header of {self.size} bytes, more than qntrpo pack writes "
+                    f"({EXTENDED_HEADER_LIMIT})"
+                )
+            if chained:
+                raise _HeaderProblem("it holds a tar extended header after another, which qntrpo pack never writes")
+        tar._qntrpo_extended_headers = chained + 1 if self.type in _EXTENDED_TYPES else 0  # type: ignore[attr-defined]
+        return cast(Any, super())._proc_member(tar)
 
 
 class _Bounded:
@@ -313,8 +389,10 @@ def _reading(archive: Path, refuse: _Refuse) -> Iterator[tuple[tarfile.TarFile, 
     try:
         with open(archive, "rb") as raw, gzip.GzipFile(fileobj=raw, mode="rb") as unzipped:
             bounded = _Bounded(cast(BinaryIO, unzipped), MANIFEST_LIMIT + _SLACK, refuse)
-            with tarfile.open(fileobj=cast(BinaryIO, bounded), mode="r|") as tar:
+            with tarfile.open(fileobj=cast(BinaryIO, bounded), mode="r|", tarinfo=_CheckedTarInfo) as tar:
                 yield tar, bounded
+    except _HeaderProblem as exc:
+        refuse(str(exc))
     except (tarfile.TarError, EOFError, zlib.error, gzip.BadGzipFile) as exc:
         refuse(f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'no detail'}")
     except OSError as exc:
@@ -343,14 +421,15 @@ def _read_manifest(tar: tarfile.TarFile, refuse: _Refuse) -> Any:
         refuse(f"its MANIFEST.json is {first.size} bytes, more than a manifest may be ({MANIFEST_LIMIT})")
     handle = tar.extractfile(first)
     assert handle is not None
-    try:
-        return json.loads(handle.read(), object_pairs_hook=_no_duplicates)
-    except ValueError as exc:  # a JSONDecodeError, a UnicodeDecodeError, a key given twice
-        refuse(f"its MANIFEST.json is not valid JSON: {str(exc).splitlines()[0]}")
+    try:  # nested at most JSON_DEPTH deep, each key once
+        return read_json(handle.read(), "its MANIFEST.json", MANIFEST_LIMIT, object_pairs_hook=_no_duplicates)
+    except JSONError as exc:
+        refuse(f"its MANIFEST.json {exc.problem}")
 
 
 def _copy_members(tar: tarfile.TarFile, files: dict[str, dict[str, Any]], staging: Path, refuse: _Refuse) -> None:
-    """Copy every member after the manifest into ``staging``, each checked against the manifest."""
+    """Copy every member after the manifest into ``staging``, each checked against the manifest; a pickle
+    (:data:`NOT_UNPACKED`) is checked as the others are, and not written."""
     seen: set[str] = set()
     while (member := tar.next()) is not None:
         name = member.name
@@ -365,16 +444,22 @@ def _copy_members(tar: tarfile.TarFile, files: dict[str, dict[str, Any]], stagin
             refuse(f"its member {name!r} holds {member.size} bytes, its MANIFEST.json lists {files[name]['size']}")
         handle = tar.extractfile(member)
         assert handle is not None
-        if _copy(handle, staging / name) != files[name]["sha256"]:
+        target = None if name.rsplit("/", 1)[-1] in NOT_UNPACKED else staging / name
+        if _copy(handle, target) != files[name]["sha256"]:
             refuse(f"{name} does not match its checksum")
     if missing := sorted(set(files) - seen):
         refuse(f"{len(missing)} of the files its MANIFEST.json lists are missing, {missing[0]!r} among them")
 
 
-def _copy(source: IO[bytes], target: Path) -> str:
-    """Copy ``source`` to the new file ``target`` in chunks; return the SHA-256 of what was copied. Only the
-    writes are refused as writes: a read that fails is the archive's failure (:func:`_reading`)."""
+def _copy(source: IO[bytes], target: Path | None) -> str:
+    """Copy ``source`` to the new file ``target`` (None: nowhere) in chunks; return the SHA-256 of what was
+    copied. Only the writes are refused as writes: a read that fails is the archive's failure
+    (:func:`_reading`)."""
     digest = hashlib.sha256()
+    if target is None:
+        while chunk := source.read(_CHUNK):
+            digest.update(chunk)
+        return digest.hexdigest()
     with _writing(target):
         target.parent.mkdir(parents=True, exist_ok=True)
         fd = os.open(target, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # as open() makes files
@@ -389,33 +474,126 @@ def _copy(source: IO[bytes], target: Path) -> str:
     return digest.hexdigest()
 
 
-def _finish(staging: Path, runs: dict[str, _Run], refuse: _Refuse) -> None:
-    """Make every unpacked run in ``staging`` what a report reads and a sweep resumes, and mark its state
-    files as from elsewhere."""
+def _member_json(path: Path, name: str, limit: int, refuse: _Refuse) -> Any:
+    """The JSON object of the unpacked file ``path`` (``name`` in the archive), bounded (:func:`read_json`)."""
+    try:
+        value = read_json(path, name, limit)
+    except JSONError as exc:
+        refuse(f"{name} {exc.problem}")
+    if not isinstance(value, dict):
+        refuse(f"{name} holds a JSON {type(value).__name__}, not an object")
+    return value
+
+
+def _raw_bytes_in(value: Any, where: str) -> str | None:
+    """Where in ``value`` (a loaded checkpoint's) raw bytes are, the place written ``where['key'][0]``, or
+    None; a value nested more than :data:`_NESTING` deep answers ``"nested too deep"``. Not recursive."""
+    stack: list[tuple[Any, str, int]] = [(value, where, 0)]
+    while stack:
+        item, place, depth = stack.pop()
+        if isinstance(item, bytes | bytearray):
+            return place
+        if depth > _NESTING:
+            return "nested too deep"
+        if isinstance(item, dict):
+            stack += [(v, f"{place}[{_shown(k)}]", depth + 1) for k, v in item.items()]
+        elif isinstance(item, list | tuple):
+            stack += [(v, f"{place}[{i}]", depth + 1) for i, v in enumerate(item)]
+    return None
+
+
+def _plain_env_states(sampler: Any) -> bool:
+    """Whether a checkpoint's ``sampler`` slot holds per-env states with nothing pickled in them (a MuJoCo
+    env's physics, its RNG, its observation: numbers and tensors)."""
+    return (
+        isinstance(sampler, list)
+        and all(isinstance(e, dict) and isinstance(e.get("env"), dict) and "pickle" not in e["env"] for e in sampler)
+        and _raw_bytes_in(sampler, "sampler") is None
+    )
+
+
+def _rewrite_checkpoint(path: Path, name: str, refuse: _Refuse) -> str:
+    """Load the unpacked checkpoint ``path`` (``name`` in the archive) as data, and write it again without
+    a pickle: its env states are left out unless they are plain numbers (a run resumed from it starts fresh
+    episodes, as one that does not unpickle them did). Return the SHA-256 of the new bytes. A checkpoint
+    that is not one qntrpo reads, or that holds raw bytes anywhere else (qntrpo writes none), is refused."""
+    try:
+        state = load_checkpoint(path)
+    except CheckpointError as exc:
+        text = str(exc).replace(f"checkpoint {path}", str(path)).replace(str(path), "").strip()
+        reason = re.split(r": |; ", text)[0]
+        if "newer than this qntrpo" in reason:
+            raise ConfigError(f"archive {refuse.archive} holds {name}, which {reason}: upgrade qntrpo") from None
+        refuse(f"{name} {reason}")
+    if state.get("sampler") is not None and not _plain_env_states(state["sampler"]):
+        state = {**state, "sampler": None}
+    if (where := _raw_bytes_in(state, "")) is not None:
+        refuse(f"{name} holds raw bytes ({where}), which a qntrpo checkpoint holds only as an env state")
+    buffer = io.BytesIO()
+    torch.save(state, buffer)  # as save_checkpoint writes it: the state holds its format and version
+    with _writing(path):
+        path.unlink()
+    return _copy(io.BytesIO(buffer.getvalue()), path)
+
+
+def _finish(staging: Path, files: dict[str, dict[str, Any]], runs: dict[str, _Run], refuse: _Refuse) -> None:
+    """Make every unpacked run in ``staging`` what a report reads and a sweep resumes, every checkpoint
+    written again without a pickle, and mark its state files as from elsewhere; check the spec, with its
+    paths set to null."""
+    if "spec.yaml" in files:
+        _finish_spec(staging / "spec.yaml", refuse)
     for path, listed in runs.items():
         run = RunDirectory(staging / path)
-        try:
-            config = json.loads(run.config_path.read_bytes())
-        except ValueError:
-            refuse(f"{path}/config.json is not valid JSON")
-        algo = config.get("algo") if isinstance(config, dict) else None
+        config = _member_json(run.config_path, f"{path}/config.json", CONFIG_LIMIT, refuse)
+        algo = config.get("algo")
         if not isinstance(algo, str):
             refuse(f"{path}/config.json names no algorithm")
         peer = algo in PEERS
         if listed.checkpoints() if peer else listed.peer_files():
             refuse(f"its run {path!r} is an {_shown(algo)} run but holds the final state of another kind of run")
-        with _writing(run.path):
-            if peer and listed.peer_files():
+        cached = None  # the report's cached evaluation, which it reads as data
+        if "eval.json" in listed.files:
+            cached = _member_json(run.path / "eval.json", f"{path}/eval.json", JSON_LIMIT, refuse)
+        if peer and listed.peer_files():  # model.zip only: its VecNormalize statistics were not written
+            with _writing(run.path):
                 run.checkpoint_dir.mkdir(exist_ok=True)
-                for name, checkpoint in zip(PEER_FILES, PEER_CHECKPOINTS):
-                    if listed.complete:  # a finished peer run is extended from its final state
-                        shutil.copyfile(run.path / name, run.path / checkpoint)
-                    else:  # an unfinished one was packed from its latest checkpoint: back where it was
-                        os.rename(run.path / name, run.path / checkpoint)
-            elif not peer and listed.complete:  # a finished qntrpo run: model.pt is its newest checkpoint
-                shutil.copyfile(run.checkpoints()[-1], run.model_path)
+                if listed.complete:  # a finished peer run is extended from its final state
+                    shutil.copyfile(run.peer_model_path, run.path / PEER_CHECKPOINTS[0])
+                else:  # an unfinished one was packed from its latest checkpoint: back where it was
+                    os.rename(run.peer_model_path, run.path / PEER_CHECKPOINTS[0])
+        elif not peer and listed.checkpoints():
+            digests = {
+                name: _rewrite_checkpoint(run.path / name, f"{path}/{name}", refuse) for name in listed.checkpoints()
+            }
+            newest = run.checkpoints()[-1].relative_to(run.path).as_posix()
+            if cached is not None and cached.get("model_sha256") == files[f"{path}/{newest}"]["sha256"]:
+                cached["model_sha256"] = digests[newest]  # the same policy, so the same returns
+                with _writing(run.path):
+                    (run.path / "eval.json").unlink()
+                _copy(
+                    io.BytesIO((json.dumps(cached, indent=2, sort_keys=True) + "\n").encode()), run.path / "eval.json"
+                )
+            if listed.complete:  # a finished qntrpo run: model.pt is its newest checkpoint
+                with _writing(run.path):
+                    shutil.copyfile(run.path / newest, run.model_path)
         state = [p.relative_to(run.path).as_posix() for p in run.path.rglob("*") if p.is_file()]
         run.mark_untrusted([name for name in state if name not in REPORT_FILES])
+
+
+def _finish_spec(path: Path, refuse: _Refuse) -> None:
+    """Check the unpacked spec as a report reads it, its paths set to null first (:func:`without_paths`)."""
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        refuse(f"its spec.yaml is not UTF-8 text (byte {exc.start})")
+    try:
+        neutral = without_paths(text, "spec.yaml")
+        if neutral != text:
+            with _writing(path):
+                path.write_text(neutral)
+        load_spec(path, to_run=False)  # read, never run: no module an env id names is imported
+    except ConfigError as exc:
+        refuse(f"its spec.yaml is not one qntrpo reads: {str(exc).replace(str(path), 'spec.yaml')}")
 
 
 def unpack(archive: str | Path, out: str | Path) -> dict[str, Any]:
@@ -446,7 +624,7 @@ def unpack(archive: str | Path, out: str | Path) -> dict[str, Any]:
                         parents.append(parent)
                 staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".unpacking"))
             _copy_members(tar, files, staging, refuse)
-        _finish(staging, runs, refuse)
+        _finish(staging, files, runs, refuse)
         with _writing(out):
             staging.chmod(DIRECTORY_MODE)  # as a directory made by hand would be, not mkdtemp's 0700
             os.replace(staging, out)  # over an empty directory too, atomically

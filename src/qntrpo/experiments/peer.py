@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 import time
 from pathlib import Path
@@ -33,7 +32,7 @@ import numpy as np
 
 from ..algos.qntrpo import QNTRPO_STEP_SETTINGS, QNTRMDetails, QNTRPOConfig
 from ..errors import ConfigError, flag
-from ..io import atomic_write_json, atomic_write_text
+from ..io import read_json
 from ..rl.config import retired_message
 from ..rl.presets import PRESETS
 
@@ -131,16 +130,16 @@ def policy_for(env_id: str) -> tuple[str, dict[str, Any], bool]:
     )
 
 
-def _save_state(model, vecnorm, directory: Path, stem: str) -> None:
+def _save_state(model, vecnorm, run: Any, stem: str) -> None:
+    """The model and its statistics as the run's files ``STEM.zip`` and ``STEM-vecnormalize.pkl``, written
+    through the run's held directory (:meth:`~qntrpo.run.RunDirectory.write_bytes`)."""
     import io as _io
     import pickle
 
-    from ..io import atomic_write_bytes
-
     buffer = _io.BytesIO()
     model.save(buffer)
-    atomic_write_bytes(directory / f"{stem}.zip", buffer.getvalue())
-    atomic_write_bytes(directory / f"{stem}-vecnormalize.pkl", pickle.dumps(vecnorm))
+    run.write_bytes(f"{stem}.zip", buffer.getvalue())
+    run.write_bytes(f"{stem}-vecnormalize.pkl", pickle.dumps(vecnorm))
 
 
 def check_loadable(run_dir: str | Path, names: tuple[str, ...], doing: str) -> None:
@@ -149,26 +148,45 @@ def check_loadable(run_dir: str | Path, names: tuple[str, ...], doing: str) -> N
     from ..run import RunDirectory
 
     run = RunDirectory(run_dir)
-    if all(run.is_trusted(run.path / name) for name in names):
-        return
-    raise ConfigError(
-        f"cannot {doing} {run.path}: it came from an archive, and its {names[0]} and VecNormalize statistics are "
-        "pickles, which qntrpo does not load from elsewhere; a report reads its packed eval.json instead when "
-        f"that holds as many episodes (the spec's eval_episodes), or rerun it here: remove {run.path} and sweep again"
-    )
+    if not all(run.is_trusted(run.path / name) for name in names):
+        raise ConfigError(
+            f"cannot {doing} {run.path}: it came from an archive, and its {names[0]} and VecNormalize statistics "
+            "are pickles, which qntrpo does not load from elsewhere; a report reads its packed eval.json instead "
+            f"when that holds as many episodes (the spec's eval_episodes), or rerun it here: remove {run.path} "
+            "and sweep again"
+        )
+    missing = [name for name in names if not (run.path / name).is_file()]
+    if missing and len(missing) < len(names):  # unpack writes no pickle: an unpacked run, copied without its marker
+        raise ConfigError(
+            f"cannot {doing} {run.path}: it holds no {', '.join(missing)}, which a peer run made here writes "
+            "(a run unpacked from an archive carries none: its pickles stay behind); a report reads its packed "
+            f"eval.json instead, or rerun it here: remove {run.path} and sweep again"
+        )
 
 
-def evaluate_peer(run_dir: str | Path, episodes: int, seed: int = 1_000_003) -> list[float]:
+def _load_model(algorithm: Any, path: Path, **kwargs: Any) -> Any:
+    """``algorithm.load`` of a peer's zip that :func:`check_loadable` let through (made on this machine):
+    :class:`qntrpo.sb3.QNTRPO` is told so (``trusted=True``), as sb3-contrib's TRPO loads any zip."""
+    from ..sb3 import QNTRPO
+
+    return algorithm.load(path, trusted=True, **kwargs) if algorithm is QNTRPO else algorithm.load(path, **kwargs)
+
+
+def evaluate_peer(run_dir: str | Path, episodes: int, seed: int = 1_000_003, env: str | None = None) -> list[float]:
     """Deterministic returns of a finished peer run, with its normalisation statistics frozen. A run
-    unpacked from an archive is refused (:func:`check_loadable`): its files are never unpickled."""
+    unpacked from an archive is refused (:func:`check_loadable`): its files are never unpickled. The
+    run's env id imports a module only if ``env`` names it (:func:`~qntrpo.rl.envs.check_env_id`)."""
     import pickle
+
+    from ..rl.envs import check_env_id
 
     run_dir = Path(run_dir)
     check_loadable(run_dir, ("model.zip", "model-vecnormalize.pkl"), "evaluate")
-    config = json.loads((run_dir / "config.json").read_text())
+    config = read_json(run_dir / "config.json", str(run_dir / "config.json"), 2**20)
     env_id, algorithm = config["env_id"], peer_class(config["algo"])
+    check_env_id(env_id, read_from=None if env is not None and env == env_id else str(run_dir / "config.json"))
     vecnorm = pickle.loads((run_dir / "model-vecnormalize.pkl").read_bytes())
-    model = algorithm.load(run_dir / "model.zip", device="cpu")
+    model = _load_model(algorithm, run_dir / "model.zip", device="cpu")
     return deterministic_returns(model, vecnorm, env_id, episodes, seed)
 
 
@@ -287,7 +305,7 @@ def main(argv: list[str] | None = None) -> int:
         train_env = vecnorm
         if obs_norm_update == "rollout":  # saved as SB3's own statistics, from between two rollouts
             statistics_per_rollout(train_env)
-        model = peer_class(args.algo).load(latest, env=train_env, device="cpu", **timing)
+        model = _load_model(peer_class(args.algo), latest, env=train_env, device="cpu", **timing)
         if getattr(model, "retired_settings", None):  # saved with a setting since retired: it cannot go on
             print(f"error: cannot resume {run.path}: {retired_message(model.retired_settings)}", file=sys.stderr)
             return 2
@@ -301,8 +319,8 @@ def main(argv: list[str] | None = None) -> int:
             policy, train_env, seed=args.seed, device="cpu", policy_kwargs=policy_kwargs, **preset, **timing, **params
         )
         params.update(getattr(model, "qntrm_settings", {}))  # sb3-qntrpo records every step setting
-        atomic_write_json(
-            run.config_path,
+        run.write_json(
+            "config.json",
             {
                 "algo": args.algo,
                 "label": args.label or args.algo,
@@ -370,11 +388,11 @@ def main(argv: list[str] | None = None) -> int:
                     )
                 )
             rows.append(row)
-            atomic_write_text(run.progress_path, _csv(rows))
+            run.write_text("progress.csv", _csv(rows))
             if row["iteration"] % args.checkpoint_every == 0:
-                _save_state(self.model, train_env, checkpoints, "latest")
+                _save_state(self.model, train_env, run, "checkpoints/latest")
 
-    checkpoints.mkdir(parents=True, exist_ok=True)
+    run.make_directory("checkpoints")
     if args.tensorboard is not None:  # SB3's own logger and tags, in the layout of qntrpo train --tensorboard
         from stable_baselines3.common.logger import configure
 
@@ -385,7 +403,7 @@ def main(argv: list[str] | None = None) -> int:
     remaining = args.total_steps - model.num_timesteps
     if remaining > 0:
         model.learn(remaining, callback=ProgressWriter(), reset_num_timesteps=not args.resume)
-    _save_state(model, train_env, run.path, "model")
+    _save_state(model, train_env, run, "model")
     return 0
 
 

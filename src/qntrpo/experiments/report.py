@@ -24,7 +24,6 @@ against iterations when every run has the same batch size.
 
 from __future__ import annotations
 
-import json
 import math
 from collections import defaultdict
 from collections.abc import Collection
@@ -35,10 +34,11 @@ import numpy as np
 import pandas as pd
 
 from ..errors import ConfigError
-from ..io import atomic_write_json, atomic_write_text, check_writable_directory, remove_stale_temporaries
+from ..io import atomic_write_json, atomic_write_text, check_writable_directory, read_json, remove_stale_temporaries
 from ..rl.envs import env_directory
 from ..run import RunDirectory
 from .peer import PEERS
+from .plot import read_run_config
 from .spec import parse_grid_label
 
 
@@ -50,31 +50,41 @@ def _seed(run: RunDirectory) -> int:
     return int(run.path.name.removeprefix("seed-"))
 
 
-def evaluate_run(run: RunDirectory, episodes: int) -> dict[str, Any]:
+def evaluate_run(run: RunDirectory, episodes: int, envs: Collection[str] = ()) -> dict[str, Any]:
     """Deterministic evaluation of a finished run, cached in ``eval.json`` next to its model (valid while the
     model file's SHA-256 and the number of episodes are those it was computed for, so that it survives
-    ``qntrpo pack`` and ``unpack``)."""
+    ``qntrpo pack`` and ``unpack``).
+
+    ``envs`` are the env ids the user named: a run's ``module:EnvId`` id imports its module only if it is
+    one of them (:func:`~qntrpo.rl.envs.check_env_id`); an id read from the run's files alone is refused."""
     import hashlib
 
     cache = run.path / "eval.json"
     model = run.model_path if run.model_path.exists() else run.peer_model_path
     digest = hashlib.sha256(model.read_bytes()).hexdigest()
     if cache.exists():
-        cached = json.loads(cache.read_text())
-        if cached.get("episodes") == episodes and cached.get("model_sha256") == digest:
-            return cached
-    config = run.read_config()
+        cached = read_json(cache, str(cache), fix="remove it, and the report evaluates the run again")
+        if (
+            isinstance(cached, dict)
+            and cached.get("episodes") == episodes
+            and cached.get("model_sha256") == digest
+            and _numbers(cached.get("returns"), episodes)
+            and _numbers([cached.get("mean_return"), cached.get("std_return")], 2)
+        ):
+            return cached  # a cache of another shape is evaluated again, as a stale one is
+    config = read_run_config(run)
+    named = config.get("env_id") if config.get("env_id") in envs else None  # allowed to import its module
     if config["algo"] in PEERS:
         from .peer import evaluate_peer
 
-        returns = evaluate_peer(run.path, episodes)
+        returns = evaluate_peer(run.path, episodes, env=named)
     else:
         import torch
 
         from ..rl.agent import PolicyOptimizer
 
         torch.set_num_threads(1)
-        agent = PolicyOptimizer.load(model)
+        agent = PolicyOptimizer.load(model, env=named)
         returns = agent.evaluate(episodes)
     result = {
         "episodes": episodes,
@@ -85,6 +95,15 @@ def evaluate_run(run: RunDirectory, episodes: int) -> dict[str, Any]:
     }
     atomic_write_json(cache, result)
     return result
+
+
+def _numbers(values: Any, count: int) -> bool:
+    """Whether ``values`` is a list of ``count`` real numbers (what an eval.json of this library holds)."""
+    return (
+        isinstance(values, list)
+        and len(values) == count
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+    )
 
 
 def _pm(values: list[float], digits: int = 0) -> str:
@@ -108,9 +127,11 @@ def group_metrics(
     budgets: list[int],
     threshold: float | None,
     episodes: int,
+    envs: Collection[str] = (),
 ) -> dict[str, Any]:
-    """The table's numbers for one label's ``runs``, whose progress.csv frames are ``progress``."""
-    finals = [evaluate_run(r, episodes)["mean_return"] for r in runs if r.is_complete()]
+    """The table's numbers for one label's ``runs``, whose progress.csv frames are ``progress`` (``envs``: as
+    for :func:`evaluate_run`)."""
+    finals = [evaluate_run(r, episodes, envs)["mean_return"] for r in runs if r.is_complete()]
     curves = [p[["env_steps", "return_mean"]].dropna() for p in progress]
     end = min(c["env_steps"].max() for c in curves)
     start = max(c["env_steps"].min() for c in curves)
@@ -130,7 +151,7 @@ def group_metrics(
                 reached.append(int(hit.iloc[0]))
     per_iter = [float(p["time_total"].mean()) for p in progress if "time_total" in p]
     per_million = [float(p["time_total"].sum() / p["env_steps"].max() * 1e6) for p in progress if "time_total" in p]
-    machines = sorted({m for r in runs for m in r.read_config().get("machines", ["not recorded"])})
+    machines = sorted({m for r in runs for m in read_run_config(r).get("machines", ["not recorded"])})
     return {
         "seeds": len(runs),
         "complete": len(finals),
@@ -182,7 +203,7 @@ def time_section(groups: dict[str, dict[str, list[RunDirectory]]], progress: dic
             if timed:
                 seconds[env, label] = np.concatenate(timed)
     runs = [r for by_label in groups.values() for rs in by_label.values() for r in rs]
-    configs = [r.read_config() for r in runs]
+    configs = [read_run_config(r) for r in runs]
     recorded = [c.get("machines", ["not recorded"]) for c in configs]
     machines = sorted({m for names in recorded for m in names} - {"not recorded"})
     if any("not recorded" in names for names in recorded):
@@ -303,11 +324,13 @@ def build_report(
     command: str | None = None,
     cells: Collection[tuple[str, str, int]] | None = None,
     title: str | None = None,
+    envs: Collection[str] = (),
 ) -> Path:
     """Write ``out/report.md``, ``out/metrics.json`` and ``out/<env>.png``; return the Markdown path.
 
     ``cells`` (env, label, seed), if given, are the runs reported (a spec's cells: a sweep directory may
-    hold the runs of several specs); ``title`` names the report (default: the directory's name)."""
+    hold the runs of several specs); ``title`` names the report (default: the directory's name); ``envs``
+    the env ids whose modules the evaluations may import (:func:`evaluate_run`)."""
     from .plot import plot_runs
 
     root, out = Path(root), Path(out)
@@ -318,6 +341,8 @@ def build_report(
         runs = [r for r in runs if (r.path.parent.parent.name, r.path.parent.name, _seed(r)) in wanted]
     if not runs:
         raise ConfigError(f"no runs under {root}: expected {root}/<env>/<label>/seed-<s>/config.json")
+    for run in runs:  # every config.json of the right types before anything is evaluated or written
+        read_run_config(run)
     budgets = budgets or [250_000, 500_000, 1_000_000]
     thresholds = {env_directory(env): value for env, value in (thresholds or {}).items()}
     progress = {run.path: run.read_progress() for run in runs}  # read once, for every table
@@ -358,7 +383,9 @@ def build_report(
         metrics[env] = {}
         for label in sorted(groups[env]):
             runs_here = groups[env][label]
-            m = group_metrics(runs_here, [progress[r.path] for r in runs_here], budgets, thresholds.get(env), episodes)
+            m = group_metrics(
+                runs_here, [progress[r.path] for r in runs_here], budgets, thresholds.get(env), episodes, envs
+            )
             metrics[env][label] = m
             reached = (
                 f"{int(np.median(m['reached'])):,} ({len(m['reached'])}/{m['seeds']})"
@@ -407,7 +434,7 @@ def build_report(
         lines[summary_at:summary_at] = summary_section(metrics)
     if len(groups) > 1:  # the paper's Figure 2: a panel per task, in two columns
         every = [r for labels in groups.values() for rs in labels.values() for r in rs]
-        batches = {r.read_config().get("hyperparameters", {}).get("batch_size") for r in every}
+        batches = {read_run_config(r).get("hyperparameters", {}).get("batch_size") for r in every}
         x = "iteration" if len(batches) == 1 and None not in batches else "env_steps"
         plot_runs([r.path for r in every], out / "curves.png", x=x, columns=2)
         axis = f"iterations of {batches.pop():,} steps" if x == "iteration" else "environment steps"

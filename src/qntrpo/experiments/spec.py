@@ -54,6 +54,9 @@ A spec may come from elsewhere (``qntrpo unpack`` carries one), so it is read as
 ``/`` but a namespaced env id's one, no ``..``, nothing that could climb out of the sweep directory or
 read as a flag), and a key given twice in one mapping is refused rather than silently won by the last
 one. YAML merge keys (``<<: *anchor``) work as YAML defines them: a key given next to a merge overrides the merged one.
+Its size is bounded before it is parsed (:data:`SPEC_LIMIT` bytes, nesting :data:`SPEC_DEPTH` deep,
+:data:`SPEC_VALUES` values with its aliases expanded, :data:`CELL_LIMIT` cells), and ``qntrpo unpack`` sets
+its paths (:data:`PATH_KEYS`) to null (:func:`without_paths`).
 """
 
 from __future__ import annotations
@@ -75,6 +78,11 @@ PEER_ALGOS = ("sb3-trpo", "sb3-qntrpo")
 REPORT_KEYS = {"budgets", "thresholds", "eval_episodes"}
 CELL_KEYS = {"total_steps", "preset"}
 SWEEP_KEYS = {"tensorboard"}
+PATH_KEYS = ("tensorboard",)  # the keys whose values are paths (top level), resolved where a sweep starts
+SPEC_LIMIT = 2**20  # bytes of a spec file (a benchmark's is some 2 kB)
+SPEC_DEPTH = 32  # levels of nesting (a spec nests some 6: envs, an env, a label, a key, a grid, a list)
+SPEC_VALUES = 100_000  # YAML values, with every alias expanded (a billion laughs is refused while composing)
+CELL_LIMIT = 10_000  # runs a spec may make (env × label × seed, every grid point a label)
 
 # Characters of an env id or a label: a sweep's log file name holds both (logs/<env>-<label>-seed-<s>.log),
 # within the 255 bytes a file system allows a name.
@@ -146,8 +154,16 @@ class _DuplicateKey(yaml.YAMLError):
         self.key, self.first, self.again = key, first, again
 
 
+class _TooLarge(yaml.YAMLError):
+    def __init__(self, problem: str):
+        super().__init__(problem)
+        self.problem = problem
+
+
 class SpecLoader(yaml.SafeLoader):
-    """YAML's safe loader, refusing a key given twice in one mapping (PyYAML would keep the last silently).
+    """YAML's safe loader, refusing a key given twice in one mapping (PyYAML would keep the last silently),
+    and a document nested more than :data:`SPEC_DEPTH` deep (PyYAML composes by recursing) or of more than
+    :data:`SPEC_VALUES` values once its aliases are expanded (what anything reading the spec would walk).
 
     Keys merged in with ``<<: *anchor`` do not count: a key written next to the merge overrides the merged
     one, as YAML defines. The check runs when a mapping is first flattened (PyYAML's merge step, which
@@ -157,6 +173,26 @@ class SpecLoader(yaml.SafeLoader):
     def __init__(self, stream: str):
         super().__init__(stream)
         self._checked: set[int] = set()  # the mapping nodes seen (alive, so their ids stay theirs, while loading)
+        self._depth = 0
+        self._values: dict[int, int] = {}  # node id → values under it, aliases expanded (nodes alive meanwhile)
+
+    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node:
+        self._depth += 1
+        try:
+            if self._depth > SPEC_DEPTH:
+                raise _TooLarge(f"is nested more than {SPEC_DEPTH} deep")
+            node = super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+        children: list[Any] = []
+        if isinstance(node, yaml.SequenceNode):
+            children = node.value
+        elif isinstance(node, yaml.MappingNode):
+            children = [child for pair in node.value for child in pair]
+        self._values[id(node)] = values = 1 + sum(self._values.get(id(child), 1) for child in children)
+        if values > SPEC_VALUES:
+            raise _TooLarge(f"holds more than {SPEC_VALUES} values, its aliases expanded")
+        return node
 
     def flatten_mapping(self, node: yaml.MappingNode) -> None:
         if id(node) not in self._checked:
@@ -255,6 +291,7 @@ def parse_grid_label(label: str) -> tuple[str, dict[str, Any]]:
 def _expand_grids(algos: dict[str, dict[str, Any]], hyper: set[str]) -> dict[str, tuple[str, dict[str, Any]]]:
     """label → (base label, overrides), with every ``grid`` expanded into its points."""
     import itertools
+    import math
 
     out = {}
     for label, over in algos.items():
@@ -266,6 +303,8 @@ def _expand_grids(algos: dict[str, dict[str, Any]], hyper: set[str]) -> dict[str
         if not isinstance(grid, dict) or not grid or not all(isinstance(v, list) and v for v in grid.values()):
             raise ConfigError(f"spec algos.{label}.grid must map hyperparameters to non-empty lists of values")
         _check_keys(grid, f"algos.{label}.grid", hyper)
+        if len(out) + math.prod(len(v) for v in grid.values()) > CELL_LIMIT:
+            raise ConfigError(f"spec algos.{label}.grid makes more than {CELL_LIMIT} labels: grid fewer values")
         for values in itertools.product(*grid.values()):
             out[grid_label(label, dict(zip(grid, values)))] = (label, over)
     return out
@@ -309,6 +348,62 @@ def _seeds(value: Any, where: str) -> list[int]:
     return value
 
 
+def _read(path: Path) -> str:
+    """The text of the spec file ``path``, no more than :data:`SPEC_LIMIT` bytes of it read."""
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(SPEC_LIMIT + 1)
+    except OSError as exc:
+        raise ConfigError(f"cannot read spec {path}: {exc.strerror}") from None
+    if len(data) > SPEC_LIMIT:
+        raise ConfigError(f"spec {path} is larger than {SPEC_LIMIT} bytes, more than a spec may be: is it a spec?")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"spec {path} is not UTF-8 text (byte {exc.start}): save it as UTF-8") from None
+
+
+def _parse(text: str, path: str | Path) -> Any:
+    """The YAML value of a spec's ``text`` (:class:`SpecLoader`), each problem refused in one line."""
+    try:
+        return yaml.load(text, Loader=SpecLoader)
+    except _DuplicateKey as exc:
+        raise ConfigError(
+            f"spec {path} gives the key {exc.key!r} twice in one mapping (lines {exc.first} and {exc.again}): keep one"
+        ) from None
+    except _TooLarge as exc:
+        raise ConfigError(f"spec {path} {exc.problem}, more than a spec is: is it a spec?") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"spec {path} is not valid YAML: {str(exc).splitlines()[0]}") from None
+
+
+def without_paths(text: str, path: str | Path) -> str:
+    """The spec ``text`` with each path it gives (:data:`PATH_KEYS`, e.g. ``tensorboard: ../../x``) set to
+    null, as ``qntrpo unpack`` writes a spec from elsewhere: a sweep resolves such a path from wherever it
+    is started, so that it could write anywhere. The value's text is replaced in place (the rest of the
+    file, comments included, is kept); where that does not read as the same spec less the paths (an
+    anchor on the value, a merged key), the spec is written out again from its values."""
+    raw = _parse(text, path)
+    if not isinstance(raw, dict) or all(raw.get(key) is None for key in PATH_KEYS):
+        return text
+    wanted = {**raw, **{key: None for key in PATH_KEYS if key in raw}}
+    root = yaml.compose(text, Loader=SpecLoader)
+    spans = [
+        (value.start_mark.index, value.end_mark.index)
+        for key, value in (root.value if isinstance(root, yaml.MappingNode) else [])
+        if isinstance(key, yaml.ScalarNode) and key.value in PATH_KEYS
+    ]
+    edited = text
+    for start, end in sorted(spans, reverse=True):
+        edited = edited[:start] + "null" + edited[end:]
+    try:
+        if yaml.load(edited, Loader=SpecLoader) == wanted:
+            return edited
+    except yaml.YAMLError:
+        pass
+    return yaml.safe_dump(wanted, sort_keys=False)
+
+
 def load_spec(path: str | Path, to_run: bool = True) -> Spec:
     """Parse and validate a spec file; every cell's configuration is checked before anything runs.
 
@@ -318,16 +413,7 @@ def load_spec(path: str | Path, to_run: bool = True) -> Spec:
     from ..rl.envs import check_env_id
 
     path = Path(path)
-    try:
-        raw = yaml.load(path.read_text(), Loader=SpecLoader)
-    except OSError as exc:
-        raise ConfigError(f"cannot read spec {path}: {exc.strerror}") from None
-    except _DuplicateKey as exc:
-        raise ConfigError(
-            f"spec {path} gives the key {exc.key!r} twice in one mapping (lines {exc.first} and {exc.again}): keep one"
-        ) from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"spec {path} is not valid YAML: {str(exc).splitlines()[0]}") from None
+    raw = _parse(_read(path), path)
     if not isinstance(raw, dict):
         raise ConfigError(f"spec {path} must be a YAML mapping with keys envs, algos, seeds")
     retired = _strip_retired(raw, path, to_run)  # only a spec read, never run, may carry them
@@ -419,6 +505,8 @@ def load_spec(path: str | Path, to_run: bool = True) -> Spec:
                 params = {k: v for k, v in own.items() if k in peer_keys}
             for seed in env_seeds:
                 cells.append(Cell(env, label, algo, seed, total, params, preset, board))
+            if len(cells) > CELL_LIMIT:
+                raise ConfigError(f"spec {path} makes more than {CELL_LIMIT} runs: sweep it in several specs")
     budgets = raw.get("budgets", [250_000, 500_000, 1_000_000])
     thresholds = raw.get("thresholds", {})
     episodes = raw.get("eval_episodes", 10)

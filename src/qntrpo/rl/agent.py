@@ -31,8 +31,8 @@ import numpy as np
 import torch
 
 from .. import __version__
-from ..errors import CheckpointError, ConfigError
-from ..io import load_checkpoint, save_checkpoint
+from ..errors import CheckpointError, ConfigError, SamplerError
+from ..io import is_sealed, load_checkpoint, save_checkpoint, seal
 from .advantages import gae
 from .backends import Placement, SamplerBackend, backend_for
 from .batch import Batch
@@ -45,7 +45,7 @@ from .config import (
 )
 from .critic import AdamFit, LBFGSFit, ValueFit
 from .distributions import Bernoulli, Categorical, Distribution, MultiCategorical
-from .envs import EnvInfo, inspect_env, make_env
+from .envs import EnvInfo, check_env_id, inspect_env, make_env
 from .normalizers import IdentityNormalizer, ReturnNormalizer, RunningMeanStd
 from .objective import FlatParameters, SurrogateProblem
 from .policies import DTYPE, CategoricalPolicy, GaussianPolicy, ValueFunction, encoder_for
@@ -206,7 +206,7 @@ class PolicyOptimizer:
                 "arguments, not both"
             )
         self.config = _with_workers_resolved(config)
-        self.env_info: EnvInfo = inspect_env(env)
+        self.env_info: EnvInfo = inspect_env(env, self.config)  # spaces that fit in memory at this config
         backend_for(self.config).check_task(env)  # an id the chosen sampler cannot step, before any work
         self.env_id, self.seed = env, seed
         self.retired_settings: dict[str, Any] = {}  # of a loaded model trained with options since removed
@@ -328,9 +328,12 @@ class PolicyOptimizer:
         started = time.perf_counter()
 
         # 1. Sample with the current policy; observations are normalised as the policy sees them.
-        batch = self._ensure_sampler().collect(
-            BehaviourPolicy.from_module(self.policy), self.normalizer, math.ceil(cfg.batch_size / cfg.n_envs)
-        )
+        try:
+            batch = self._ensure_sampler().collect(
+                BehaviourPolicy.from_module(self.policy), self.normalizer, math.ceil(cfg.batch_size / cfg.n_envs)
+            )
+        except SamplerError as exc:  # an env failed: say in which iteration
+            raise SamplerError(f"iteration {self.iteration + 1}: {exc}") from None
         sampled = time.perf_counter()
         usable = batch.size if batch.valid is None else int(batch.valid.sum())
         if usable < 2:  # every episode dropped: nothing to learn from, and nothing may learn from it
@@ -476,7 +479,9 @@ class PolicyOptimizer:
             "reward_normalizer": _to_tensors(self.reward_normalizer.state_dict()) if self.reward_normalizer else None,
             "numpy_rng": self.rng.bit_generator.state,
             "torch_rng": self.torch_generator.get_state(),
-            "sampler": _to_tensors(self._sampler.get_state() if self._sampler is not None else self._sampler_state),
+            "sampler": _to_tensors(
+                _sealed(self._sampler.get_state() if self._sampler is not None else self._sampler_state)
+            ),
         }
 
     def save(self, path: str | Path) -> None:
@@ -484,7 +489,7 @@ class PolicyOptimizer:
         save_checkpoint(path, self.state_dict())
 
     @classmethod
-    def load(cls, path: str | Path, trusted: bool = False) -> PolicyOptimizer:
+    def load(cls, path: str | Path, trusted: bool = False, env: str | None = None) -> PolicyOptimizer:
         """Load a model saved by :meth:`save` (``QNTRPO.load`` refuses a TRPO checkpoint and vice versa;
         ``PolicyOptimizer.load`` takes either).
 
@@ -493,6 +498,12 @@ class PolicyOptimizer:
         used only with ``trusted=True`` (``qntrpo train --resume`` of one's own run directory). Otherwise
         training on starts fresh episodes. MuJoCo states are plain numbers and are always used. ``path`` may
         be a folder holding ``model.pt`` (a finished run directory, or a model folder of ``qntrpo export``).
+
+        Nor does the file's env id run code: an id ``module:EnvId`` would import ``module``, which is done
+        only if ``env`` names that same id (``QNTRPO.load(path, env="my_package.envs:MyEnv-v0")``), or if
+        this process has imported the module already; otherwise the load is refused in one line
+        (:func:`~qntrpo.rl.envs.check_env_id`). Registered ids need no ``env``. An ``env`` other than the
+        checkpoint's is refused.
         """
         path = Path(path)
         if path.is_dir():
@@ -513,6 +524,16 @@ class PolicyOptimizer:
                 if algo in ALGORITHMS
                 else f"checkpoint {path} names an unknown algorithm {algo!r}"
             )
+        saved_env = state.get("env_id")
+        if not isinstance(saved_env, str) or not saved_env:
+            raise CheckpointError(f"checkpoint {path} names no environment id: it is damaged; use one qntrpo wrote")
+        if env is not None and env != saved_env:
+            raise ConfigError(
+                f"checkpoint {path} holds a model of environment {saved_env!r}, not {env!r}: load it with the "
+                "id it was trained on, or load a model of that environment"
+            )
+        # The file's id imports a module only where the caller named it: checked before anything is built.
+        check_env_id(saved_env, read_from=None if env is not None else f"checkpoint {path}")
         try:
             # Where the saved run sampled (n_workers, ray_address) is not the model's: loaded, it samples here.
             outcome = set(target.config_class.outcome_fields())
@@ -557,8 +578,11 @@ class PolicyOptimizer:
         saved = state.get("sampler")
         if not saved or len(saved) != self.config.n_envs:
             saved = None
-        elif not trusted and any("pickle" in env["env"] for env in saved):
-            saved = None  # from elsewhere: never unpickle; training on starts fresh episodes
+        elif any(
+            "pickle" in env["env"] and not (trusted and is_sealed(env["env"]["pickle"], env["env"].get("seal")))
+            for env in saved
+        ):
+            saved = None  # not made here (no seal of this user's key): never unpickled; fresh episodes
         self._sampler_state = _from_tensors(saved) if saved else None
 
     def _overlap(self) -> bool:
@@ -590,6 +614,19 @@ def _timed(function: Callable[..., T], *args: Any) -> tuple[T, float]:
     """``function(*args)`` and the seconds it took, measured in the thread that runs it."""
     started = time.perf_counter()
     return function(*args), time.perf_counter() - started
+
+
+def _sealed(states: Any) -> Any:
+    """Sampler states with each pickled env sealed under this user's key (:func:`qntrpo.io.seal`)."""
+    if not states:
+        return states
+    out = []
+    for state in states:
+        env = state.get("env") if isinstance(state, dict) else None
+        if isinstance(env, dict) and isinstance(env.get("pickle"), bytes):
+            state = {**state, "env": {**env, "seal": seal(env["pickle"])}}
+        out.append(state)
+    return out
 
 
 def _to_tensors(value: Any) -> Any:

@@ -96,6 +96,10 @@ MAX_SEED = 2**64 - 1
 # networks (measured), more for larger observations, so 10⁷ steps already take some 34 GB.
 MAX_BATCH_SIZE = 10**7
 MAX_ENVS = 10**4
+# Sampling workers: each a process of its own (a Ray actor, an envpool thread) stepping at least one env
+# (n_workers ≤ n_envs, as SB3's SubprocVecEnv has one process per env), and past one a core they only take
+# turns: 1024 is above the cores of the largest machines, and far below the processes a machine can start.
+MAX_WORKERS = 1024
 MAX_HIDDEN_UNITS = 10**4  # in all layers together: the weights between them grow with the square
 
 
@@ -139,8 +143,12 @@ class CommonConfig:
         default=None,
         metadata=_meta(
             "sampling processes, each stepping n_envs/n_workers envs for a whole segment (1 = in this process; "
-            "auto = one per core this process may use, at most n_envs); the transitions do not depend on it",
+            f"auto = one per core this process may use, at most n_envs); at most n_envs and {MAX_WORKERS}; "
+            "the transitions do not depend on it",
             min=1,
+            max=MAX_WORKERS,
+            max_reason="each is a process of its own, and past one a core they only take turns; the largest "
+            "machines have fewer cores",
             optional=True,
             auto=True,
             outcome=False,
@@ -297,12 +305,13 @@ class CommonConfig:
         return [f.name for f in fields(cls)]
 
     def sampling_workers(self) -> int:
-        """``n_workers``, or for auto one sampling process per core this process may use, at most ``n_envs``."""
+        """``n_workers``, or for auto one sampling process per core this process may use, at most ``n_envs``
+        (and :data:`MAX_WORKERS`)."""
         if self.n_workers is not None:
             return self.n_workers
         import os
 
-        return max(1, min(self.n_envs, len(os.sched_getaffinity(0))))
+        return max(1, min(self.n_envs, len(os.sched_getaffinity(0)), MAX_WORKERS))
 
     @classmethod
     def outcome_fields(cls) -> list[str]:

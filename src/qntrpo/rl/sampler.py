@@ -11,12 +11,18 @@ The environments of a group are stepped in a plain loop rather than through
 non-finite reward or observation is dropped and where an env's exception is reported with its id. It is
 not faster: ``bench/results/envloop.md`` measured 0.87–1.16× SyncVectorEnv's rate, normalisation and
 checks included on our side.
+
+What an env returns that no run can use stops the run with a :class:`~qntrpo.errors.SamplerError` naming the
+env and the step: an observation of another shape than its space's, a reward or observation entry beyond
+±:data:`LARGEST` (finite, but more than the normalisers and networks can hold), an exception, or an exit
+(``SystemExit``, or any ``BaseException`` but ``KeyboardInterrupt``, which stays an interrupt).
 """
 
 from __future__ import annotations
 
 import contextlib
 import copy
+import math
 import time
 from collections.abc import Callable
 from multiprocessing.connection import Connection
@@ -37,6 +43,13 @@ from .spaces import ObservationLayout
 
 if TYPE_CHECKING:
     from .backends import Placement
+
+LARGEST = 1e30
+"""The largest magnitude of a reward or an observation entry a run takes. Beyond it the running sums of
+squares of the normalisers (:mod:`qntrpo.rl.normalizers`: a discounted return is up to 1/(1 − γ) rewards,
+its square summed over a batch) and float32 arithmetic (Fisher-vector products, a float32 value network)
+come within reach of overflow, where the statistics, the value network and the step would turn NaN; no
+environment's rewards or observations need to be that large, and one whose are should be rescaled."""
 
 
 class BehaviourPolicy:
@@ -190,6 +203,8 @@ def env_chunks(n_envs: int, n_workers: int) -> list[list[int]]:
 class EnvGroup:
     """Some of the environments (global indices ``indices``), stepped together in one process."""
 
+    _t: int | None = None  # the step of the batch being collected, for errors; None before the first batch
+
     def __init__(
         self,
         env_id: str,
@@ -202,7 +217,14 @@ class EnvGroup:
     ):
         self.env_id, self.indices = env_id, indices
         self.action_low, self.action_high = action_low, action_high
-        self.envs = [make_env(env_id) for _ in indices]
+        self.envs = []
+        for i in range(len(indices)):
+            try:
+                self.envs.append(make_env(env_id))
+            except KeyboardInterrupt:
+                raise
+            except BaseException as exc:
+                raise self._failure(i, "gymnasium.make", exc) from None
         self.layout = ObservationLayout(self.envs[0].observation_space)  # any space as one flat vector
         self.physics_seconds = 0.0
         if time_physics:
@@ -230,7 +252,7 @@ class EnvGroup:
         seeds, rngs = env_streams(seed, n_envs)
         self.rngs = [rngs[i] for i in self.indices]
         self._obs = np.stack(
-            [self.layout.flatten(env.reset(seed=seeds[i])[0]) for env, i in zip(self.envs, self.indices)]
+            [self._flat(j, self._reset(j, seed=seeds[i]), "reset") for j, i in enumerate(self.indices)]
         )
         self._ep_return = np.zeros(len(self.indices))
         self._ep_length = np.zeros(len(self.indices), dtype=np.int64)
@@ -251,6 +273,8 @@ class EnvGroup:
         policy_seconds = 0.0
         current = self._obs
         for t in range(T):
+            self._t = t
+            self._check_range(current, None, "an observation", "before")
             raw_obs[t] = current
             tick = time.perf_counter()
             obs[t] = normalizer.normalize(current)
@@ -261,6 +285,8 @@ class EnvGroup:
             actions[t] = action
             env_action = action if self.action_low is None else np.clip(action, self.action_low, self.action_high)
             current, step_rewards, step_term, step_trunc, step_broken, ends_in = self.step(env_action)
+            self._check_range(step_rewards[:, None], ~step_broken, "a reward", "in")
+            self._check_range(ends_in, (step_term | step_trunc) & ~step_broken, "an observation", "in")
             for j in np.flatnonzero((step_term | step_trunc) & ~step_broken):
                 final_obs[t, j] = normalizer.normalize(ends_in[j])
             for i in range(E):
@@ -319,15 +345,87 @@ class EnvGroup:
         for i, env in enumerate(self.envs):
             try:
                 o, reward, term[i], trunc[i], _ = env.step(actions[i])
-                o, rewards[i] = self.layout.flatten(o), float(reward)
-                broken[i] = not (np.isfinite(rewards[i]) and np.isfinite(o).all())
-                if term[i] or trunc[i] or broken[i]:
-                    ends_in[i] = o
-                    o = self.layout.flatten(env.reset()[0])
-            except Exception as exc:
-                raise SamplerError(f"environment {self.env_id} raised in step: {type(exc).__name__}: {exc}") from exc
+                rewards[i] = float(reward)
+            except KeyboardInterrupt:
+                raise
+            except BaseException as exc:  # SystemExit too: an env's exit() ends the run as a failure
+                raise self._failure(i, "step", exc) from None
+            o = self._flat(i, o, "step")
+            broken[i] = not (np.isfinite(rewards[i]) and np.isfinite(o).all())
+            if term[i] or trunc[i] or broken[i]:
+                ends_in[i] = o
+                o = self._flat(i, self._reset(i), "reset")
             current[i] = o
         return current, rewards, term, trunc, broken, ends_in
+
+    def _where(self, i: int, when: str = "in") -> str:
+        """Which env (by its global index) and step of the batch: ``env 3, step 41 of this batch``."""
+        step = "before its first step" if self._t is None else f"{when} step {self._t + 1} of this batch"
+        return f"env {self.indices[i]}, {step}"
+
+    def _failure(self, i: int, call: str, exc: BaseException) -> SamplerError:
+        """The error of env ``i``'s exception (or exit) in ``call``."""
+        if isinstance(exc, SystemExit):
+            return SamplerError(
+                f"environment {self.env_id} exited in {call} (SystemExit({exc.code!r}), {self._where(i)}): an "
+                "environment must raise an exception, not end the process; fix it"
+            )
+        return SamplerError(
+            f"environment {self.env_id} raised in {call}: {type(exc).__name__}: {exc} ({self._where(i)})"
+        )
+
+    def _reset(self, i: int, seed: int | None = None) -> Any:
+        """Env ``i``'s observation after a reset (seeded, if ``seed`` is given)."""
+        try:
+            return self.envs[i].reset(seed=seed)[0]
+        except KeyboardInterrupt:
+            raise
+        except BaseException as exc:
+            raise self._failure(i, "reset", exc) from None
+
+    def _flat(self, i: int, obs: Any, call: str) -> np.ndarray:
+        """Env ``i``'s observation as the flat vector, or SamplerError if it does not fit the env's space."""
+        try:
+            flat: np.ndarray | None = self.layout.flatten(obs)
+        except Exception:
+            flat = None
+        if flat is not None and flat.shape == (self.layout.dim,):
+            return flat
+        space = self.layout.space
+        expected = f"of its observation space's shape {space.shape}" if isinstance(space, gym.spaces.Box) else ""
+        try:
+            got = f"of shape {np.shape(obs)}" if not isinstance(obs, dict) else "of other entries"
+        except ValueError:
+            got = "of no regular shape"
+        raise SamplerError(
+            f"environment {self.env_id} returned an observation {got} from {call} ({self._where(i)}), not one "
+            f"{expected or 'its observation space ' + ' '.join(str(space).split())}: return observations of the "
+            "space the env declares, or declare the one it returns"
+        )
+
+    def _check_range(self, values: np.ndarray, rows: np.ndarray | None, what: str, when: str) -> None:
+        """Refuse (SamplerError) an entry of ``values`` [E, ·] beyond ±LARGEST in the ``rows`` (envs) given
+        (all if None); a non-finite entry counts where the rows include it (a reset's observation)."""
+        if float(np.max(np.abs(values), initial=0.0)) <= LARGEST:  # NaN compares false: the slow path
+            return
+        bad = ~(np.abs(values) <= LARGEST)
+        if rows is not None:
+            bad &= rows[:, None]
+        if not bad.any():
+            return
+        i, j = (int(n) for n in np.argwhere(bad)[0])
+        value = float(values[i, j])
+        returned = f"{what} of {value:.3g}" if what == "a reward" else f"{what} whose entry {j} is {value:.3g}"
+        kind = "rewards" if what == "a reward" else "observations"
+        wrapper = "TransformReward" if what == "a reward" else "TransformObservation"
+        largest = f"{LARGEST:.0e}".replace("e+", "e")
+        why = (
+            f"beyond the ±{largest} qntrpo takes, which keeps the normalisers' running sums of squares and float32 "
+            f"arithmetic from overflowing; scale its {kind} down, e.g. with gymnasium.wrappers.{wrapper}"
+            if math.isfinite(value)
+            else "after a reset, where no episode can start from it; fix the env's reset"
+        )
+        raise SamplerError(f"environment {self.env_id} returned {returned} ({self._where(i, when)}), {why}")
 
     def get_state(self) -> list[dict]:
         """Per env: its state, its noise generator, the current observation and the episode so far."""
@@ -412,6 +510,9 @@ def _worker(conn: Connection, make_group: Callable[[], EnvGroup]) -> None:
     try:
         group = make_group()
         conn.send(("ready", None))
+    except SamplerError as exc:  # an env failed to start: its one line
+        conn.send(("error", str(exc)))
+        return
     except Exception:
         conn.send(("error", traceback.format_exc()))
         return
