@@ -129,6 +129,7 @@ class Instrumented(QNTRPO):
 def summarise(inner: pd.DataFrame, outer: pd.DataFrame) -> dict[str, Any]:
     """The numbers the study's reading quotes: shares and medians over every inner iteration of the run."""
     finite = inner[inner["sty"].notna()]
+    tested = inner[inner["nu"] > -math.inf]
     return {
         "iterations": len(outer),
         "inner_iterations": len(inner),
@@ -138,14 +139,19 @@ def summarise(inner: pd.DataFrame, outer: pd.DataFrame) -> dict[str, Any]:
         "median_sHs_over_sFs": float(inner["sHs_over_sFs"].median()),
         "q10_q90_sty_over_sFs": [float(finite["sty_over_sFs"].quantile(q)) for q in (0.1, 0.9)],
         "share_kind": {k: float(v) for k, v in inner["kind"].value_counts(normalize=True).items()},
-        "share_reason": {k or "ratio test": float(v) for k, v in inner["reason"].value_counts(normalize=True).items()},
-        "median_nu_when_tested": float(inner.loc[inner["nu"] > -math.inf, "nu"].median()),
+        "share_reason": {
+            k or "ratio test": float(v) for k, v in inner["reason"].fillna("").value_counts(normalize=True).items()
+        },
+        "nu_q10_q50_q90_when_tested": [float(tested["nu"].quantile(q)) for q in (0.1, 0.5, 0.9)],
         "action_dim": int(outer["action_dim"].iloc[0]),
         "mean_qntrpo_kl": float(outer["qntrpo_kl"].mean()),
         "mean_trpo_kl": float(outer["trpo_kl"].mean()),
         "median_trpo_abs_log_ratio_q99": float(outer["trpo_abs_log_ratio_q99"].median()),
         "median_trpo_abs_log_ratio_max": float(outer["trpo_abs_log_ratio_max"].median()),
         "share_trpo_steps_beyond_ratio_limit": float((outer["trpo_abs_log_ratio_max"] > math.log(RATIO_LIMIT)).mean()),
+        "qntrpo_steps_ended_by": {
+            k: int(v) for k, v in outer["qntrpo_reason"].fillna("").str.split(";").str[0].value_counts().items()
+        },
     }
 
 
@@ -155,14 +161,18 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=40)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--summarise", action="store_true", help="only summarise the CSVs already in --out")
     args = parser.parse_args()
-    agent = Instrumented(args.env, seed=args.seed, n_workers=1)
-    agent.learn(args.iterations * agent.config.batch_size)
-    agent.close()
-    inner, outer = pd.DataFrame(agent.inner), pd.DataFrame(agent.outer)
-    args.out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(args.out / "inner.csv", inner.to_csv(index=False))
-    atomic_write_text(args.out / "outer.csv", outer.to_csv(index=False))
+    if args.summarise:
+        inner, outer = pd.read_csv(args.out / "inner.csv"), pd.read_csv(args.out / "outer.csv")
+    else:
+        agent = Instrumented(args.env, seed=args.seed, n_workers=1)
+        agent.learn(args.iterations * agent.config.batch_size)
+        agent.close()
+        inner, outer = pd.DataFrame(agent.inner), pd.DataFrame(agent.outer)
+        args.out.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(args.out / "inner.csv", inner.to_csv(index=False))
+        atomic_write_text(args.out / "outer.csv", outer.to_csv(index=False))
     summary = {"env": args.env, "seed": args.seed, **summarise(inner, outer)}
     atomic_write_json(args.out / "summary.json", summary)
     print(json.dumps(summary, indent=2))
