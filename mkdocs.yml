@@ -22,6 +22,7 @@ nav:
       - "The step screen: a reading": results/step-screen/reading.md
       - The quantile guard at 1M: results/step-confirm-1m/report.md
       - "The quantile guard at 1M: a reading": results/step-confirm-1m/reading.md
+      - "Curvature: why the quasi-Newton step does no work": results/curvature/reading.md
       - TRPO at the same KL: results/matched-kl-1m/report.md
       - Parity with sb3-contrib's TRPO: results/parity/report.md
       - Parity, joint KL control: results/parity-jointkl/report.md

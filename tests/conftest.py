@@ -22,6 +22,29 @@ def _in_tmp_cwd(tmp_path, monkeypatch):
     os.environ.setdefault("MPLBACKEND", "Agg")
 
 
+@pytest.fixture
+def float64():
+    """The default dtype float64 for one test (solver tests build their problems with it)."""
+    previous = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float64)
+    yield
+    torch.set_default_dtype(previous)
+
+
+@pytest.fixture
+def cli(capsys):
+    """``qntrpo ARGS`` in this process: its exit status and its stderr (a :class:`hostile.Result`)."""
+    from hostile import Result
+    from qntrpo.cli import main
+
+    def run(*args):
+        capsys.readouterr()
+        code = main([str(a) for a in args])
+        return Result(code, capsys.readouterr().err)
+
+    return run
+
+
 TRACEBACK = "Traceback (most recent call last)"
 
 

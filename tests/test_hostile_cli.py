@@ -5,36 +5,16 @@ workers by the thousand. Each is refused in one line with exit status 2, before 
 written, executed or left behind."""
 
 import json
-import os
 import shutil
-from dataclasses import dataclass
 
 import pytest
 
+from hostile import TINY, refused, snapshot
 from qntrpo.algos.trpo import TRPOConfig
 from qntrpo.cli import main
 from qntrpo.errors import ConfigError
 
-TINY = ["--env", "CartPole-v1", "--algo", "trpo", "--batch-size", "256", "--n-envs", "2", "--no-progress"]
 CODE = '!!python/object/apply:os.system ["touch PWNED"]'  # PyYAML's unsafe loader runs it as it reads
-
-
-@dataclass
-class Result:
-    returncode: int
-    stderr: str
-
-
-@pytest.fixture
-def cli(capsys):
-    """``qntrpo ARGS`` in this process: its exit status and its stderr."""
-
-    def run(*args):
-        capsys.readouterr()
-        code = main([str(a) for a in args])
-        return Result(code, capsys.readouterr().err)
-
-    return run
 
 
 @pytest.fixture
@@ -51,22 +31,6 @@ def made_run(tmp_path_factory):
     run = tmp_path_factory.mktemp("made") / "run"
     assert main(["train", *TINY, "--total-steps", "512", "--out", str(run)]) == 0
     return run
-
-
-def refused(res, *words):
-    lines = res.stderr.strip().splitlines()
-    assert res.returncode == 2, res.stderr
-    assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
-    for word in words:
-        assert word in lines[0], lines[0]
-
-
-def snapshot(root):
-    """Every path under ``root`` (links not followed) with its bytes, to check nothing was touched."""
-    return {
-        p.relative_to(root).as_posix(): (os.readlink(p) if p.is_symlink() else p.read_bytes() if p.is_file() else None)
-        for p in sorted(root.rglob("*"))
-    }
 
 
 def test_an_export_into_a_symbolic_link_is_refused_and_leaves_the_link(tmp_path, cli, made_run):

@@ -12,48 +12,18 @@ import subprocess
 import sys
 import uuid
 import zipfile
-from dataclasses import dataclass
-from pathlib import Path
 
 import cloudpickle
 import gymnasium as gym
 import pytest
 import torch
 
+from hostile import QNTRPO_BIN, TINY, refused
 from qntrpo import TRPO
 from qntrpo.cli import main
 from qntrpo.errors import CheckpointError, ConfigError
 from qntrpo.io import save_checkpoint
 from test_reliability import _Payload  # unpickling it creates a file
-
-QNTRPO_BIN = str(Path(sys.executable).parent / "qntrpo")
-TINY = ["--env", "CartPole-v1", "--algo", "trpo", "--batch-size", "256", "--n-envs", "2", "--no-progress"]
-
-
-@dataclass
-class Result:
-    returncode: int
-    stderr: str
-
-
-def refused(res, *words):
-    lines = res.stderr.strip().splitlines()
-    assert res.returncode == 2, res.stderr
-    assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
-    for word in words:
-        assert word in lines[0], lines[0]
-
-
-@pytest.fixture
-def cli(capsys):
-    """``qntrpo ARGS`` in this process: its exit status and stderr."""
-
-    def run(*args):
-        capsys.readouterr()
-        code = main([str(a) for a in args])
-        return Result(code, capsys.readouterr().err)
-
-    return run
 
 
 def set_env_id(run, env_id, config=False):

@@ -6,26 +6,15 @@ import os
 import pickle
 import signal
 import subprocess
-import sys
 import time
-from dataclasses import dataclass
-from pathlib import Path
 
 import pandas as pd
 import pytest
 import torch
 
+from hostile import QNTRPO_BIN, TINY, Result, refused, snapshot
 from qntrpo.cli import main
 from test_reliability import _Payload  # unpickling it creates a file
-
-QNTRPO_BIN = str(Path(sys.executable).parent / "qntrpo")
-TINY = ["--env", "CartPole-v1", "--algo", "trpo", "--batch-size", "256", "--n-envs", "2", "--no-progress"]
-
-
-@dataclass
-class Result:
-    returncode: int
-    stderr: str
 
 
 @pytest.fixture
@@ -41,22 +30,6 @@ def train(capsys):
         return Result(code, capsys.readouterr().err)
 
     return run
-
-
-def refused(res, *words):
-    lines = res.stderr.strip().splitlines()
-    assert res.returncode == 2, res.stderr
-    assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
-    for word in words:
-        assert word in lines[0], lines[0]
-
-
-def snapshot(root):
-    """Every path under ``root`` (links not followed) with its bytes, to check nothing was touched."""
-    return {
-        p.relative_to(root).as_posix(): (os.readlink(p) if p.is_symlink() else p.read_bytes() if p.is_file() else None)
-        for p in sorted(root.rglob("*"))
-    }
 
 
 def test_overwrite_refuses_a_folder_that_is_not_a_run(tmp_path, train):

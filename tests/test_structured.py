@@ -17,13 +17,7 @@ from qntrpo.optim import (
 )
 from qntrpo.optim.structured import BOUNDARY, GRADIENT, INTERIOR, NEGATIVE
 
-
-@pytest.fixture(autouse=True)
-def _float64():
-    previous = torch.get_default_dtype()
-    torch.set_default_dtype(torch.float64)
-    yield
-    torch.set_default_dtype(previous)
+pytestmark = pytest.mark.usefixtures("float64")
 
 
 def spd(n, seed=0, cond=30.0):

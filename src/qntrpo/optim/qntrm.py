@@ -125,15 +125,8 @@ def minimize_qntrm(
     callback: Callable[[torch.Tensor, IterationRecord], bool] | None = None,
     guard: Callable[[torch.Tensor], str] | None = None,
 ) -> QNTRMResult:
-    """Minimise f from ``x0`` with QNTRM.
-
-    Args:
-        fun_and_grad: x ↦ (f(x), ∇f(x)), evaluated afresh at each x it is given.
-        x0: the starting point (1-D tensor; float64 recommended). It is not modified.
-        metric_at: x ↦ (v ↦ F(x)·v), the undamped metric at x; damping is added here.
-        options: :class:`QNTRMOptions`; the paper's values by default.
-        callback: ``(x, record) ↦ stop``, called after every iteration with the current iterate.
-        guard: ``x_trial ↦ reason``, a non-empty reason rejecting a trial point the ratio test accepts.
+    """Minimise f from ``x0`` with QNTRM: :func:`~qntrpo.optim.trust_region.minimize_trust_region` (whose
+    arguments these are) with the BFGS model and the dogleg that ``options`` (the paper's by default) build.
     """
     opts = options or QNTRMOptions()
     return minimize_trust_region(fun_and_grad, x0, metric_at, opts.model(), opts.subproblem(), opts, callback, guard)
