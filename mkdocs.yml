@@ -23,6 +23,8 @@ nav:
       - The quantile guard at 1M: results/step-confirm-1m/report.md
       - "The quantile guard at 1M: a reading": results/step-confirm-1m/reading.md
       - "Curvature: why the quasi-Newton step does no work": results/curvature/reading.md
+      - "The curvature screen: a model that may curve down": results/curvature-screen/report.md
+      - "The curvature screen: a reading": results/curvature-screen/reading.md
       - TRPO at the same KL: results/matched-kl-1m/report.md
       - Parity with sb3-contrib's TRPO: results/parity/report.md
       - Parity, joint KL control: results/parity-jointkl/report.md

@@ -174,15 +174,16 @@ def step_metrics(progress: list[pd.DataFrame]) -> dict[str, list[float]] | None:
     kinds, of inner iterations whose pair entered the BFGS model, and of shortened steps."""
     if not all({"kl", "entropy"} <= set(p.columns) for p in progress):
         return None  # a peer's progress.csv has no step details
-    keys = ("kl", "entropy_end", "qn", "dogleg", "gd", "bfgs", "shortened")
+    keys = ("kl", "entropy_end", "qn", "dogleg", "gd", "bfgs", "shortened", "negative")
     out: dict[str, list[float]] = {key: [] for key in keys}
     for p in progress:
         out["kl"].append(float(p["kl"].mean()))
         out["entropy_end"].append(float(p["entropy"].dropna().iloc[-1]))
         if set(STEP_KINDS) <= set(p.columns):
-            kinds = p[list(STEP_KINDS)].sum()
-            for key, kind in zip(("qn", "dogleg", "gd"), STEP_KINDS):
-                out[key].append(float(kinds[kind] / max(kinds.sum(), 1)))
+            # Steihaug's negative-curvature steps (the structured model) are a fourth kind, where recorded
+            kinds = p[[*STEP_KINDS, "steps_negative"] if "steps_negative" in p else list(STEP_KINDS)].sum()
+            for key, kind in zip(("qn", "dogleg", "gd", "negative"), (*STEP_KINDS, "steps_negative")):
+                out[key].append(float(kinds.get(kind, 0.0) / max(kinds.sum(), 1)))
             out["bfgs"].append(float(p["bfgs_updates"].sum() / max(p["inner_iterations"].sum(), 1)))
             if "step_reason" in p:
                 reasons = p["step_reason"].fillna("").astype(str)
@@ -412,14 +413,16 @@ def build_report(
                 "What the policy steps did (per iteration, mean ± std over seeds; QNTRM's inner steps by kind):",
                 "",
                 "| algorithm | KL per iteration | entropy at the end | QN steps | dogleg steps | gradient steps "
-                "| inner iterations with a BFGS update | steps shortened by the final KL check |",
-                "|---|---|---|---|---|---|---|---|",
+                "| inner iterations with a BFGS update | steps shortened by the final KL check "
+                "| negative-curvature steps |",
+                "|---|---|---|---|---|---|---|---|---|",
             ]
             for label, m in steps.items():
                 metrics[env][label]["policy_steps"] = m
                 lines.append(
                     f"| {label} | {_pm(m['kl'], 4)} | {_pm(m['entropy_end'], 2)} | {_pm(m['qn'], 2)} | "
-                    f"{_pm(m['dogleg'], 2)} | {_pm(m['gd'], 2)} | {_pm(m['bfgs'], 2)} | {_pm(m['shortened'], 2)} |"
+                    f"{_pm(m['dogleg'], 2)} | {_pm(m['gd'], 2)} | {_pm(m['bfgs'], 2)} | {_pm(m['shortened'], 2)} | "
+                    f"{_pm(m['negative'], 2)} |"
                 )
             lines.append("")
         grids: dict[str, dict[str, dict[str, Any]]] = defaultdict(dict)
