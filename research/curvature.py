@@ -13,9 +13,13 @@ point and y_k the change of ∇f (f = −L):
   is its average along the step;
 * ``predicted`` and ``actual``, the model's change and f's, and the loop's record (branch, accepted, reason).
 
-Per iteration, at TRPO's step from the same θ_old (the natural gradient scaled to KL δ = 0.01, then TRPO's
-line search): the quantiles of |log r| over the batch, the share of samples beyond log 20 (the ratio
-guard's c = 20), and the action dimension. Writes ``inner.csv``, ``outer.csv`` and ``summary.json``.
+Per iteration, for the defaults' step, TRPO's and the structured model's (:func:`structured_step`, the
+step of docs/results/curvature-screen) from the same θ_old: the share of each step's second-order KL
+½ΔᵀFΔ that lies in the policy's log-std rows (the Fisher of a diagonal Gaussian has no mean–log-std
+block, so the shares add up), and the entropy after it. At TRPO's step (the natural gradient scaled to
+KL δ = 0.01, then TRPO's line search): the quantiles of |log r| over the batch, the share of samples
+beyond log 20 (the ratio guard's c = 20), and the action dimension. Writes ``inner.csv``, ``outer.csv``
+and ``summary.json``.
 """
 
 from __future__ import annotations
@@ -30,9 +34,10 @@ import pandas as pd
 import torch
 
 import qntrpo.algos.qntrpo as qntrpo_module
-from qntrpo.algos.qntrpo import QNTRPO
+from qntrpo.algos.qntrpo import QNTRPO, QNTRPOConfig, _backtrack_to_kl, _guard, _land, _stop_at_guard
 from qntrpo.algos.trpo import TRPOConfig, trpo_step
 from qntrpo.io import atomic_write_json, atomic_write_text
+from qntrpo.optim import SteihaugCG, StructuredModel, minimize_trust_region, trpo_scale
 
 RATIO_LIMIT = 20.0
 
@@ -43,6 +48,48 @@ def surrogate_hvp(problem: Any, theta: torch.Tensor, v: torch.Tensor) -> torch.T
     (grad,) = torch.autograd.grad(problem._loss(theta), theta, create_graph=True)
     (hv,) = torch.autograd.grad(grad @ v, theta)
     return hv.detach()
+
+
+def structured_step(problem: Any, cfg: QNTRPOConfig) -> tuple[torch.Tensor, float]:
+    """The structured step of docs/results/curvature-screen, as QNTRPO took it there (commit fcf9f36,
+    ``quadratic_model="structured"``, since retired): the trust-region loop with B = λF + S
+    (:class:`~qntrpo.optim.StructuredModel`, λ for the inner KL guard's bound) and Steihaug–Toint CG, the
+    defaults' inner KL guard and guard stop without the ratio guard, then the final KL check. Returns the
+    new θ and its KL."""
+    opts = cfg.qntrm_options()
+    theta0 = problem.theta_old
+    assert cfg.inner_kl_limit is not None
+    f0, g0 = problem.loss_and_grad(theta0)
+    fisher = problem.fisher_at(theta0)
+    scale, _ = trpo_scale(g0, lambda v: fisher(v) + opts.damping * v, cfg.inner_kl_limit, opts.cg_max_iter)
+    if not math.isfinite(scale):
+        return theta0, 0.0
+    guard = _guard(problem, cfg.inner_kl_limit, None)
+    model, subproblem = StructuredModel(scale), SteihaugCG(max_iter=opts.cg_max_iter, tol=opts.cg_tol)
+    stop = _stop_at_guard if cfg.guard_stop else None
+    result = minimize_trust_region(
+        problem.loss_and_grad, theta0, problem.fisher_at, model, subproblem, opts, stop, guard
+    )
+    theta, f = result.x, result.fun
+    if guard is not None and guard.refused is not None and result.status == "callback":
+        theta, f, _ = _land(problem, theta, f, guard)
+    kl = problem.kl(theta) if not torch.equal(theta, theta0) else 0.0
+    if cfg.final_kl_limit is not None and kl > cfg.final_kl_limit:
+        theta, f, kl, _ = _backtrack_to_kl(problem, theta0, theta - theta0, f0, cfg.final_kl_limit, kl)
+    return theta, kl
+
+
+def log_std_share(problem: Any, theta: torch.Tensor) -> float:
+    """The share of the step θ − θ_old's ½ΔᵀFΔ in the log-std rows (NaN for a policy without them)."""
+    rows = problem.flat.rows("log_std")
+    step = theta - problem.theta_old
+    if rows.numel() == 0 or not bool(step.any()):
+        return math.nan
+    fisher = problem.fisher_at(problem.theta_old)
+    on_std = torch.zeros_like(step)
+    on_std[rows] = step[rows]
+    whole = float(step @ fisher(step))
+    return float(on_std @ fisher(on_std)) / whole if whole > 0 else math.nan
 
 
 class Instrumented(QNTRPO):
@@ -107,6 +154,12 @@ class Instrumented(QNTRPO):
             if record.accepted:
                 x = trials[k + 1]
         trpo = trpo_step(twin, TRPOConfig().trpo_options())
+        cfg = self.config
+        structured, structured_kl = structured_step(twin, cfg)
+        shares = {
+            name: log_std_share(twin, step_theta)
+            for name, step_theta in (("qntrpo", step.theta), ("trpo", trpo.theta), ("structured", structured))
+        }
         log_ratio = twin.log_ratio(trpo.theta).abs().double()
         qs = torch.quantile(log_ratio, torch.tensor([0.5, 0.99, 0.999], dtype=torch.float64))
         self.outer.append(
@@ -122,6 +175,12 @@ class Instrumented(QNTRPO):
                 "trpo_abs_log_ratio_q999": float(qs[2]),
                 "trpo_abs_log_ratio_max": float(log_ratio.max()),
                 "trpo_share_beyond_ratio_limit": float((log_ratio > math.log(RATIO_LIMIT)).double().mean()),
+                "structured_kl": structured_kl,
+                **{f"{name}_log_std_share": share for name, share in shares.items()},
+                "entropy_before": twin.entropy(twin.theta_old),
+                "qntrpo_entropy_after": twin.entropy(step.theta),
+                "trpo_entropy_after": twin.entropy(trpo.theta),
+                "structured_entropy_after": twin.entropy(structured),
             }
         )
 
@@ -149,6 +208,16 @@ def summarise(inner: pd.DataFrame, outer: pd.DataFrame) -> dict[str, Any]:
         "median_trpo_abs_log_ratio_q99": float(outer["trpo_abs_log_ratio_q99"].median()),
         "median_trpo_abs_log_ratio_max": float(outer["trpo_abs_log_ratio_max"].median()),
         "share_trpo_steps_beyond_ratio_limit": float((outer["trpo_abs_log_ratio_max"] > math.log(RATIO_LIMIT)).mean()),
+        **{
+            f"median_{name}_log_std_share": float(outer[f"{name}_log_std_share"].median())
+            for name in ("qntrpo", "trpo", "structured")
+            if f"{name}_log_std_share" in outer
+        },
+        **{
+            f"mean_{name}_entropy_change": float((outer[f"{name}_entropy_after"] - outer["entropy_before"]).mean())
+            for name in ("qntrpo", "trpo", "structured")
+            if f"{name}_entropy_after" in outer
+        },
         "qntrpo_steps_ended_by": {
             k: int(v) for k, v in outer["qntrpo_reason"].fillna("").str.split(";").str[0].value_counts().items()
         },

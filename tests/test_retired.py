@@ -32,8 +32,9 @@ def test_no_retired_setting_is_an_option_any_more():
         {"entropy_drop_limit": 0.002},
         # the per-state guard was this run's only guard: without it, guard_stop would have none to stop at
         {"state_kl_limit": 0.2, "ratio_limit": None, "inner_kl_limit": None},
+        {"quadratic_model": "structured", "ratio_limit": None},  # the curvature screen's structured line
     ],
-    ids=["entropy-bound", "per-state-guard"],
+    ids=["entropy-bound", "per-state-guard", "structured-model"],
 )
 def test_a_run_trained_with_a_retired_setting_evaluates_and_reports_but_does_not_resume(tmp_path, capsys, retired):
     out = tmp_path / "run"

@@ -117,29 +117,3 @@ def test_the_loop_with_both_descends_a_function_that_curves_down_and_learns_its_
     later = res.history[n + 1 :]
     assert later and all(abs(r.nu - 1.0) < 1e-6 for r in later)  # n pairs of a quadratic: the model is f
     assert all(r.on_boundary for r in res.history)
-
-
-def test_qntrpo_with_the_structured_model_learns_cartpole_and_its_step_follows_the_curvature():
-    """The structured line through the engine: it solves CartPole-v1 in the defaults' budget, every step stays
-    within the inner KL guard's bound, and the subproblem's branches are counted in progress."""
-    import numpy as np
-
-    from qntrpo import QNTRPO
-
-    agent = QNTRPO("CartPole-v1", seed=0, quadratic_model="structured", ratio_limit=None)
-    rows = []
-    agent.learn(30_000, callback=rows.append)
-    returns = agent.evaluate(episodes=10)
-    agent.close()
-    assert np.mean(returns) >= 475.0
-    assert all(r["kl"] <= 0.01 * (1 + 1e-9) for r in rows)
-    branches = sum(r["steps_qn"] + r["steps_gd"] + r["steps_dogleg"] + r["steps_negative"] for r in rows)
-    assert branches == sum(r["inner_iterations"] for r in rows) > 0
-
-
-def test_the_structured_model_needs_the_kl_its_lambda_is_scaled_for():
-    from qntrpo import QNTRPO
-    from qntrpo.errors import ConfigError
-
-    with pytest.raises(ConfigError, match="inner_kl_limit is not set"):
-        QNTRPO("CartPole-v1", quadratic_model="structured", inner_kl_limit=None)

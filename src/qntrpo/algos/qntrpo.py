@@ -29,20 +29,7 @@ from typing import Any
 import torch
 
 from ..errors import ConfigError
-from ..optim import (
-    DOGLEG,
-    GD,
-    QN,
-    IterationRecord,
-    OptionError,
-    QNTRMOptions,
-    SteihaugCG,
-    StructuredModel,
-    minimize_qntrm,
-    minimize_trust_region,
-    trpo_scale,
-)
-from ..optim.structured import BOUNDARY, GRADIENT, INTERIOR, NEGATIVE
+from ..optim import DOGLEG, GD, QN, IterationRecord, OptionError, QNTRMOptions, minimize_qntrm
 from ..rl.agent import PolicyOptimizer
 from ..rl.config import CommonConfig, _meta, _solver_rules
 from ..rl.objective import SurrogateProblem
@@ -68,13 +55,11 @@ QNTRM_NAMES: dict[str, str] = {  # QNTRPOConfig field → QNTRMOptions field
     "cg_tol": "cg_tol",
 }
 INITIAL_HESSIANS: dict[str, str | float] = {"identity": 1.0, "fisher": "metric"}  # config value → QNTRMOptions value
-QUADRATIC_MODELS = ("bfgs", "structured")
 
 
 # The settings of QNTRPO's policy step besides the metric's damping and CG iterations (TRPO's own
 # ``cg_damping`` and ``cg_iterations``): what ``qntrpo.sb3.QNTRPO`` takes as keyword arguments.
 QNTRPO_STEP_GUARDS = (
-    "quadratic_model",
     "final_kl_limit",
     "inner_kl_limit",
     "ratio_limit",
@@ -155,15 +140,6 @@ class QNTRPOConfig(CommonConfig):
             "cg_tol",
         ),
     )
-    quadratic_model: str = field(
-        default="bfgs",
-        metadata=_meta(
-            "the inner loop's model and subproblem: bfgs (BFGS with the dogleg, the paper) or structured "
-            "(B = λF + S: the Fisher scaled by TRPO's λ for inner_kl_limit plus an SR1 correction that may "
-            "curve down, with Steihaug–Toint CG, which follows negative curvature to the boundary)",
-            choices=QUADRATIC_MODELS,
-        ),
-    )
     final_kl_limit: float | None = field(
         default=0.01,
         metadata=_meta(
@@ -208,12 +184,6 @@ class QNTRPOConfig(CommonConfig):
 
     def _check_relations(self) -> None:
         super()._check_relations()
-        if self.quadratic_model == "structured" and self.inner_kl_limit is None:
-            raise ConfigError(
-                "quadratic_model=structured scales the Fisher by TRPO's λ for the KL inner_kl_limit, and "
-                "inner_kl_limit is not set: set it (e.g. inner_kl_limit=0.01)",
-                ("quadratic_model", "inner_kl_limit"),
-            )
         if self.guard_stop and self.inner_kl_limit is None and self.ratio_limit is None:
             raise ConfigError(
                 "guard_stop ends the inner loop at a guard's boundary, and no guard is set: "
@@ -248,8 +218,8 @@ def _rename(message: str, names: dict[str, str]) -> str:
 class QNTRMDetails:
     """QNTRM's inner loop: iterations, accepted and rejected steps (of those, rejected by a guard), pairs the
     model took, inner steps along which f curved up (sᵀy > 0, the only ones an undamped BFGS can use), the
-    subproblem's branches (the model's own step, the gradient step, a step cut on the boundary between,
-    negative curvature followed to the boundary), the median ratio ν of actual to predicted change, the
+    dogleg's branches (the quasi-Newton step, the scaled gradient step, a step on the segment between),
+    the median ratio ν of actual to predicted change, the
     radius after the last iteration and the solver's status."""
 
     inner_iterations: int
@@ -261,7 +231,6 @@ class QNTRMDetails:
     steps_qn: int
     steps_gd: int
     steps_dogleg: int
-    steps_negative: int
     model_ratio: float
     final_radius: float
     solver_status: str
@@ -269,7 +238,7 @@ class QNTRMDetails:
     @classmethod
     def skipped(cls) -> QNTRMDetails:
         """The details of an iteration whose batch had nothing to step on: no inner iteration."""
-        return cls(0, 0, 0, 0, 0, 0, 0, 0, 0, 0, math.nan, math.nan, "skipped")
+        return cls(0, 0, 0, 0, 0, 0, 0, 0, 0, math.nan, math.nan, "skipped")
 
 
 def qntrpo_step(
@@ -280,7 +249,6 @@ def qntrpo_step(
     inner_kl_limit: float | None = None,
     ratio_limit: float | None = None,
     guard_stop: bool = False,
-    quadratic_model: str = "bfgs",
 ) -> PolicyStep:
     """QNTRPO's policy step: QNTRM with ``opts`` on ``problem`` from θ_old (the module docstring).
 
@@ -291,33 +259,12 @@ def qntrpo_step(
         inner_kl_limit: if set, the inner KL guard: no trial point further than this KL from θ_old.
         ratio_limit: if set (c > 1), the ratio guard: every sample's π_θ/π_old within [1/c, c].
         guard_stop: end the inner loop at the first trial point a guard refuses, landing on the boundary.
-        quadratic_model: ``"bfgs"`` (QNTRM: BFGS and the dogleg) or ``"structured"`` (the loop with
-            :class:`~qntrpo.optim.StructuredModel` B = λF + S, λ from TRPO's closed form for
-            ``inner_kl_limit``, and :class:`~qntrpo.optim.SteihaugCG`).
     """
     theta0 = problem.theta_old
     landing = ""
     guard = _guard(problem, inner_kl_limit, ratio_limit)
     stop = _stop_at_guard if guard_stop else None
-    extra_cg = 0
-    if quadratic_model == "structured":
-        assert inner_kl_limit is not None  # QNTRPOConfig requires it
-        f0, g0 = problem.loss_and_grad(theta0)
-        fisher = problem.fisher_at(theta0)
-        scale, extra_cg = (
-            trpo_scale(g0, lambda v: fisher(v) + opts.damping * v, inner_kl_limit, opts.cg_max_iter)
-            if _finite(f0) and bool(torch.isfinite(g0).all())
-            else (math.nan, 0)
-        )
-        if not _finite(scale):
-            details = QNTRMDetails.skipped()
-            return PolicyStep(theta0, -f0, -f0, 0.0, False, "no usable natural gradient at θ_old", extra_cg, details)
-        model, subproblem = StructuredModel(scale), SteihaugCG(max_iter=opts.cg_max_iter, tol=opts.cg_tol)
-        result = minimize_trust_region(
-            problem.loss_and_grad, theta0, problem.fisher_at, model, subproblem, opts, stop, guard
-        )
-    else:
-        result = minimize_qntrm(problem.loss_and_grad, theta0, problem.fisher_at, opts, stop, guard)
+    result = minimize_qntrm(problem.loss_and_grad, theta0, problem.fisher_at, opts, stop, guard)
     theta, f = result.x, result.fun
     f0 = result.history[0].f if result.history else result.fun
     if guard is not None and guard.refused is not None and result.status == "callback":
@@ -330,10 +277,9 @@ def qntrpo_step(
         inner_guarded=sum(r.reason in GUARDS for r in result.history),
         bfgs_updates=result.n_bfgs_updates,
         curvature_positive=sum(r.curvature > 0 for r in result.history),
-        steps_qn=kinds.get(QN, 0) + kinds.get(INTERIOR, 0),
-        steps_gd=kinds.get(GD, 0) + kinds.get(GRADIENT, 0),
-        steps_dogleg=kinds.get(DOGLEG, 0) + kinds.get(BOUNDARY, 0),
-        steps_negative=kinds.get(NEGATIVE, 0),
+        steps_qn=kinds.get(QN, 0),
+        steps_gd=kinds.get(GD, 0),
+        steps_dogleg=kinds.get(DOGLEG, 0),
         model_ratio=_median([r.nu for r in result.history if math.isfinite(r.nu)]),
         final_radius=result.radius,
         solver_status=result.status,
@@ -351,8 +297,7 @@ def qntrpo_step(
         theta, f, kl, fraction = _backtrack_to_kl(problem, theta0, theta - theta0, f0, final_kl_limit, kl)
         reasons.append(f"final KL check: step scaled by {fraction:.3g}")
     accepted = not torch.equal(theta, theta0)  # "whether the parameters moved": a landing alone counts
-    cg_iterations = result.n_cg_iterations + extra_cg
-    return PolicyStep(theta, -f0, -f, kl, accepted, "; ".join(reasons), cg_iterations, details)
+    return PolicyStep(theta, -f0, -f, kl, accepted, "; ".join(reasons), result.n_cg_iterations, details)
 
 
 def _median(values: list[float]) -> float:
@@ -471,21 +416,9 @@ ALGORITHM = Algorithm(
         Column("inner_guarded", "of which rejected by inner_kl_limit or ratio_limit"),
         Column("bfgs_updates", "inner iterations whose (s, y) pair entered the BFGS model"),
         Column("curvature_positive", "inner steps along which the surrogate curved up, sᵀy > 0"),
-        Column(
-            "steps_qn",
-            "inner steps that were the model's own minimiser (the full quasi-Newton step; Steihaug CG ending inside)",
-        ),
-        Column(
-            "steps_gd",
-            "inner steps along the gradient alone (the scaled gradient step; Steihaug cut on its first direction)",
-        ),
-        Column(
-            "steps_dogleg",
-            "inner steps cut on the boundary between (the dogleg segment; Steihaug cut on a later direction)",
-        ),
-        Column(
-            "steps_negative", "Steihaug CG steps that followed negative curvature to the boundary (structured model)"
-        ),
+        Column("steps_qn", "inner steps that were the full quasi-Newton step"),
+        Column("steps_gd", "inner steps that were the scaled gradient step"),
+        Column("steps_dogleg", "inner steps on the dogleg segment"),
         Column("model_ratio", "median ratio ν of actual to predicted change over the inner steps the ratio test saw"),
         Column("final_radius", "trust-region radius δ after the last inner iteration"),
         Column("solver_status", "why QNTRM stopped: max_iter, gtol or nonfinite_start"),

@@ -57,6 +57,9 @@ RETIRED: dict[str, Retired] = {
     ),
     "state_kl_limit": Retired(None, "docs/results/step-screen (the per-state KL guard: no gain)", "6f196ce"),
     "carry_radius": Retired(False, "docs/results/step-screen (the radius carried between steps: no gain)", "6f196ce"),
+    "quadratic_model": Retired(
+        "bfgs", "docs/results/curvature-screen (the structured model with Steihaug CG: behind TRPO)", "fcf9f36"
+    ),
 }
 
 
