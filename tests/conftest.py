@@ -12,6 +12,10 @@ import torch
 
 torch.set_num_threads(1)
 
+# Pickled env states are sealed with a key of the user's (qntrpo.io.seal_key): the tests, and the runs they
+# start, keep theirs in a directory of their own, not in the home directory.
+os.environ.setdefault("QNTRPO_SEAL_KEY", str(Path(tempfile.mkdtemp(prefix="qntrpo-seal-")) / "seal.key"))
+
 import qntrpo_test_envs  # noqa: E402, F401  (registers the test environments, after the thread setting)
 
 

@@ -208,3 +208,23 @@ def test_a_peer_run_whose_config_names_a_module_is_evaluated_only_when_named(pla
     assert main(["report", str(tmp_path / "sweep"), "--out", str(tmp_path / "report")]) == 2
     assert f"--env {env_id}" in capsys.readouterr().err and not marker.exists()
     assert len(evaluate_peer(run, 1, env=env_id)) == 1 and marker.exists()
+
+
+def test_the_seal_key_is_the_users_alone_and_a_shared_one_seals_nothing(tmp_path, monkeypatch):
+    """The key that seals pickled env states is made on first use, 32 random bytes readable by the user
+    alone; a seal verifies only its own bytes; a key file others may read (copied in, or loosened) is not
+    used, so nothing verifies and nothing is unpickled."""
+    import stat
+
+    import qntrpo.io as qio
+
+    key = tmp_path / "state" / "seal.key"
+    monkeypatch.setenv("QNTRPO_SEAL_KEY", str(key))
+    monkeypatch.setattr(qio, "_seal_key_cache", [])
+    made = qio.seal(b"env state")
+    assert made is not None and key.stat().st_size == 32 and stat.S_IMODE(key.stat().st_mode) == 0o600
+    assert qio.is_sealed(b"env state", made) and not qio.is_sealed(b"other state", made)
+    assert not qio.is_sealed(b"env state", None) and not qio.is_sealed("env state", made)
+    key.chmod(0o644)
+    monkeypatch.setattr(qio, "_seal_key_cache", [])
+    assert qio.seal_key() is None and not qio.is_sealed(b"env state", made)
