@@ -29,6 +29,7 @@ import copy
 import dataclasses
 import functools
 import importlib
+import inspect
 import io
 import pathlib
 import pickle
@@ -577,7 +578,9 @@ class QNTRPO(TRPO):
             raise ConfigError(f"qntrpo.sb3.QNTRPO: {exc}", exc.names) from None
         self.preset = preset
         self.qntrm_settings = {k: v for k, v in resolved.items() if k in QNTRPO_STEP_SETTINGS or k in RETIRED}
-        config = self._config(kwargs.get("cg_damping", 0.1), kwargs.get("cg_max_steps", 15))  # bad input first
+        trpo = inspect.signature(TRPO.__init__).parameters  # sb3-contrib's defaults, where the caller gives none
+        damping = kwargs.get("cg_damping", trpo["cg_damping"].default)
+        config = self._config(damping, kwargs.get("cg_max_steps", trpo["cg_max_steps"].default))  # bad input first
         self.qntrm_settings = {name: getattr(config, name) for name in QNTRPO_STEP_SETTINGS}  # every one, resolved
         if isinstance(env, str):  # a namespaced id (MinAtar/Breakout-v1) registers its package's envs first
             check_env_id(env)
