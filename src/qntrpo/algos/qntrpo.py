@@ -23,6 +23,7 @@ range rules from :class:`~qntrpo.optim.QNTRMOptions` through :data:`QNTRM_NAMES`
 from __future__ import annotations
 
 import math
+import statistics
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -270,6 +271,7 @@ def qntrpo_step(
     if guard is not None and guard.refused is not None and result.status == "callback":
         theta, f, landing = _land(problem, theta, f, guard)
     kinds = result.kind_counts()
+    ratios = [r.nu for r in result.history if math.isfinite(r.nu)]  # the steps the ratio test saw
     details = QNTRMDetails(
         inner_iterations=result.nit,
         inner_accepted=result.n_accepted,
@@ -280,7 +282,7 @@ def qntrpo_step(
         steps_qn=kinds.get(QN, 0),
         steps_gd=kinds.get(GD, 0),
         steps_dogleg=kinds.get(DOGLEG, 0),
-        model_ratio=_median([r.nu for r in result.history if math.isfinite(r.nu)]),
+        model_ratio=statistics.median(ratios) if ratios else math.nan,
         final_radius=result.radius,
         solver_status=result.status,
     )
@@ -298,15 +300,6 @@ def qntrpo_step(
         reasons.append(f"final KL check: step scaled by {fraction:.3g}")
     accepted = not torch.equal(theta, theta0)  # "whether the parameters moved": a landing alone counts
     return PolicyStep(theta, -f0, -f, kl, accepted, "; ".join(reasons), result.n_cg_iterations, details)
-
-
-def _median(values: list[float]) -> float:
-    """The median of ``values``, NaN for none."""
-    if not values:
-        return math.nan
-    ordered = sorted(values)
-    middle = len(ordered) // 2
-    return ordered[middle] if len(ordered) % 2 else 0.5 * (ordered[middle - 1] + ordered[middle])
 
 
 KL_GUARD, RATIO_GUARD = "inner KL guard", "inner ratio guard"

@@ -39,6 +39,7 @@ A new model (SR1, a structured λF + S) or subproblem (Steihaug–Toint CG) is o
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 from typing import Literal, Protocol
@@ -248,10 +249,7 @@ class TrustRegionResult:
 
     def kind_counts(self) -> dict[str, int]:
         """Iterations per subproblem branch."""
-        counts: dict[str, int] = {}
-        for r in self.history:
-            counts[r.kind] = counts.get(r.kind, 0) + 1
-        return counts
+        return dict(Counter(r.kind for r in self.history))
 
 
 class _CountingMetric:
