@@ -22,6 +22,7 @@ range rules from :class:`~qntrpo.optim.QNTRMOptions` through :data:`QNTRM_NAMES`
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import statistics
 from dataclasses import dataclass, field
@@ -37,6 +38,7 @@ from ..rl.objective import SurrogateProblem
 from ..rl.progress import Column
 from ..rl.steps import PolicyProblem, PolicyStep, _finite
 from .registry import Algorithm
+from .trpo import TRPOConfig, TRPOStepOptions, trpo_step
 
 QNTRM_NAMES: dict[str, str] = {  # QNTRPOConfig field → QNTRMOptions field
     "inner_iterations": "max_iter",
@@ -65,7 +67,9 @@ QNTRPO_STEP_GUARDS = (
     "inner_kl_limit",
     "ratio_limit",
     "guard_stop",
+    "trpo_candidate",
 )
+TRPO_CANDIDATES = ("none", "compare", "start")
 QNTRPO_STEP_SETTINGS = (
     *[name for name in QNTRM_NAMES if name not in ("cg_damping", "cg_iterations")],
     *QNTRPO_STEP_GUARDS,
@@ -175,13 +179,35 @@ class QNTRPOConfig(CommonConfig):
         ),
     )
 
+    trpo_candidate: str = field(
+        default="none",
+        metadata=_meta(
+            "TRPO's step from θ_old (the natural gradient scaled to final_kl_limit, TRPO's line search) beside "
+            "QNTRM's: none; compare (keep whichever gains more surrogate, so the step never gains less than "
+            "TRPO's, the trust region's Cauchy decrease); start (QNTRM starts from it)",
+            choices=TRPO_CANDIDATES,
+        ),
+    )
+
     @property
     def algo(self) -> str:
         return "qntrpo"
 
     def step_guards(self) -> dict[str, Any]:
         """The keyword arguments of :func:`~qntrpo.algos.qntrpo.qntrpo_step` besides QNTRM's options."""
-        return {name: getattr(self, name) for name in QNTRPO_STEP_GUARDS}
+        guards: dict[str, Any] = {name: getattr(self, name) for name in QNTRPO_STEP_GUARDS}
+        guards["trpo_candidate"] = self.trpo_candidate_options()
+        return guards
+
+    def trpo_candidate_options(self) -> tuple[str, TRPOStepOptions] | None:
+        """``trpo_candidate`` and TRPO's step options for it (TRPO's line search, this config's metric and
+        KL bound), or None."""
+        if self.trpo_candidate == "none":
+            return None
+        max_kl = self.final_kl_limit if self.final_kl_limit is not None else self.inner_kl_limit
+        assert max_kl is not None  # _check_relations
+        trpo = TRPOConfig(max_kl=max_kl, cg_damping=self.cg_damping, cg_iterations=self.cg_iterations)
+        return self.trpo_candidate, trpo.trpo_options()
 
     def _check_relations(self) -> None:
         super()._check_relations()
@@ -190,6 +216,12 @@ class QNTRPOConfig(CommonConfig):
                 "guard_stop ends the inner loop at a guard's boundary, and no guard is set: "
                 "set inner_kl_limit (e.g. 0.01) or ratio_limit, or set guard_stop=False",
                 ("guard_stop", "inner_kl_limit", "ratio_limit"),
+            )
+        if self.trpo_candidate != "none" and self.final_kl_limit is None and self.inner_kl_limit is None:
+            raise ConfigError(
+                f"trpo_candidate={self.trpo_candidate} takes TRPO's step to a KL bound, and none is set: set "
+                "final_kl_limit (e.g. 0.01) or set trpo_candidate=none",
+                ("trpo_candidate", "final_kl_limit"),
             )
         self.qntrm_options()
 
@@ -220,8 +252,8 @@ class QNTRMDetails:
     """QNTRM's inner loop: iterations, accepted and rejected steps (of those, rejected by a guard), pairs the
     model took, inner steps along which f curved up (sᵀy > 0, the only ones an undamped BFGS can use), the
     dogleg's branches (the quasi-Newton step, the scaled gradient step, a step on the segment between),
-    the median ratio ν of actual to predicted change, the
-    radius after the last iteration and the solver's status."""
+    whether the step is TRPO's or starts from it (``trpo_candidate``), the median ratio ν of actual to
+    predicted change, the radius after the last iteration and the solver's status."""
 
     inner_iterations: int
     inner_accepted: int
@@ -232,6 +264,7 @@ class QNTRMDetails:
     steps_qn: int
     steps_gd: int
     steps_dogleg: int
+    trpo_step_taken: int
     model_ratio: float
     final_radius: float
     solver_status: str
@@ -239,7 +272,7 @@ class QNTRMDetails:
     @classmethod
     def skipped(cls) -> QNTRMDetails:
         """The details of an iteration whose batch had nothing to step on: no inner iteration."""
-        return cls(0, 0, 0, 0, 0, 0, 0, 0, 0, math.nan, math.nan, "skipped")
+        return cls(0, 0, 0, 0, 0, 0, 0, 0, 0, 0, math.nan, math.nan, "skipped")
 
 
 def qntrpo_step(
@@ -250,6 +283,7 @@ def qntrpo_step(
     inner_kl_limit: float | None = None,
     ratio_limit: float | None = None,
     guard_stop: bool = False,
+    trpo_candidate: tuple[str, TRPOStepOptions] | None = None,
 ) -> PolicyStep:
     """QNTRPO's policy step: QNTRM with ``opts`` on ``problem`` from θ_old (the module docstring).
 
@@ -260,14 +294,27 @@ def qntrpo_step(
         inner_kl_limit: if set, the inner KL guard: no trial point further than this KL from θ_old.
         ratio_limit: if set (c > 1), the ratio guard: every sample's π_θ/π_old within [1/c, c].
         guard_stop: end the inner loop at the first trial point a guard refuses, landing on the boundary.
+        trpo_candidate: if set, ``(mode, options)``: TRPO's step with ``options`` from θ_old, and either
+            ``"compare"``, keep it where it gains more surrogate than QNTRM's step, or ``"start"``, start
+            QNTRM from it (the guards and the final check still measure from θ_old).
     """
     theta0 = problem.theta_old
     landing = ""
+    trpo: PolicyStep | None = None
+    start = theta0
+    if trpo_candidate is not None:
+        mode, trpo_opts = trpo_candidate
+        trpo = trpo_step(problem, trpo_opts)
+        if mode == "start" and trpo.accepted:
+            start = trpo.theta
     guard = _guard(problem, inner_kl_limit, ratio_limit)
     stop = _stop_at_guard if guard_stop else None
-    result = minimize_qntrm(problem.loss_and_grad, theta0, problem.fisher_at, opts, stop, guard)
+    result = minimize_qntrm(problem.loss_and_grad, start, problem.fisher_at, opts, stop, guard)
     theta, f = result.x, result.fun
-    f0 = result.history[0].f if result.history else result.fun
+    if start is not theta0:
+        f0 = -trpo.surrogate_before  # type: ignore[union-attr]
+    else:
+        f0 = result.history[0].f if result.history else result.fun
     if guard is not None and guard.refused is not None and result.status == "callback":
         theta, f, landing = _land(problem, theta, f, guard)
     kinds = result.kind_counts()
@@ -282,6 +329,7 @@ def qntrpo_step(
         steps_qn=kinds.get(QN, 0),
         steps_gd=kinds.get(GD, 0),
         steps_dogleg=kinds.get(DOGLEG, 0),
+        trpo_step_taken=int(start is not theta0),
         model_ratio=statistics.median(ratios) if ratios else math.nan,
         final_radius=result.radius,
         solver_status=result.status,
@@ -298,8 +346,15 @@ def qntrpo_step(
     elif final_kl_limit is not None and kl > final_kl_limit:
         theta, f, kl, fraction = _backtrack_to_kl(problem, theta0, theta - theta0, f0, final_kl_limit, kl)
         reasons.append(f"final KL check: step scaled by {fraction:.3g}")
+    cg_iterations = result.n_cg_iterations
+    if trpo is not None:
+        cg_iterations += trpo.cg_iterations
+        if trpo_candidate[0] == "compare" and trpo.accepted and trpo.surrogate_after > -f:  # type: ignore[index]
+            theta, f, kl = trpo.theta, -trpo.surrogate_after, trpo.kl
+            details = dataclasses.replace(details, trpo_step_taken=1)
+            reasons.append("TRPO's step gained more")
     accepted = not torch.equal(theta, theta0)  # "whether the parameters moved": a landing alone counts
-    return PolicyStep(theta, -f0, -f, kl, accepted, "; ".join(reasons), result.n_cg_iterations, details)
+    return PolicyStep(theta, -f0, -f, kl, accepted, "; ".join(reasons), cg_iterations, details)
 
 
 KL_GUARD, RATIO_GUARD = "inner KL guard", "inner ratio guard"
@@ -412,6 +467,7 @@ ALGORITHM = Algorithm(
         Column("steps_qn", "inner steps that were the full quasi-Newton step"),
         Column("steps_gd", "inner steps that were the scaled gradient step"),
         Column("steps_dogleg", "inner steps on the dogleg segment"),
+        Column("trpo_step_taken", "1 where the step is TRPO's (trpo_candidate=compare) or QNTRM started from it (start)"),
         Column("model_ratio", "median ratio ν of actual to predicted change over the inner steps the ratio test saw"),
         Column("final_radius", "trust-region radius δ after the last inner iteration"),
         Column("solver_status", "why QNTRM stopped: max_iter, gtol or nonfinite_start"),
