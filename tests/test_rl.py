@@ -363,6 +363,52 @@ def test_the_guard_stop_ends_the_inner_loop_on_the_kl_boundary_at_the_first_refu
     assert problem.loss(stopped.theta) < problem.loss(problem.theta_old)
 
 
+def test_trpos_candidate_step_is_kept_where_it_gains_more_and_starts_qntrm_otherwise():
+    problem = gaussian_problem(n=500)
+    opts = QNTRMOptions(initial_radius=0.05, max_radius=0.4)
+    trpo_opts = TRPOStepOptions(max_kl=0.01)
+    trpo = trpo_step(problem, trpo_opts)
+    assert trpo.accepted
+    # Held by a tight ratio guard, QNTRM gains less than TRPO's step: "compare" keeps TRPO's, exactly.
+    held = qntrpo_step(problem, opts, final_kl_limit=0.01, ratio_limit=1.05, guard_stop=True)
+    assert held.surrogate_after < trpo.surrogate_after and held.details.trpo_step_taken == 0
+    compared = qntrpo_step(
+        problem, opts, final_kl_limit=0.01, ratio_limit=1.05, guard_stop=True, trpo_candidate=("compare", trpo_opts)
+    )
+    torch.testing.assert_close(compared.theta, trpo.theta, rtol=0, atol=0)
+    assert compared.details.trpo_step_taken == 1 and "TRPO's step gained more" in compared.reason
+    assert compared.surrogate_after == trpo.surrogate_after and compared.kl == trpo.kl
+    assert compared.cg_iterations == held.cg_iterations + trpo.cg_iterations
+    # Free within the KL bound, QNTRM gains more: "compare" keeps QNTRM's step.
+    free = qntrpo_step(problem, opts, final_kl_limit=0.01, inner_kl_limit=0.01, guard_stop=True)
+    assert free.surrogate_after > trpo.surrogate_after
+    kept = qntrpo_step(
+        problem, opts, final_kl_limit=0.01, inner_kl_limit=0.01, guard_stop=True, trpo_candidate=("compare", trpo_opts)
+    )
+    torch.testing.assert_close(kept.theta, free.theta, rtol=0, atol=0)
+    assert kept.details.trpo_step_taken == 0
+    # "start": QNTRM goes on from TRPO's step, its guards still measured from θ_old.
+    started = qntrpo_step(
+        problem, opts, final_kl_limit=0.01, inner_kl_limit=0.01, guard_stop=True, trpo_candidate=("start", trpo_opts)
+    )
+    assert started.details.trpo_step_taken == 1 and "guard stop: the refused step landed" in started.reason
+    assert started.surrogate_before == trpo.surrogate_before
+    assert started.surrogate_after > trpo.surrogate_after and started.kl <= 0.01
+
+
+def test_trpo_candidate_needs_a_kl_bound_and_takes_the_configs_metric():
+    from qntrpo.algos.qntrpo import QNTRPOConfig
+    from qntrpo.errors import ConfigError
+
+    mode, options = QNTRPOConfig(trpo_candidate="compare", cg_iterations=7, final_kl_limit=0.02).trpo_candidate_options()
+    assert mode == "compare" and (options.max_kl, options.cg_iterations, options.cg_damping) == (0.02, 7, 0.1)
+    assert QNTRPOConfig().trpo_candidate_options() is None
+    with pytest.raises(ConfigError, match="trpo_candidate=start takes TRPO's step to a KL bound"):
+        QNTRPOConfig.from_dict(
+            {"trpo_candidate": "start", "final_kl_limit": None, "inner_kl_limit": None, "guard_stop": False}
+        )
+
+
 def test_a_cg_tolerance_stops_the_warm_started_inner_solves_early_with_nearly_the_same_step():
     from qntrpo.algos.qntrpo import QNTRPOConfig
 
