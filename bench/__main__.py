@@ -52,7 +52,7 @@ PARTS = ("solvers", "speedups", "envloop", "sampling", "peer", "defaults", "memo
 def machine() -> dict:
     import torch
 
-    from qntrpo.rl.agent import cpu_model, versions
+    from qntrpo.engine.agent import cpu_model, versions
 
     return {
         "cpu": cpu_model(),
@@ -156,8 +156,8 @@ def speedups(env_id: str, repeats: int) -> dict:
     from qntrpo import QNTRPO, TRPOConfig
     from qntrpo.algos.qntrpo import qntrpo_step
     from qntrpo.algos.trpo import trpo_step
-    from qntrpo.rl.objective import SurrogateProblem
-    from qntrpo.rl.presets import resolve
+    from qntrpo.engine.objective import SurrogateProblem
+    from qntrpo.settings.presets import resolve
 
     out: dict = {}
 
@@ -207,9 +207,9 @@ def env_loop(env_id: str, steps: int) -> dict:
     import gymnasium as gym
     from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
-    from qntrpo.rl.envs import inspect_env
-    from qntrpo.rl.normalizers import RunningMeanStd
-    from qntrpo.rl.sampler import EnvGroup
+    from qntrpo.policy.envs import inspect_env
+    from qntrpo.policy.normalizers import RunningMeanStd
+    from qntrpo.sampling.gymnasium_sampler import EnvGroup
 
     info = inspect_env(env_id)
     actions = np.random.default_rng(0).uniform(info.action_low, info.action_high, (steps, 8, info.act_dim))
@@ -242,10 +242,11 @@ def env_loop(env_id: str, steps: int) -> dict:
 
 def sampling_scaling(env_id: str, steps_per_env: int) -> dict:
     """Env steps per second of 1 worker (in process) and of 2 worker processes, same policy and seeds."""
-    from qntrpo.rl.envs import inspect_env
-    from qntrpo.rl.normalizers import RunningMeanStd
-    from qntrpo.rl.policies import GaussianPolicy
-    from qntrpo.rl.sampler import BehaviourPolicy, ParallelSampler, Sampler
+    from qntrpo.policy.behaviour import BehaviourPolicy
+    from qntrpo.policy.envs import inspect_env
+    from qntrpo.policy.normalizers import RunningMeanStd
+    from qntrpo.policy.policies import GaussianPolicy
+    from qntrpo.sampling.gymnasium_sampler import ParallelSampler, Sampler
 
     info = inspect_env(env_id)
     policy = BehaviourPolicy.from_module(GaussianPolicy(info.obs_dim, info.act_dim))
@@ -279,7 +280,7 @@ def peer(steps: int) -> dict:
             "sb3_trpo": [
                 sys.executable,
                 "-m",
-                "qntrpo.experiments.peer",
+                "qntrpo.integrations.peer",
                 "--env",
                 "Hopper-v5",
                 "--total-steps",
@@ -343,7 +344,7 @@ def defaults(env: str, steps: int, zoo_steps: int) -> dict:
         return [
             sys.executable,
             "-m",
-            "qntrpo.experiments.peer",
+            "qntrpo.integrations.peer",
             "--env",
             env,
             "--total-steps",

@@ -25,11 +25,11 @@ from pathlib import Path
 import torch
 
 from qntrpo import TRPO
-from qntrpo.rl.advantages import gae
-from qntrpo.rl.agent import machine as cpu_machine
-from qntrpo.rl.critic import AdamFit, LBFGSFit, ValueFit, _mse
-from qntrpo.rl.policies import DTYPE
-from qntrpo.rl.sampler import BehaviourPolicy
+from qntrpo.engine.advantages import gae
+from qntrpo.engine.agent import machine as cpu_machine
+from qntrpo.engine.critic import AdamFit, LBFGSFit, ValueFit, _mse
+from qntrpo.policy.behaviour import BehaviourPolicy
+from qntrpo.policy.policies import DTYPE
 
 RESULTS = Path(__file__).parent / "results"
 WARMUP_ITERATIONS = 3
@@ -52,7 +52,7 @@ def batch_of(env_id: str) -> tuple[torch.nn.Module, torch.Tensor, torch.Tensor]:
 
 
 class CompiledAdamFit:
-    """The defaults' Adam fit (:class:`~qntrpo.rl.critic.AdamFit`: the same epochs, minibatches, shuffling and
+    """The defaults' Adam fit (:class:`~qntrpo.engine.critic.AdamFit`: the same epochs, minibatches, shuffling and
     update) with its step as one function, ``torch.compile``d: the loss's gradient by ``torch.func`` and
     PyTorch's Adam update (ε = 1e-5) on the parameters as plain tensors, so that the per-minibatch dispatch
     of the module, autograd and the optimiser is compiled away. Its first fit includes the compilation."""

@@ -24,7 +24,7 @@ from pathlib import Path
 import torch
 
 from qntrpo.algos import ALGORITHMS
-from qntrpo.rl.agent import machine
+from qntrpo.engine.agent import machine
 
 
 def measure(env: str, algo: str, thread: bool, iterations: int) -> dict[str, float]:

@@ -45,7 +45,7 @@ def fingerprint(algo: str, preset: str | None) -> dict[str, str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from qntrpo.rl.agent import machine
+    from qntrpo.engine.agent import machine
 
     parser = argparse.ArgumentParser(prog="python -m bench.fingerprint", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", required=True, help="the JSON file to write")

@@ -3,18 +3,19 @@
     python -m bench.images [--env MinAtar/Breakout-v1] [--iterations 5] [--repeats 2] [--lines L1,L2,...]
                            [--name images]
 
-Five lines (``--lines`` chooses among them), each with its convolutional policy (16 3×3 filters, then two
-tanh layers of 64, an encoder each for the actor and the critic) and the library's defaults (2 envs × 1024
-steps, 20 critic epochs of minibatch 128, the KL at 0.01): our QNTRPO and TRPO (the engine, sampling in its
-own process, the critic fit after the policy step, so that every line has one core), sb3-contrib's TRPO and
-``qntrpo.sb3.QNTRPO`` with ``CnnPolicy`` and :func:`qntrpo.sb3.image_policy_kwargs`; and our QNTRPO
-with its Fisher products' J·v traced once per point (``torch.func.linearize``, so that each product runs the
-tangent pass alone; the steps are the same bit for bit) instead of the library's ``torch.func.jvp``, which
-runs the network afresh beside it: the speed-up that tracing buys, and the memory it costs. Each measurement
-is a fresh process that builds the line, trains one warm-up iteration, then ``--iterations`` iterations
-timed; the lines alternate, ``--repeats`` times. Memory is the process's resident set: after the warm-up,
-and its peak over the timed iterations (``VmHWM``, reset after the warm-up), so the second minus the first
-is what the iterations add. One torch thread.
+Five lines (``--lines`` chooses among them), each with its convolutional policy (16 3×3 filters, then two tanh
+layers of 64, an encoder each for the actor and the critic) and the library's defaults (2 envs × 1024 steps,
+20 critic epochs of minibatch 128, the KL at 0.01): our QNTRPO and TRPO (the engine, sampling in its own
+process, the critic fit after the policy step, so that every line has one core), sb3-contrib's TRPO and
+``qntrpo.integrations.sb3.QNTRPO`` (the line ``qntrpo.sb3.QNTRPO``) with ``CnnPolicy`` and
+:func:`qntrpo.integrations.sb3.image_policy_kwargs`; and our QNTRPO with its Fisher products' J·v traced once
+per point (``torch.func.linearize``, so that each product runs the tangent pass alone; the steps are the same
+bit for bit) instead of the library's ``torch.func.jvp``, which runs the network afresh beside it: the
+speed-up that tracing buys, and the memory it costs. Each measurement is a fresh process that builds the line,
+trains one warm-up iteration, then ``--iterations`` iterations timed; the lines alternate, ``--repeats``
+times. Memory is the process's resident set: after the warm-up, and its peak over the timed iterations
+(``VmHWM``, reset after the warm-up), so the second minus the first is what the iterations add. One torch
+thread.
 
 Writes ``bench/results/NAME.{json,md}``.
 """
@@ -36,7 +37,7 @@ from typing import TYPE_CHECKING
 import torch
 
 if TYPE_CHECKING:
-    from qntrpo.rl.objective import SurrogateProblem
+    from qntrpo.engine.objective import SurrogateProblem
 
 LINES = ("qntrpo", "trpo", "sb3-contrib TRPO", "qntrpo.sb3.QNTRPO", "qntrpo (J·v traced)")
 
@@ -81,7 +82,7 @@ def measure(line: str, env_id: str, iterations: int) -> dict[str, float]:
     torch.set_num_threads(1)
     if line in ("qntrpo", "trpo", "qntrpo (J·v traced)"):
         from qntrpo.algos import ALGORITHMS
-        from qntrpo.rl.objective import SurrogateProblem
+        from qntrpo.engine.objective import SurrogateProblem
 
         if line == "qntrpo (J·v traced)":
             SurrogateProblem.fisher_autodiff = _traced_fisher
@@ -100,7 +101,7 @@ def measure(line: str, env_id: str, iterations: int) -> dict[str, float]:
         from stable_baselines3.common.env_util import make_vec_env
         from stable_baselines3.common.vec_env import VecNormalize
 
-        from qntrpo.experiments.peer import peer_class, policy_for, zoo_hyperparameters
+        from qntrpo.integrations.peer import peer_class, policy_for, zoo_hyperparameters
 
         policy, kwargs, normalized = policy_for(env_id)
         params = zoo_hyperparameters(env_id)
@@ -142,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.line is not None:
         print(json.dumps(measure(args.line, args.env, args.iterations)))
         return 0
-    from qntrpo.rl.agent import machine
+    from qntrpo.engine.agent import machine
 
     chosen = [line for line in LINES if line in args.lines.split(",")]
     if "trpo" not in chosen or len(chosen) != len(args.lines.split(",")):

@@ -27,7 +27,7 @@ import torch
 
 from qntrpo.algos import ALGORITHMS
 from qntrpo.algos.qntrpo import qntrpo_step
-from qntrpo.rl.agent import machine
+from qntrpo.engine.agent import machine
 
 
 def main(argv: list[str] | None = None) -> int:

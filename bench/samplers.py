@@ -32,13 +32,14 @@ from pathlib import Path
 
 import torch
 
-from qntrpo.rl.agent import machine as cpu_machine
-from qntrpo.rl.envpool_sampler import EnvPoolSampler
-from qntrpo.rl.envs import inspect_env
-from qntrpo.rl.normalizers import RunningMeanStd
-from qntrpo.rl.policies import GaussianPolicy
-from qntrpo.rl.ray_sampler import RaySampler
-from qntrpo.rl.sampler import BehaviourPolicy, ParallelSampler
+from qntrpo.engine.agent import machine as cpu_machine
+from qntrpo.policy.behaviour import BehaviourPolicy
+from qntrpo.policy.envs import inspect_env
+from qntrpo.policy.normalizers import RunningMeanStd
+from qntrpo.policy.policies import GaussianPolicy
+from qntrpo.sampling.envpool_sampler import EnvPoolSampler
+from qntrpo.sampling.gymnasium_sampler import ParallelSampler
+from qntrpo.sampling.ray_sampler import RaySampler
 
 RESULTS = Path(__file__).parent / "results"
 WORKERS = 2

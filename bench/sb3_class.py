@@ -1,11 +1,12 @@
-"""``qntrpo.sb3.QNTRPO`` against sb3-contrib's TRPO, whole runs side by side in one process.
+"""``qntrpo.integrations.sb3.QNTRPO`` (the line ``qntrpo.sb3.QNTRPO``) against sb3-contrib's TRPO, whole runs
+side by side in one process.
 
     python -m bench.sb3_class [--env Hopper-v5] [--iterations 10] [--repeats 3]
 
-Both with rl-baselines3-zoo's MuJoCo settings (``qntrpo.experiments.peer.zoo_hyperparameters``: 2 envs ×
+Both with rl-baselines3-zoo's MuJoCo settings (``qntrpo.integrations.peer.zoo_hyperparameters``: 2 envs ×
 1024 steps, VecNormalize, 20 critic epochs of minibatch 128, CG 25 with damping 0.1), the SB3 class with
 the library's default step. A third line is the SB3 class with its Fisher products by double
-back-propagation, as before the analytic product of :func:`qntrpo.rl.fisher.mlp_fisher`, to measure what
+back-propagation, as before the analytic product of :func:`qntrpo.policy.fisher.mlp_fisher`, to measure what
 that product saves. Each line trains one warm-up iteration, then ``--iterations`` iterations timed, the
 lines alternating, ``--repeats`` times; the time of ``train()`` (policy step and critic epochs) is taken
 apart from the whole ``learn``. One torch thread, as the sweep's runs have.
@@ -30,7 +31,7 @@ LINES = ("sb3-contrib TRPO", "qntrpo.sb3.QNTRPO", "qntrpo.sb3.QNTRPO, back-propa
 
 @contextmanager
 def _fisher_by_back_propagation(on: bool):
-    import qntrpo.sb3 as module
+    import qntrpo.integrations.sb3 as module
 
     analytic = module._mlp_layout
     if on:
@@ -46,8 +47,8 @@ def measure(line: str, env_id: str, iterations: int) -> dict[str, float]:
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from qntrpo.experiments.peer import zoo_hyperparameters
-    from qntrpo.sb3 import QNTRPO
+    from qntrpo.integrations.peer import zoo_hyperparameters
+    from qntrpo.integrations.sb3 import QNTRPO
 
     params = zoo_hyperparameters(env_id)
     n_envs = params.pop("n_envs")
@@ -81,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--out", type=Path, default=Path("bench/results"))
     args = parser.parse_args(argv)
-    from qntrpo.rl.agent import machine
+    from qntrpo.engine.agent import machine
 
     torch.set_num_threads(1)
     runs: dict[str, list[dict[str, float]]] = {line: [] for line in LINES}

@@ -1,3 +1,4 @@
+# Trains only at an older qntrpo, its options retired: surrogate_clip (qntrpo at commit 2b650ba trains qntrpo-clip0.2). This qntrpo reports and evaluates its runs.
 # QNTRPO with the clipped surrogate (surrogate_clip, docs/design.md) against experiments/1m.yaml's QNTRPO
 # on the tasks where the latter plateaus: every other setting as in experiments/1m.yaml (final KL check 0.05).
 # Reproduce: qntrpo sweep experiments/ablation-clip-1m.yaml --out runs/ablation-clip-1m --report docs/results/ablation-clip-1m

@@ -1,3 +1,4 @@
+# Trains only at an older qntrpo, its options retired: entropy_drop_limit (qntrpo at commit 2b650ba trains qntrpo-zoo-entropy). This qntrpo reports and evaluates its runs (docs/results/entropy-bound-1m/runs.tar.gz).
 # The entropy bound against the collapse the inner KL guard leaves (docs/design.md): QNTRPO of the headline
 # (experiments/headline.yaml: zoo engine, δ̄ 0.4, K 10, final check and inner KL guard at the zoo's target
 # KL) with each policy step lowering the entropy by at most X nats per action dimension. X is about TRPO's

@@ -1,3 +1,4 @@
+# Trains only at an older qntrpo, its options retired: surrogate_clip (qntrpo at commit 2b650ba trains qntrpo-zoo-clip). This qntrpo reports and evaluates its runs (docs/results/guard-screen/runs.tar.gz).
 # Second screen of the fair test: the remedies for inner steps that fit the surrogate on a few samples
 # (docs/design.md), on the engine and at the grid point of the first screen (experiments/fair-screen.yaml:
 # the zoo preset, δ̄ 0.4, K 10, the final KL check at sb3-contrib's target 0.01 per action dimension):

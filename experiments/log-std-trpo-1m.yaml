@@ -1,3 +1,4 @@
+# Trains only at an older qntrpo, its options retired: log_std_step (qntrpo at commit 2b650ba trains qntrpo-zoo-stdtrpo). This qntrpo reports and evaluates its runs (docs/results/log-std-trpo-1m/runs.tar.gz).
 # QNTRPO with the log-std moved by TRPO's step (--log-std-step trpo) against the narrowing of its inner
 # steps (docs/design.md): QNTRPO of the headline (experiments/headline.yaml: zoo engine, δ̄ 0.4, K 10, final
 # check and inner KL guard at the zoo's target KL) whose log-std takes its part of TRPO's step at θ_old (to

@@ -1,5 +1,5 @@
 # Images: QNTRPO on MinAtar (10×10 multi-channel images) with its convolutional policy, beside our TRPO and
-# sb3-contrib's TRPO with CnnPolicy and the same encoder (qntrpo.sb3.image_policy_kwargs: 16 3×3 filters,
+# sb3-contrib's TRPO with CnnPolicy and the same encoder (qntrpo.integrations.sb3.image_policy_kwargs: 16 3×3 filters,
 # then two tanh layers of 64, an encoder each for the actor and the critic); the library's defaults for
 # every line (2 envs × 1024 steps, the critic's 20 Adam epochs, the KL at 0.01, the pixels scaled, the
 # rewards normalised), the same final evaluation (10 deterministic episodes) and AUC. Run once with the

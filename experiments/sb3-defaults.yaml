@@ -1,8 +1,8 @@
-# qntrpo.sb3.QNTRPO at the library's defaults beside the engine's QNTRPO at the same defaults, with
+# qntrpo.integrations.sb3.QNTRPO at the library's defaults beside the engine's QNTRPO at the same defaults, with
 # sb3-contrib's TRPO as the reference: does the SB3 class learn as the engine does? Both QNTRPO lines take
 # their step from QNTRPOConfig(): δ̄ 0.4, K 10, Powell's damped update, the scaled initial Hessian, the
 # inner KL guard and the final KL check at 0.01, the ratio guard at 20 with the guard stop; the class
-# takes them by itself (qntrpo.sb3.QNTRPO("MlpPolicy", env)), and so does the sb3-qntrpo peer without a
+# takes them by itself (qntrpo.integrations.sb3.QNTRPO("MlpPolicy", env)), and so does the sb3-qntrpo peer without a
 # preset. The class's observation statistics then learned at every step, VecNormalize's own timing; it has
 # since learned them once per rollout by default (experiments/sb3-rollout-norm.yaml), so the line names
 # obs_norm_update: step. The zoo's HalfCheetah target KL of 0.04 goes to every line, as in experiments/benchmark.yaml.

@@ -3,7 +3,7 @@
 # difference a line-by-line reading found is when the observation statistics learn: VecNormalize updates
 # them at every step, the engine once per batch, after normalising the batch by the statistics from
 # before it. This check runs the class with VecNormalize's statistics learning once per rollout
-# (obs_norm_update: rollout, qntrpo.sb3.RolloutMeanStd; since these ran, the class's default) beside the
+# (obs_norm_update: rollout, qntrpo.integrations.sb3.RolloutMeanStd; since these ran, the class's default) beside the
 # class as it was (obs_norm_update: step) and the engine, on the
 # three tasks of experiments/sb3-defaults.yaml, 1M steps, seeds 0-2; HalfCheetah's target KL of 0.04 goes
 # to every line, as there.

@@ -1,4 +1,4 @@
-# sb3-contrib's TRPO against qntrpo.sb3.QNTRPO, both in Stable-Baselines3 with the rl-zoo MuJoCo settings:
+# sb3-contrib's TRPO against qntrpo.integrations.sb3.QNTRPO, both in Stable-Baselines3 with the rl-zoo MuJoCo settings:
 # the cleanest comparison there is, the policy step the only difference, in the peer's own code.
 # QNTRPO's step is the headline's (experiments/headline.yaml): δ̄ 0.4, K 10, the inner KL guard and the
 # final KL check at the zoo's target KL (0.01, HalfCheetah 0.04; per action dimension, as sb3-contrib

@@ -1,3 +1,4 @@
+# Trains only at an older qntrpo, its options retired: ratio_quantile (qntrpo at commit 6f196ce trains qntrpo-quantile99). This qntrpo reports and evaluates its runs (docs/results/step-confirm-1m/runs.tar.gz).
 # Confirmation at 1M steps, 5 seeds, of the step screen's lead (experiments/step-screen.yaml,
 # docs/results/step-screen): the ratio guard on the 99th percentile of |log π/π_old| instead of its largest
 # value (qntrpo-quantile99). It is compared with the library's defaults, whose runs are the headline's

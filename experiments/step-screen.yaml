@@ -1,3 +1,4 @@
+# Trains only at an older qntrpo, its options retired: ratio_quantile (qntrpo at commit 6f196ce trains qntrpo-quantile99); state_kl_limit (qntrpo at commit 6f196ce trains qntrpo-statekl0.2); carry_radius (qntrpo at commit 6f196ce trains qntrpo-carry). This qntrpo reports and evaluates its runs (docs/results/step-screen/runs.tar.gz).
 # Screen of QNTRPO steps that bound each sample or state without stopping the whole step, and of a
 # trust-region radius carried between policy steps. These are the levers of the benchmark issue's first
 # part, on the three development tasks, 300k steps, seeds 0-1. The settings of the benchmark are chosen

@@ -36,6 +36,23 @@ def float64():
 
 
 @pytest.fixture
+def research():
+    """A script of ``research/`` (a one-off study, outside the package, run as ``python research/NAME.py``) as
+    a module: ``research("ratios")``."""
+    import importlib.util
+
+    def load(name):
+        path = Path(__file__).parents[1] / "research" / f"{name}.py"
+        spec = importlib.util.spec_from_file_location(f"research.{name}", path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = module
+        spec.loader.exec_module(module)
+        return module
+
+    return load
+
+
+@pytest.fixture
 def cli(capsys):
     """``qntrpo ARGS`` in this process: its exit status and its stderr (a :class:`hostile.Result`)."""
     from hostile import Result

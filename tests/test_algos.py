@@ -10,9 +10,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from qntrpo.algos import REGISTRY
+from qntrpo.algos import ALGORITHMS, REGISTRY
 from qntrpo.cli import build_parser, main
-from qntrpo.rl.progress import column_names
+from qntrpo.engine.progress import column_names
 
 QNTRPO_BIN = str(Path(sys.executable).parent / "qntrpo")
 SRC = Path(__file__).parents[1] / "src" / "qntrpo"
@@ -32,7 +32,7 @@ def test_every_algorithm_trains_through_the_command_line_and_writes_its_columns(
     out = tmp_path / name
     args = ["train", "--env", "CartPole-v1", "--algo", name, "--total-steps", "256", "--batch-size", "128"]
     assert main([*args, "--n-envs", "2", "--out", str(out), "--no-progress"]) == 0
-    assert list(pd.read_csv(out / "progress.csv").columns) == column_names(name)
+    assert list(pd.read_csv(out / "progress.csv").columns) == column_names(ALGORITHMS[name].details_class)
     assert main(["evaluate", str(out), "--episodes", "1"]) == 0
     assert main(["plot", str(out), "--out", str(tmp_path / f"{name}.png")]) == 0
     train = next(a for a in build_parser()._subparsers._group_actions[0].choices.values() if a.prog.endswith("train"))

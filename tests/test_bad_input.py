@@ -14,8 +14,8 @@ from qntrpo.algos.qntrpo import QNTRPOConfig
 from qntrpo.algos.trpo import TRPOConfig
 from qntrpo.cli import main
 from qntrpo.errors import CheckpointError, ConfigError, flag
-from qntrpo.experiments.spec import load_spec
-from qntrpo.rl.config import CommonConfig, parse_int
+from qntrpo.settings.config import CommonConfig, parse_int
+from qntrpo.sweeps.spec import load_spec
 from qntrpo_test_envs import UNSUPPORTED
 
 HYPER = {f.name: (f, cls) for cls in (TRPOConfig, QNTRPOConfig) for f in fields(cls)}

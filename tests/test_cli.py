@@ -231,10 +231,11 @@ def test_missing_and_corrupt_checkpoints_are_refused(tmp_path, capsys):
     assert code == 2 and "corrupt" in err and len(err.strip().splitlines()) == 1
 
 
-def test_readme_lists_the_progress_columns_and_a_run_writes_exactly_them(tmp_path):
-    from qntrpo.rl.progress import column_names, markdown_table
+def test_the_usage_guide_lists_the_progress_columns_and_a_run_writes_exactly_them(tmp_path):
+    from qntrpo.algos import ALGORITHMS, markdown_table
+    from qntrpo.engine.progress import column_names
 
-    assert markdown_table() in (Path(__file__).parents[1] / "README.md").read_text()
+    assert markdown_table() in (Path(__file__).parents[1] / "docs" / "usage.md").read_text()
     for algo in ("trpo", "qntrpo"):
         out = tmp_path / algo
         res = qntrpo(
@@ -254,7 +255,7 @@ def test_readme_lists_the_progress_columns_and_a_run_writes_exactly_them(tmp_pat
             "--no-progress",
         )
         assert res.returncode == 0, res.stderr
-        assert list(pd.read_csv(out / "progress.csv").columns) == column_names(algo)
+        assert list(pd.read_csv(out / "progress.csv").columns) == column_names(ALGORITHMS[algo].details_class)
 
 
 def test_train_without_algo_trains_qntrpo(tmp_path, capsys):

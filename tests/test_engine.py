@@ -12,13 +12,13 @@ import torch
 
 from qntrpo import QNTRPO, TRPO, QNTRPOConfig
 from qntrpo.cli import main
+from qntrpo.engine.critic import AdamFit, LBFGSFit
 from qntrpo.errors import ConfigError
 from qntrpo.io import load_checkpoint, save_checkpoint
-from qntrpo.rl.critic import AdamFit, LBFGSFit
-from qntrpo.rl.normalizers import ReturnNormalizer
-from qntrpo.rl.policies import ValueFunction
-from qntrpo.rl.presets import PRESETS, resolve
+from qntrpo.policy.normalizers import ReturnNormalizer
+from qntrpo.policy.policies import ValueFunction
 from qntrpo.run import changed_hyperparameters
+from qntrpo.settings.presets import PRESETS, resolve
 
 QNTRPO_BIN = str(Path(sys.executable).parent / "qntrpo")
 
@@ -254,7 +254,7 @@ def test_kl_per_action_dimension_is_what_sb3_contrib_bounds_and_its_step_is_sb3s
     from stable_baselines3.common.distributions import DiagGaussianDistribution, kl_divergence
 
     from qntrpo.algos.trpo import TRPOStepOptions, trpo_step
-    from qntrpo.rl.objective import SurrogateProblem
+    from qntrpo.engine.objective import SurrogateProblem
     from test_rl import gaussian_problem
 
     joint = gaussian_problem(n=400)
@@ -296,8 +296,8 @@ def test_the_zoo_preset_and_the_sb3_peer_take_rl_zoos_own_per_task_exceptions_fo
     import rl_zoo3
     import yaml
 
-    from qntrpo.experiments.peer import zoo_hyperparameters
-    from qntrpo.rl.presets import PRESETS
+    from qntrpo.integrations.peer import zoo_hyperparameters
+    from qntrpo.settings.presets import PRESETS
 
     with open(os.path.join(os.path.dirname(rl_zoo3.__file__), "hyperparams", "trpo.yml")) as f:
         zoo = yaml.safe_load(f)

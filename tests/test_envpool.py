@@ -7,16 +7,16 @@ import torch
 
 from qntrpo import QNTRPO
 from qntrpo.errors import ConfigError
-from qntrpo.rl.envs import inspect_env
-from qntrpo.rl.normalizers import RunningMeanStd
-from qntrpo.rl.policies import GaussianPolicy
-from qntrpo.rl.sampler import BehaviourPolicy
+from qntrpo.policy.behaviour import BehaviourPolicy
+from qntrpo.policy.envs import inspect_env
+from qntrpo.policy.normalizers import RunningMeanStd
+from qntrpo.policy.policies import GaussianPolicy
 
 pytest.importorskip("envpool")
 
 
 def sampler_and_policy(env_id, n_envs):
-    from qntrpo.rl.envpool_sampler import EnvPoolSampler
+    from qntrpo.sampling.envpool_sampler import EnvPoolSampler
 
     info = inspect_env(env_id)
     torch.manual_seed(0)
@@ -57,9 +57,9 @@ def test_envpools_in_sampling_workers_step_the_envs_as_one_pool_does():
     transitions, episode ends included."""
     from functools import partial
 
-    from qntrpo.rl.backends import Placement
-    from qntrpo.rl.envpool_sampler import EnvPoolSampler
-    from qntrpo.rl.sampler import ParallelSampler
+    from qntrpo.sampling.base import Placement
+    from qntrpo.sampling.envpool_sampler import EnvPoolSampler
+    from qntrpo.sampling.gymnasium_sampler import ParallelSampler
 
     info = inspect_env("Hopper-v5")
     group = partial(EnvPoolSampler, "Hopper-v5", 4, 0, 1, info.action_low, info.action_high)

@@ -444,7 +444,7 @@ def test_a_member_larger_than_its_manifest_says_is_refused_unread_and_a_large_on
     script = textwrap.dedent(
         """
         import contextlib, io, json, resource, sys
-        import qntrpo.experiments.archive
+        import qntrpo.sweeps.archive
         from qntrpo.cli import main
 
         results = []
@@ -519,7 +519,7 @@ def test_an_unpacked_peer_run_is_reported_from_its_json_but_never_unpickled(tmp_
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and "came from an archive" in lines[0] and "pickles" in lines[0], lines
     # Resuming it (a sweep with a larger budget runs exactly this) is refused the same way, before any work.
-    cmd = [sys.executable, "-m", "qntrpo.experiments.peer", "--algo", "sb3-trpo", "--env", "CartPole-v1"]
+    cmd = [sys.executable, "-m", "qntrpo.integrations.peer", "--algo", "sb3-trpo", "--env", "CartPole-v1"]
     cmd += ["--total-steps", "8192", "--out", str(unpacked), "--resume"]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     lines = res.stderr.strip().splitlines()
@@ -612,7 +612,7 @@ def test_a_spec_whose_names_are_paths_or_whose_keys_are_given_twice_is_refused_i
 
 
 def test_a_key_merged_from_an_anchor_and_overridden_next_to_it_is_no_duplicate(tmp_path):
-    from qntrpo.experiments.spec import load_spec
+    from qntrpo.sweeps.spec import load_spec
 
     spec = load_spec(
         _spec(
@@ -824,7 +824,7 @@ def test_a_path_in_an_archived_spec_is_set_to_null_so_that_its_sweep_writes_only
     """A spec's ``tensorboard`` is resolved from wherever the sweep starts, so the archive's could put event
     files anywhere: unpack sets it to null (the rest of the spec as it was), and a sweep of the unpacked
     spec, started two levels down, writes nothing outside its out."""
-    from qntrpo.experiments.spec import load_spec
+    from qntrpo.sweeps.spec import load_spec
 
     manifest, members = _spec_now(text)(copy.deepcopy(packed.manifest), list(packed.members))
     out = tmp_path / "out"

@@ -14,9 +14,9 @@ import torch
 from qntrpo import TRPO
 from qntrpo.cli import main
 from qntrpo.errors import ConfigError
-from qntrpo.rl.envs import cnn_sizes, footprint, image_chw
-from qntrpo.rl.policies import cnn
-from qntrpo.rl.spaces import ObservationLayout
+from qntrpo.policy.envs import cnn_sizes, footprint, image_chw
+from qntrpo.policy.policies import cnn
+from qntrpo.policy.spaces import ObservationLayout
 
 QNTRPO_BIN = str(Path(sys.executable).parent / "qntrpo")
 TEST_ENV_PATH = {"PYTHONPATH": str(Path(__file__).parent)}

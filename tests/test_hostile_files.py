@@ -101,7 +101,7 @@ def test_an_env_id_naming_venv_main_never_turns_a_run_into_a_virtual_environment
 
 
 def _sb3_zip(path):
-    from qntrpo.sb3 import QNTRPO
+    from qntrpo.integrations.sb3 import QNTRPO
 
     model = QNTRPO("MlpPolicy", "CartPole-v1", n_steps=64, batch_size=64, seed=0, device="cpu")
     model.learn(64)
@@ -125,7 +125,7 @@ def _with_data(source, path, **entries):
 
 def test_an_sb3_zip_it_saved_loads_untrusted_and_one_with_a_pickled_payload_only_trusted(tmp_path):
     pytest.importorskip("sb3_contrib")
-    from qntrpo.sb3 import QNTRPO
+    from qntrpo.integrations.sb3 import QNTRPO
 
     model = _sb3_zip(tmp_path / "model.zip")
     loaded = QNTRPO.load(tmp_path / "model", device="cpu")  # SB3's own rule: "model" is model.zip
@@ -168,7 +168,7 @@ class _CallsBox:
 )
 def test_an_sb3_zip_whose_pickle_asks_for_more_than_data_is_refused(tmp_path, pickled, asked):
     pytest.importorskip("sb3_contrib")
-    from qntrpo.sb3 import QNTRPO
+    from qntrpo.integrations.sb3 import QNTRPO
 
     sample = gym.spaces.Box.sample
     _sb3_zip(tmp_path / "model.zip")
@@ -181,7 +181,7 @@ def test_an_sb3_zip_whose_pickle_asks_for_more_than_data_is_refused(tmp_path, pi
 
 def test_an_sb3_zip_naming_an_env_never_makes_it(planted, tmp_path):
     pytest.importorskip("sb3_contrib")
-    from qntrpo.sb3 import QNTRPO
+    from qntrpo.integrations.sb3 import QNTRPO
 
     _folder, env_id, marker = planted
     _sb3_zip(tmp_path / "model.zip")
@@ -192,8 +192,8 @@ def test_an_sb3_zip_naming_an_env_never_makes_it(planted, tmp_path):
 
 def test_a_peer_run_whose_config_names_a_module_is_evaluated_only_when_named(planted, tmp_path, capsys):
     pytest.importorskip("sb3_contrib")
-    from qntrpo.experiments.peer import evaluate_peer
-    from qntrpo.experiments.peer import main as peer
+    from qntrpo.integrations.peer import evaluate_peer
+    from qntrpo.integrations.peer import main as peer
 
     _folder, env_id, marker = planted
     run = tmp_path / "sweep" / "CartPole-v1" / "sb3-qntrpo" / "seed-0"

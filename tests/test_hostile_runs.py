@@ -341,8 +341,8 @@ def test_a_moved_live_run_keeps_writing_into_itself_not_into_a_new_run_at_its_pa
 
 
 def test_saving_from_python_into_a_live_run_is_refused(tmp_path, train):
+    from qntrpo.engine.agent import PolicyOptimizer
     from qntrpo.errors import ConfigError
-    from qntrpo.rl.agent import PolicyOptimizer
 
     done = tmp_path / "done"
     assert train(done).returncode == 0
@@ -357,7 +357,7 @@ def test_saving_from_python_into_a_live_run_is_refused(tmp_path, train):
             line = str(caught.value)
             assert len(line.splitlines()) == 1 and f"{live} is in use by process {first.pid}" in line, line
         try:
-            from qntrpo.sb3 import QNTRPO
+            from qntrpo.integrations.sb3 import QNTRPO
         except ImportError:
             QNTRPO = None
         if QNTRPO is not None:  # the SB3 class's save, the same

@@ -1,6 +1,6 @@
 """VecNormalize's observation statistics learning once per rollout (``obs_norm_update: rollout``), as the
 engine's do: a rollout is normalised by the statistics from before it, which then take the whole rollout. The
-default of qntrpo.sb3.QNTRPO and of the sb3-qntrpo peer; the sb3-trpo peer takes it as a setting."""
+default of qntrpo.integrations.sb3.QNTRPO and of the sb3-qntrpo peer; the sb3-trpo peer takes it as a setting."""
 
 import itertools
 import json
@@ -19,7 +19,7 @@ from stable_baselines3.common.running_mean_std import RunningMeanStd as SB3Runni
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from qntrpo.errors import ConfigError
-from qntrpo.sb3 import QNTRPO, RolloutMeanStd
+from qntrpo.integrations.sb3 import QNTRPO, RolloutMeanStd
 
 
 def _seen(env, steps, rng):
@@ -152,7 +152,7 @@ def test_a_peer_run_learns_its_statistics_per_rollout_by_default_and_refuses_to_
     tmp_path,
 ):
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "qntrpo.experiments.peer", "--algo", "sb3-qntrpo", "--env", "Pendulum-v1"]
+    cmd = [sys.executable, "-m", "qntrpo.integrations.peer", "--algo", "sb3-qntrpo", "--env", "Pendulum-v1"]
     cmd += ["--out", str(out), "--n-envs", "1", "--n-steps", "256", "--n-critic-updates", "2", "--eval-every", "1000"]
     res = subprocess.run([*cmd, "--total-steps", "512", "--checkpoint-every", "1"], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr

@@ -22,11 +22,12 @@ SCRIPT = textwrap.dedent(
     import numpy as np
     import torch
 
-    from qntrpo.rl.envs import inspect_env
-    from qntrpo.rl.normalizers import RunningMeanStd
-    from qntrpo.rl.policies import GaussianPolicy
-    from qntrpo.rl.ray_sampler import RaySampler
-    from qntrpo.rl.sampler import BehaviourPolicy, Sampler
+    from qntrpo.policy.envs import inspect_env
+    from qntrpo.policy.normalizers import RunningMeanStd
+    from qntrpo.policy.policies import GaussianPolicy
+    from qntrpo.sampling.ray_sampler import RaySampler
+    from qntrpo.policy.behaviour import BehaviourPolicy
+    from qntrpo.sampling.gymnasium_sampler import Sampler
 
     torch.manual_seed(0)
     info = inspect_env("Hopper-v5")

@@ -1,4 +1,4 @@
-"""Settings retired with the experiments that rejected them (``qntrpo.rl.config.RETIRED``): the runs, models
+"""Settings retired with the experiments that rejected them (``qntrpo.settings.retired.RETIRED``): the runs, models
 and specs that carry them still load, evaluate and report; what would train with them is refused in one
 line that names the setting and its study."""
 
@@ -9,9 +9,9 @@ import pytest
 
 from qntrpo import QNTRPO, ConfigError, QNTRPOConfig
 from qntrpo.cli import main
-from qntrpo.experiments.spec import load_spec
 from qntrpo.io import load_checkpoint, save_checkpoint
-from qntrpo.rl.config import RETIRED
+from qntrpo.settings.retired import RETIRED
+from qntrpo.sweeps.spec import load_spec
 
 EXPERIMENTS = Path(__file__).parents[1] / "experiments"
 

@@ -9,14 +9,15 @@ import torch
 from qntrpo import QNTRPO, TRPO
 from qntrpo.algos.qntrpo import qntrpo_step
 from qntrpo.algos.trpo import TRPOStepOptions, trpo_step
+from qntrpo.engine.advantages import compute_gae
+from qntrpo.engine.objective import SurrogateProblem
 from qntrpo.errors import SamplerError
 from qntrpo.optim import QNTRMOptions
-from qntrpo.rl.advantages import compute_gae
-from qntrpo.rl.distributions import Categorical, DiagGaussian
-from qntrpo.rl.normalizers import RunningMeanStd
-from qntrpo.rl.objective import SurrogateProblem
-from qntrpo.rl.policies import CategoricalPolicy, GaussianPolicy
-from qntrpo.rl.sampler import BehaviourPolicy, ParallelSampler, Sampler
+from qntrpo.policy.behaviour import BehaviourPolicy
+from qntrpo.policy.distributions import Categorical, DiagGaussian
+from qntrpo.policy.normalizers import RunningMeanStd
+from qntrpo.policy.policies import CategoricalPolicy, GaussianPolicy
+from qntrpo.sampling.gymnasium_sampler import ParallelSampler, Sampler
 
 DT = torch.float64
 
@@ -174,8 +175,8 @@ def test_entropy_bonus_adds_c_times_the_mean_entropy_and_its_log_std_gradient():
     assert difference.abs().max() < 1e-12
 
 
-def test_step_statistics_of_a_trpo_step_agree_with_the_problem():
-    from qntrpo.experiments.ratios import step_statistics
+def test_step_statistics_of_a_trpo_step_agree_with_the_problem(research):
+    step_statistics = research("ratios").step_statistics
 
     problem = gaussian_problem()
     theta = trpo_step(problem, TRPOStepOptions(max_kl=0.01)).theta
@@ -400,7 +401,9 @@ def test_trpo_candidate_needs_a_kl_bound_and_takes_the_configs_metric():
     from qntrpo.algos.qntrpo import QNTRPOConfig
     from qntrpo.errors import ConfigError
 
-    mode, options = QNTRPOConfig(trpo_candidate="compare", cg_iterations=7, final_kl_limit=0.02).trpo_candidate_options()
+    mode, options = QNTRPOConfig(
+        trpo_candidate="compare", cg_iterations=7, final_kl_limit=0.02
+    ).trpo_candidate_options()
     assert mode == "compare" and (options.max_kl, options.cg_iterations, options.cg_damping) == (0.02, 7, 0.1)
     assert QNTRPOConfig().trpo_candidate_options() is None
     with pytest.raises(ConfigError, match="trpo_candidate=start takes TRPO's step to a KL bound"):
@@ -461,7 +464,7 @@ def test_float32_fisher_products_change_a_policy_step_by_less_than_1e_4(seed):
 
 def test_the_sampler_table_chooses_one_backend_and_each_states_its_own_rules():
     from qntrpo.algos.trpo import TRPOConfig
-    from qntrpo.rl.backends import backend_for
+    from qntrpo.sampling.backends import backend_for
 
     chosen = {
         "in-process": TRPOConfig(n_workers=1),

@@ -1,4 +1,5 @@
-"""qntrpo.sb3.QNTRPO: sb3-contrib's TRPO with QNTRM as its policy step, in Stable-Baselines3's own tools."""
+"""qntrpo.integrations.sb3.QNTRPO: sb3-contrib's TRPO with QNTRM as its policy step, in Stable-Baselines3's own
+tools."""
 
 import dataclasses
 
@@ -14,8 +15,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from qntrpo.algos.qntrpo import QNTRPO_STEP_SETTINGS, QNTRPOConfig
 from qntrpo.errors import ConfigError
-from qntrpo.rl.presets import PRESETS
-from qntrpo.sb3 import QNTRPO
+from qntrpo.integrations.sb3 import QNTRPO
+from qntrpo.settings.presets import PRESETS
 
 
 @pytest.mark.slow
@@ -142,7 +143,7 @@ def test_the_fisher_product_of_an_mlp_policy_is_the_analytic_one_and_equals_back
 ):
     """The policy step's metric: four matrix products per layer where SB3's policy is an MLP, the same
     Hessian of sb3-contrib's mean KL as double back-propagation gives at any θ; the rest keep the latter."""
-    from qntrpo.sb3 import _mlp_layout, _RolloutProblem
+    from qntrpo.integrations.sb3 import _mlp_layout, _RolloutProblem
 
     model = QNTRPO(policy, env_id, n_steps=64, n_critic_updates=1, seed=0, device="cpu", **kwargs)
     names = model._actor_parameters()
@@ -170,7 +171,7 @@ def test_the_fisher_product_of_an_mlp_policy_is_the_analytic_one_and_equals_back
 def test_the_peers_read_a_small_image_through_the_engines_encoder_and_learn_its_cue(algorithm):
     """SB3's NatureCNN cannot read a 10×10 image: the peers take the engine's encoder, one for the actor and
     one for the critic, and learn the cue task from it."""
-    from qntrpo.experiments.peer import peer_class, policy_for
+    from qntrpo.integrations.peer import peer_class, policy_for
 
     policy, kwargs, normalized = policy_for("CueImageSmall-v0")
     assert (policy, normalized) == ("CnnPolicy", False)  # pixels scaled, not running-normalised
@@ -188,7 +189,7 @@ def test_minatar_ids_take_cnnpolicy_in_the_peers_and_the_class_and_other_spaces_
     import subprocess
     import sys
 
-    from qntrpo.experiments.peer import policy_for
+    from qntrpo.integrations.peer import policy_for
 
     assert policy_for("Hopper-v5")[:1] + policy_for("Hopper-v5")[2:] == ("MlpPolicy", True)
     with pytest.raises(ConfigError, match=r"CueDict-v0 observes Dict.*MultiInputPolicy") as raised:
@@ -197,7 +198,7 @@ def test_minatar_ids_take_cnnpolicy_in_the_peers_and_the_class_and_other_spaces_
     pytest.importorskip("minatar")
     # In a fresh process, where nothing has registered MinAtar's ids yet: the class does, as the engine does.
     code = (
-        "from qntrpo.sb3 import QNTRPO, image_policy_kwargs\n"
+        "from qntrpo.integrations.sb3 import QNTRPO, image_policy_kwargs\n"
         "model = QNTRPO('CnnPolicy', 'MinAtar/Breakout-v1', policy_kwargs=image_policy_kwargs(), device='cpu')\n"
         "print(model.observation_space.shape, model.policy.pi_features_extractor.cnn[0].in_channels)"
     )
@@ -209,7 +210,7 @@ def test_minatar_ids_take_cnnpolicy_in_the_peers_and_the_class_and_other_spaces_
 def test_the_image_encoder_reads_sb3s_transposed_pixels_channels_first():
     """SB3 turns a uint8 image of height × width × channels into channels first before the extractor sees it;
     with 6 channels the engine's own rule (the short axis first means channels first) would misread it."""
-    from qntrpo.sb3 import image_policy_kwargs
+    from qntrpo.integrations.sb3 import image_policy_kwargs
     from qntrpo_test_envs import _CueEnv
 
     env = _CueEnv("image", size=10, channels=6)
@@ -223,7 +224,7 @@ def test_the_image_encoder_scales_uint8_pixels_that_sb3_leaves_unscaled():
     values over channels last, and the encoder scales them, so the same pixels give the same features."""
     from stable_baselines3.common.preprocessing import preprocess_obs
 
-    from qntrpo.sb3 import ImageEncoder
+    from qntrpo.integrations.sb3 import ImageEncoder
 
     full = gym.spaces.Box(0, 255, (3, 10, 10), np.uint8)  # as VecTransposeImage hands SB3's own images over
     low = gym.spaces.Box(0, 15, (10, 10, 3), np.uint8)  # not an image to SB3: neither transposed nor scaled
@@ -257,9 +258,9 @@ def test_its_policy_step_on_an_sb3_rollout_is_the_engines_step_on_the_same_batch
     dimensions) and the engine's SurrogateProblem (float64, ``kl_per_action_dim``) take the same QNTRM step:
     whatever separates the two front ends in learning lies in the data they collect, not in the step."""
     from qntrpo.algos.qntrpo import qntrpo_step
-    from qntrpo.rl.objective import SurrogateProblem
-    from qntrpo.rl.policies import GaussianPolicy
-    from qntrpo.sb3 import _RolloutProblem
+    from qntrpo.engine.objective import SurrogateProblem
+    from qntrpo.integrations.sb3 import _RolloutProblem
+    from qntrpo.policy.policies import GaussianPolicy
 
     model = QNTRPO("MlpPolicy", "Hopper-v5", n_steps=512, seed=0, device="cpu")
     _, callback = model._setup_learn(512, callback=None)

@@ -13,12 +13,13 @@ import torch
 
 from qntrpo import QNTRPO, TRPO
 from qntrpo.cli import main
-from qntrpo.rl.distributions import Bernoulli, MultiCategorical
-from qntrpo.rl.normalizers import RunningMeanStd
-from qntrpo.rl.objective import SurrogateProblem
-from qntrpo.rl.policies import CategoricalPolicy, Encoder
-from qntrpo.rl.sampler import BehaviourPolicy, ParallelSampler, Sampler
-from qntrpo.rl.spaces import ObservationLayout
+from qntrpo.engine.objective import SurrogateProblem
+from qntrpo.policy.behaviour import BehaviourPolicy
+from qntrpo.policy.distributions import Bernoulli, MultiCategorical
+from qntrpo.policy.normalizers import RunningMeanStd
+from qntrpo.policy.policies import CategoricalPolicy, Encoder
+from qntrpo.policy.spaces import ObservationLayout
+from qntrpo.sampling.gymnasium_sampler import ParallelSampler, Sampler
 
 
 def test_multicategorical_and_bernoulli_match_torch_and_their_fisher_is_the_kl_hessian():
@@ -191,9 +192,9 @@ def test_the_command_line_trains_evaluates_records_and_exports_an_image_policy(t
 def test_a_namespaced_minatar_id_trains_and_its_sweep_directory_holds_no_slash(tmp_path, monkeypatch):
     pytest.importorskip("minatar")
     from qntrpo.errors import ConfigError
-    from qntrpo.experiments.report import build_report
-    from qntrpo.experiments.spec import load_spec
-    from qntrpo.rl import envs
+    from qntrpo.policy import envs
+    from qntrpo.sweeps.report import build_report
+    from qntrpo.sweeps.spec import load_spec
 
     env = "MinAtar/Breakout-v1"  # registered only when minatar.gym.register_envs() is called: qntrpo calls it
     spec = tmp_path / "spec.yaml"

@@ -15,7 +15,7 @@ import pandas as pd
 import pytest
 
 from qntrpo.errors import ConfigError
-from qntrpo.experiments.spec import load_spec
+from qntrpo.sweeps.spec import load_spec
 
 QNTRPO_BIN = str(Path(sys.executable).parent / "qntrpo")
 
@@ -176,7 +176,7 @@ def test_local_sweep_is_resumable_and_reports(tmp_path, finished_sweep):
     assert float(qn_row[6].split(" ± ")[0]) == pytest.approx(sum(updated) / 2, abs=0.005)
     assert (tmp_path / "report" / "CartPole-v1.png").exists()
     # The paper's Table 2: seconds per iteration, each label against TRPO's, on the machine that timed them.
-    from qntrpo.rl.agent import machine
+    from qntrpo.engine.agent import machine
 
     times = report.split("## Seconds per iteration")[1]
     assert f"Machines: {machine()}." in times
@@ -317,7 +317,7 @@ def test_the_sb3_peer_runs_in_the_same_sweep_and_report(tmp_path):
 
 
 def test_a_preset_is_sb3_qntrpos_own_among_the_peers(tmp_path):
-    from qntrpo.experiments.sweep import train_command
+    from qntrpo.sweeps.sweep import train_command
 
     spec = tmp_path / "spec.yaml"
     spec.write_text(
@@ -333,8 +333,8 @@ def test_a_preset_is_sb3_qntrpos_own_among_the_peers(tmp_path):
     assert "--preset" not in train_command(cells["defaults"], tmp_path)  # the class's own: the library's defaults
     # A run written before the peer recorded its preset took the paper's step, and before it recorded when its
     # observation statistics learn, it learned them at every step: the same label, another step and timing.
-    from qntrpo.experiments.peer import zoo_hyperparameters
-    from qntrpo.experiments.sweep import check_existing
+    from qntrpo.integrations.peer import zoo_hyperparameters
+    from qntrpo.sweeps.sweep import check_existing
 
     zoo = zoo_hyperparameters("Hopper-v5")
     for label in ("sb3-qntrpo", "defaults", "sb3-trpo"):
@@ -363,7 +363,7 @@ def test_a_preset_is_sb3_qntrpos_own_among_the_peers(tmp_path):
 def test_a_peer_refuses_a_step_setting_it_cannot_use_before_any_work(tmp_path, algo, flags, named):
     pytest.importorskip("sb3_contrib")
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "qntrpo.experiments.peer", "--algo", algo, "--env", "Hopper-v5"]
+    cmd = [sys.executable, "-m", "qntrpo.integrations.peer", "--algo", algo, "--env", "Hopper-v5"]
     res = subprocess.run([*cmd, "--total-steps", "2048", "--out", str(out), *flags], capture_output=True, text=True)
     assert res.returncode == 2 and named in res.stderr, res.stderr
     assert not out.exists()
@@ -447,7 +447,7 @@ def _sweep(spec, out, *extra):
 @pytest.mark.slow
 def test_a_report_over_several_tasks_draws_them_side_by_side_against_iterations(tmp_path):
     from qntrpo.cli import main
-    from qntrpo.experiments.report import build_report
+    from qntrpo.sweeps.report import build_report
 
     for env in ("CartPole-v1", "Pendulum-v1"):  # episodes that end within the runs' 384 steps per env
         out = tmp_path / "runs" / env / "trpo" / "seed-0"
@@ -569,8 +569,8 @@ def test_a_grid_expands_into_one_label_per_point_and_the_report_draws_its_heatma
         load_spec(bad)
 
 
-def test_the_narrowing_table_counts_every_iteration_of_a_qntrpo_sweep_once(tmp_path):
-    from qntrpo.experiments.narrowing import main as narrowing
+def test_the_narrowing_table_counts_every_iteration_of_a_qntrpo_sweep_once(tmp_path, research):
+    narrowing = research("narrowing").main
 
     spec = tmp_path / "spec.yaml"
     spec.write_text(

@@ -10,7 +10,7 @@ _EXPORTS = {
     "QNTRPO": "qntrpo.algos.qntrpo",
     "TRPO": "qntrpo.algos.trpo",
     "NPG": "qntrpo.algos.npg",
-    "PolicyOptimizer": "qntrpo.rl.agent",
+    "PolicyOptimizer": "qntrpo.algos",  # the engine's class, with the algorithms its load dispatches to
     "ConfigError": "qntrpo.errors",
     "QNTRPOConfig": "qntrpo.algos.qntrpo",
     "TRPOConfig": "qntrpo.algos.trpo",

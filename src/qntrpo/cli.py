@@ -18,8 +18,8 @@ from typing import TYPE_CHECKING, Any, NoReturn
 
 from .algos import CONFIGS, REGISTRY
 from .errors import CheckpointError, ConfigError, SamplerError, WriteError, flag
-from .rl.config import CommonConfig, check_seed, parse_int
-from .rl.envs import env_directory
+from .policy.envs import env_directory
+from .settings.config import CommonConfig, check_seed, parse_int
 
 if TYPE_CHECKING:
     from rich.progress import Progress
@@ -313,11 +313,11 @@ def build_parser() -> Parser:
 def _train(args: argparse.Namespace) -> int:
     import torch
 
-    from .experiments.spec import check_name
-    from .rl.envs import check_env_id
-    from .rl.presets import resolve
+    from .integrations.tensorboard import TensorBoardLogger, check_tensorboard, run_log_dir
+    from .policy.envs import check_env_id
     from .run import execute_run, prepare_run
-    from .tensorboard import TensorBoardLogger, check_tensorboard, run_log_dir
+    from .settings.presets import resolve
+    from .sweeps.spec import check_name
 
     total_steps = parse_int("total_steps", args.total_steps, 1)
     seed = check_seed(parse_int("seed", args.seed, 0))  # at most 64 bits, before any work
@@ -434,7 +434,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     import numpy as np
     import torch
 
-    from .rl.agent import PolicyOptimizer
+    from .engine.agent import PolicyOptimizer
 
     torch.set_num_threads(1)
     episodes = parse_int("episodes", args.episodes, 1)
@@ -473,8 +473,8 @@ def _model_path(given: str) -> Path:
 def _record(args: argparse.Namespace) -> int:
     import torch
 
-    from .record import record
-    from .rl.agent import PolicyOptimizer
+    from .engine.agent import PolicyOptimizer
+    from .integrations.record import record
 
     torch.set_num_threads(1)
     episodes = parse_int("episodes", args.episodes, 1)
@@ -508,9 +508,9 @@ def _sweep(args: argparse.Namespace) -> int:
     import dataclasses
     import os
 
-    from .experiments.spec import load_spec
-    from .experiments.sweep import check_existing, run_local, run_ray, summarize
     from .io import atomic_write_text, check_writable_directory, exclusive, remove_stale_temporaries
+    from .sweeps.spec import load_spec
+    from .sweeps.sweep import check_existing, run_local, run_ray, summarize
 
     spec = load_spec(args.spec)
     if args.env:  # a stage: some of the spec's tasks
@@ -525,7 +525,7 @@ def _sweep(args: argparse.Namespace) -> int:
         until = parse_int("until", args.until, 1)
         spec.cells = [dataclasses.replace(c, total_steps=min(c.total_steps, until)) for c in spec.cells]
     if spec.cells[0].tensorboard is not None:
-        from .tensorboard import check_tensorboard
+        from .integrations.tensorboard import check_tensorboard
 
         check_tensorboard(spec.cells[0].tensorboard)
     workers = parse_int("workers", args.workers, 1) if args.workers is not None else (os.cpu_count() or 1)
@@ -557,7 +557,7 @@ def _sweep(args: argparse.Namespace) -> int:
     counts = summarize(outcomes)
     print("sweep finished: " + ", ".join(f"{n} {k}" for k, n in sorted(counts.items())))
     if args.report:
-        from .experiments.report import build_report
+        from .sweeps.report import build_report
 
         stage = "".join(f" --env {env}" for env in args.env or []) + (f" --until {args.until}" if args.until else "")
         command = f"qntrpo sweep {args.spec} --out {args.out}{stage} --report {args.report}"
@@ -576,8 +576,8 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from .experiments.report import build_report
-    from .experiments.spec import load_spec
+    from .sweeps.report import build_report
+    from .sweeps.spec import load_spec
 
     spec_path = Path(args.spec) if args.spec else Path(args.sweep_dir) / "spec.yaml"
     cells, title = None, None
@@ -597,7 +597,7 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _pack(args: argparse.Namespace) -> int:
-    from .experiments.archive import pack
+    from .sweeps.archive import pack
 
     held = pack(args.sweep_dir, args.out, final=args.final)
     print(
@@ -608,7 +608,7 @@ def _pack(args: argparse.Namespace) -> int:
 
 
 def _unpack(args: argparse.Namespace) -> int:
-    from .experiments.archive import unpack
+    from .sweeps.archive import unpack
 
     held = unpack(args.archive, args.out)
     print(f"unpacked {held['runs']} runs into {args.out}")
@@ -616,14 +616,14 @@ def _unpack(args: argparse.Namespace) -> int:
 
 
 def _presets(args: argparse.Namespace) -> int:
-    from .rl.presets import describe
+    from .settings.presets import describe
 
     print(describe())
     return 0
 
 
 def _plot(args: argparse.Namespace) -> int:
-    from .experiments.plot import plot_runs
+    from .sweeps.plot import plot_runs
 
     plot_runs(args.run_dirs, args.out, title=args.title)
     print(f"wrote {args.out}")
@@ -635,7 +635,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         if argv[:1] == ["zoo"]:  # the zoo's own command line, parsed by the zoo
-            from .zoo import main as zoo
+            from .integrations.zoo import main as zoo
 
             return zoo(argv[1:])
         args = parser.parse_args(argv)

@@ -28,11 +28,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .engine.agent import PolicyOptimizer
 from .errors import ConfigError
-from .experiments.report import evaluate_run
 from .io import DIRECTORY_MODE, atomic_write_text, check_writable_directory, save_checkpoint
-from .rl.agent import PolicyOptimizer
 from .run import RunDirectory
+from .sweeps.report import evaluate_run
 
 
 @dataclass(frozen=True)
@@ -66,8 +66,8 @@ def export(
 ) -> Export:
     """Write the model folder of the run in ``run_dir`` to ``out`` (see the module docstring). ``env`` names
     the run's env id where it is ``module:EnvId``, allowing its module to be imported (as for
-    :meth:`~qntrpo.rl.agent.PolicyOptimizer.load`)."""
-    from .experiments.plot import plot_runs
+    :meth:`~qntrpo.engine.agent.PolicyOptimizer.load`)."""
+    from .sweeps.plot import plot_runs
 
     model_path = check_export(run_dir, out)
     run, out = RunDirectory(run_dir), Path(out)
@@ -96,7 +96,7 @@ def export(
 
 def _film(agent: PolicyOptimizer, path: Path) -> bool:
     """One evaluated episode as a video, if this machine renders; False (and no file) if it cannot."""
-    from .record import record
+    from .integrations.record import record
 
     try:
         record(agent, path, episodes=1)

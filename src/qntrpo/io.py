@@ -227,7 +227,7 @@ def lock_holder(dir_fd: int) -> str:
 
 def save_bytes(path: str | Path, data: bytes) -> None:
     """Write ``data`` to ``path`` as :func:`atomic_write_bytes` does, for a model saved from Python
-    (``PolicyOptimizer.save``, ``qntrpo.sb3.QNTRPO.save``), holding the directory it goes into (and for a
+    (``PolicyOptimizer.save``, ``qntrpo.integrations.sb3.QNTRPO.save``), holding the directory it goes into (and for a
     run's ``checkpoints/`` the run directory too) locked for the write: shared with other saves, so that
     saves into one folder never wait for each other, and refused in one line where another process holds
     it, as a live run does (:meth:`qntrpo.run.RunDirectory.lock`). A directory this process holds is

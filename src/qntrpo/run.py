@@ -28,6 +28,7 @@ from typing import Any
 import pandas as pd
 
 from .algos import ALGORITHMS, CONFIGS
+from .engine.agent import PolicyOptimizer, machine, versions
 from .errors import CheckpointError, ConfigError
 from .io import (
     DIRECTORY_FLAGS,
@@ -45,10 +46,10 @@ from .io import (
     read_json,
     read_regular,
 )
-from .rl.agent import PolicyOptimizer, machine, versions
-from .rl.backends import backend_for
-from .rl.config import CommonConfig, check_total_steps, retired_message, retired_settings
-from .rl.presets import saved_hyperparameters
+from .sampling.backends import backend_for
+from .settings.config import CommonConfig, check_total_steps
+from .settings.presets import saved_hyperparameters
+from .settings.retired import retired_message, retired_settings
 
 CHECKPOINT_RE = re.compile(r"iter-(\d+)\.pt$")
 # The files a run writes: what --overwrite may delete (RunDirectory.foreign_entries), each a regular file
@@ -62,7 +63,7 @@ _TEMPORARY = re.compile(r"\..+\.[a-z0-9_]{8}\.tmp")
 _ZIP = b"PK\x03\x04"  # torch.save's format (model.pt, checkpoints) and SB3's (model.zip)
 _PICKLE = b"\x80"  # a pickle of protocol 2 or later (VecNormalize's statistics)
 _CONFIG_LIMIT = 2**20  # bytes; a run's config.json is some 5 kB
-_PEERS = ("sb3-trpo", "sb3-qntrpo")  # qntrpo.experiments.peer.PEERS: they write run directories too
+_PEERS = ("sb3-trpo", "sb3-qntrpo")  # qntrpo.integrations.peer.PEERS: they write run directories too
 
 
 def _written_by_a_run(name: str, head: bytes) -> bool:
@@ -750,7 +751,7 @@ def _working_directories() -> set[tuple[int, int]]:
 def changed_hyperparameters(config: CommonConfig, saved: dict[str, Any]) -> list[str]:
     """The settings in which ``config`` (as a run would be started now) and a run's saved hyperparameters
     differ. The saved ones are read through the same config class, a setting added to qntrpo after the run
-    started at the value it ran with (:func:`~qntrpo.rl.presets.saved_hyperparameters`); settings that do
+    started at the value it ran with (:func:`~qntrpo.settings.presets.saved_hyperparameters`); settings that do
     not change what a run computes (``n_workers``) are not compared."""
     return _changed(config, type(config).from_dict(saved_hyperparameters(config.algo, saved)))
 

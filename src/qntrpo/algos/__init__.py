@@ -2,18 +2,31 @@
 ``progress.csv`` columns (:mod:`qntrpo.algos.trpo`, :mod:`qntrpo.algos.qntrpo`, :mod:`qntrpo.algos.npg`).
 
 :data:`REGISTRY` is the one list of them that the command line, specs, progress files, plots, reports and
-export iterate over; adding an algorithm is a module and its line here.
+export iterate over; adding an algorithm is a module and its line here. It fills the tables by which the
+layers below look an algorithm up by its name: the engine's (:data:`ALGORITHMS`: a checkpoint's class, a
+progress row's columns) and the settings' (:data:`CONFIGS`: a key's owner, a preset's fields).
 """
 
 from __future__ import annotations
 
-from ..rl.agent import PolicyOptimizer
-from ..rl.config import CommonConfig
+from ..engine.agent import ALGORITHMS, PolicyOptimizer
+from ..engine.progress import COLUMNS
+from ..settings.config import CONFIGS
 from . import npg, qntrpo, trpo
 from .registry import Algorithm
 
 REGISTRY: dict[str, Algorithm] = {a.name: a for a in (trpo.ALGORITHM, qntrpo.ALGORITHM, npg.ALGORITHM)}
-CONFIGS: dict[str, type[CommonConfig]] = {name: a.config for name, a in REGISTRY.items()}
-ALGORITHMS: dict[str, type[PolicyOptimizer]] = {name: a.optimizer for name, a in REGISTRY.items()}
+CONFIGS.update({name: a.config for name, a in REGISTRY.items()})
+ALGORITHMS.update({name: a.optimizer for name, a in REGISTRY.items()})
 
-__all__ = ["ALGORITHMS", "CONFIGS", "REGISTRY", "Algorithm"]
+
+def markdown_table() -> str:
+    """The table of ``progress.csv``'s columns that docs/usage.md holds (a test keeps the two the same)."""
+    lines = ["| column | algorithms | meaning |", "|---|---|---|"]
+    lines += [f"| `{c.name}` | all | {c.description} |" for c in COLUMNS]
+    for algorithm in REGISTRY.values():
+        lines += [f"| `{c.name}` | {algorithm.title} | {c.description} |" for c in algorithm.columns]
+    return "\n".join(lines) + "\n"
+
+
+__all__ = ["ALGORITHMS", "CONFIGS", "REGISTRY", "Algorithm", "PolicyOptimizer", "markdown_table"]

@@ -17,12 +17,12 @@ from dataclasses import dataclass, field
 
 import torch
 
+from ..engine.agent import PolicyOptimizer
+from ..engine.objective import SurrogateProblem
+from ..engine.progress import Column
+from ..engine.steps import PolicyProblem, PolicyStep, _finite
 from ..optim import conjugate_gradient
-from ..rl.agent import PolicyOptimizer
-from ..rl.config import CommonConfig, _meta
-from ..rl.objective import SurrogateProblem
-from ..rl.progress import Column
-from ..rl.steps import PolicyProblem, PolicyStep, _finite
+from ..settings.config import CommonConfig, _meta
 from .registry import Algorithm
 
 

@@ -3,7 +3,7 @@
 The policy step: K iterations of QNTRM (:func:`qntrpo.optim.minimize_qntrm`) on f = −L from θ_old, with
 the metric F(θ_k) of the current inner iterate, and optionally a final check of the actual KL that scales
 back a step whose KL exceeds ``final_kl_limit``. Everything else (sampling, advantages, the critic,
-checkpoints) is :class:`~qntrpo.rl.agent.PolicyOptimizer`'s, as for TRPO.
+checkpoints) is :class:`~qntrpo.engine.agent.PolicyOptimizer`'s, as for TRPO.
 
 Two guards bound the whole step from θ_old while QNTRM runs, not only each inner step from the last
 iterate: an inner step whose trial point has an actual D̄_KL(θ_old ‖ θ) above ``inner_kl_limit``, or a
@@ -30,13 +30,13 @@ from typing import Any
 
 import torch
 
+from ..engine.agent import PolicyOptimizer
+from ..engine.objective import SurrogateProblem
+from ..engine.progress import Column
+from ..engine.steps import PolicyProblem, PolicyStep, _finite
 from ..errors import ConfigError
 from ..optim import DOGLEG, GD, QN, IterationRecord, OptionError, QNTRMOptions, minimize_qntrm
-from ..rl.agent import PolicyOptimizer
-from ..rl.config import CommonConfig, _meta, _solver_rules
-from ..rl.objective import SurrogateProblem
-from ..rl.progress import Column
-from ..rl.steps import PolicyProblem, PolicyStep, _finite
+from ..settings.config import CommonConfig, _meta, _solver_rules
 from .registry import Algorithm
 from .trpo import TRPOConfig, TRPOStepOptions, trpo_step
 
@@ -61,7 +61,7 @@ INITIAL_HESSIANS: dict[str, str | float] = {"identity": 1.0, "fisher": "metric"}
 
 
 # The settings of QNTRPO's policy step besides the metric's damping and CG iterations (TRPO's own
-# ``cg_damping`` and ``cg_iterations``): what ``qntrpo.sb3.QNTRPO`` takes as keyword arguments.
+# ``cg_damping`` and ``cg_iterations``): what ``qntrpo.integrations.sb3.QNTRPO`` takes as keyword arguments.
 QNTRPO_STEP_GUARDS = (
     "final_kl_limit",
     "inner_kl_limit",
@@ -467,7 +467,9 @@ ALGORITHM = Algorithm(
         Column("steps_qn", "inner steps that were the full quasi-Newton step"),
         Column("steps_gd", "inner steps that were the scaled gradient step"),
         Column("steps_dogleg", "inner steps on the dogleg segment"),
-        Column("trpo_step_taken", "1 where the step is TRPO's (trpo_candidate=compare) or QNTRM started from it (start)"),
+        Column(
+            "trpo_step_taken", "1 where the step is TRPO's (trpo_candidate=compare) or QNTRM started from it (start)"
+        ),
         Column("model_ratio", "median ratio ν of actual to predicted change over the inner steps the ratio test saw"),
         Column("final_radius", "trust-region radius δ after the last inner iteration"),
         Column("solver_status", "why QNTRM stopped: max_iter, gtol or nonfinite_start"),

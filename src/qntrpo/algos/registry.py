@@ -7,9 +7,9 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from ..rl.agent import PolicyOptimizer
-    from ..rl.config import CommonConfig
-    from ..rl.progress import Column
+    from ..engine.agent import PolicyOptimizer
+    from ..engine.progress import Column
+    from ..settings.config import CommonConfig
 
 
 @dataclass(frozen=True)

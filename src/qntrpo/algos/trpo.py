@@ -4,7 +4,7 @@ The policy step: the natural-gradient direction x = (F + λI)⁻¹(−∇f) by C
 δ_KL, then a backtracking line search that accepts the first fraction with a positive improvement at least
 ``line_search_accept`` of the linear prediction and a KL within ``kl_tolerance · max_kl``; if none
 qualifies the parameters stay at θ_old. Everything else (sampling, advantages, the critic, checkpoints) is
-:class:`~qntrpo.rl.agent.PolicyOptimizer`'s.
+:class:`~qntrpo.engine.agent.PolicyOptimizer`'s.
 
 This module is the whole algorithm: its settings (:class:`TRPOConfig`), its step (:func:`trpo_step`), its
 optimizer (:class:`TRPO`) and its ``progress.csv`` columns (:data:`ALGORITHM`).
@@ -18,12 +18,12 @@ from typing import Any
 
 import torch
 
+from ..engine.agent import PolicyOptimizer
+from ..engine.objective import SurrogateProblem
+from ..engine.progress import Column
+from ..engine.steps import PolicyProblem, PolicyStep, _finite
 from ..optim import conjugate_gradient
-from ..rl.agent import PolicyOptimizer
-from ..rl.config import CommonConfig, _solver_rules
-from ..rl.objective import SurrogateProblem
-from ..rl.progress import Column
-from ..rl.steps import PolicyProblem, PolicyStep, _finite
+from ..settings.config import CommonConfig, _solver_rules
 from ..validation import range_problem
 from .registry import Algorithm
 

@@ -1,0 +1,2 @@
+"""qntrpo with other libraries: Stable-Baselines3 (:mod:`qntrpo.integrations.sb3`) and its sweep peers,
+rl-baselines3-zoo, TensorBoard and video recording."""
