@@ -8,6 +8,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Usage: usage.md
+  - Reliability: reliability.md
   - API reference: api.md
   - Results:
       - Every study: results/index.md
@@ -25,6 +26,8 @@ nav:
       - "Curvature: why the quasi-Newton step does no work": results/curvature/reading.md
       - "The curvature screen: a model that may curve down": results/curvature-screen/report.md
       - "The curvature screen: a reading": results/curvature-screen/reading.md
+      - "The step-candidate screen: TRPO's step beside QNTRM's": results/step-candidate-screen/report.md
+      - "The step-candidate screen: a reading": results/step-candidate-screen/reading.md
       - TRPO at the same KL: results/matched-kl-1m/report.md
       - Parity with sb3-contrib's TRPO: results/parity/report.md
       - Parity, joint KL control: results/parity-jointkl/report.md
