@@ -101,7 +101,8 @@ def measure(line: str, env_id: str, iterations: int) -> dict[str, float]:
         from stable_baselines3.common.env_util import make_vec_env
         from stable_baselines3.common.vec_env import VecNormalize
 
-        from qntrpo.integrations.peer import peer_class, policy_for, zoo_hyperparameters
+        from qntrpo.integrations.peer import peer_class, policy_for
+        from qntrpo.settings.presets import zoo_hyperparameters
 
         policy, kwargs, normalized = policy_for(env_id)
         params = zoo_hyperparameters(env_id)

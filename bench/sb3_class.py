@@ -3,7 +3,7 @@ side by side in one process.
 
     python -m bench.sb3_class [--env Hopper-v5] [--iterations 10] [--repeats 3]
 
-Both with rl-baselines3-zoo's MuJoCo settings (``qntrpo.integrations.peer.zoo_hyperparameters``: 2 envs ×
+Both with rl-baselines3-zoo's MuJoCo settings (``qntrpo.settings.presets.zoo_hyperparameters``: 2 envs ×
 1024 steps, VecNormalize, 20 critic epochs of minibatch 128, CG 25 with damping 0.1), the SB3 class with
 the library's default step. A third line is the SB3 class with its Fisher products by double
 back-propagation, as before the analytic product of :func:`qntrpo.policy.fisher.mlp_fisher`, to measure what
@@ -47,8 +47,8 @@ def measure(line: str, env_id: str, iterations: int) -> dict[str, float]:
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from qntrpo.integrations.peer import zoo_hyperparameters
     from qntrpo.integrations.sb3 import QNTRPO
+    from qntrpo.settings.presets import zoo_hyperparameters
 
     params = zoo_hyperparameters(env_id)
     n_envs = params.pop("n_envs")

@@ -296,8 +296,7 @@ def test_the_zoo_preset_and_the_sb3_peer_take_rl_zoos_own_per_task_exceptions_fo
     import rl_zoo3
     import yaml
 
-    from qntrpo.integrations.peer import zoo_hyperparameters
-    from qntrpo.settings.presets import PRESETS
+    from qntrpo.settings.presets import PRESETS, zoo_hyperparameters
 
     with open(os.path.join(os.path.dirname(rl_zoo3.__file__), "hyperparams", "trpo.yml")) as f:
         zoo = yaml.safe_load(f)

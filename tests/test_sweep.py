@@ -333,7 +333,7 @@ def test_a_preset_is_sb3_qntrpos_own_among_the_peers(tmp_path):
     assert "--preset" not in train_command(cells["defaults"], tmp_path)  # the class's own: the library's defaults
     # A run written before the peer recorded its preset took the paper's step, and before it recorded when its
     # observation statistics learn, it learned them at every step: the same label, another step and timing.
-    from qntrpo.integrations.peer import zoo_hyperparameters
+    from qntrpo.settings.presets import zoo_hyperparameters
     from qntrpo.sweeps.sweep import check_existing
 
     zoo = zoo_hyperparameters("Hopper-v5")

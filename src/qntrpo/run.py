@@ -27,7 +27,7 @@ from typing import Any
 
 import pandas as pd
 
-from .algos import ALGORITHMS, CONFIGS
+from .algos import ALGORITHMS, CONFIGS, PEERS
 from .engine.agent import PolicyOptimizer, machine, versions
 from .errors import CheckpointError, ConfigError
 from .io import (
@@ -63,7 +63,6 @@ _TEMPORARY = re.compile(r"\..+\.[a-z0-9_]{8}\.tmp")
 _ZIP = b"PK\x03\x04"  # torch.save's format (model.pt, checkpoints) and SB3's (model.zip)
 _PICKLE = b"\x80"  # a pickle of protocol 2 or later (VecNormalize's statistics)
 _CONFIG_LIMIT = 2**20  # bytes; a run's config.json is some 5 kB
-_PEERS = ("sb3-trpo", "sb3-qntrpo")  # qntrpo.integrations.peer.PEERS: they write run directories too
 
 
 def _written_by_a_run(name: str, head: bytes) -> bool:
@@ -95,7 +94,7 @@ def _not_a_runs_config(config: Any) -> str | None:
     if missing:
         return f"has no {', '.join(missing)}"
     versions_, machines = config["versions"], config["machines"]
-    if config["algo"] not in (*CONFIGS, *_PEERS):
+    if config["algo"] not in (*CONFIGS, *PEERS):
         return f"names no algorithm of qntrpo ({config['algo']!r})"
     if not isinstance(config["env_id"], str) or type(config["seed"]) is not int:
         return "has an env_id or seed of another type than a run writes"

@@ -13,9 +13,14 @@ from ..engine.agent import ALGORITHMS, PolicyOptimizer
 from ..engine.progress import COLUMNS
 from ..settings.config import CONFIGS
 from . import npg, qntrpo, trpo
-from .registry import Algorithm
+from .registry import Algorithm, Peer
 
 REGISTRY: dict[str, Algorithm] = {a.name: a for a in (trpo.ALGORITHM, qntrpo.ALGORITHM, npg.ALGORITHM)}
+# The Stable-Baselines3 peers: sb3-contrib's TRPO, and the same with QNTRPO's step (qntrpo.integrations.sb3).
+PEERS: dict[str, Peer] = {
+    p.name: p
+    for p in (Peer("sb3-trpo", "sb3-contrib TRPO", "tab:green"), Peer("sb3-qntrpo", "QNTRPO in SB3", "tab:orange"))
+}
 CONFIGS.update({name: a.config for name, a in REGISTRY.items()})
 ALGORITHMS.update({name: a.optimizer for name, a in REGISTRY.items()})
 
@@ -29,4 +34,4 @@ def markdown_table() -> str:
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["ALGORITHMS", "CONFIGS", "REGISTRY", "Algorithm", "PolicyOptimizer", "markdown_table"]
+__all__ = ["ALGORITHMS", "CONFIGS", "PEERS", "REGISTRY", "Algorithm", "Peer", "PolicyOptimizer", "markdown_table"]

@@ -27,3 +27,14 @@ class Algorithm:
     @property
     def config(self) -> type[CommonConfig]:
         return self.optimizer.config_class
+
+
+@dataclass(frozen=True)
+class Peer:
+    """An algorithm run by another library beside ours on the same env steps (``qntrpo.integrations.peer``,
+    a spec's ``algo``): its name, its name in prose and plots, and its plot colour. Its runs write run
+    directories too; they are reported from their ``eval.json`` and resumed from the library's own files."""
+
+    name: str
+    title: str
+    color: str

@@ -30,32 +30,16 @@ from typing import Any
 
 import numpy as np
 
+from ..algos import PEERS
 from ..algos.qntrpo import QNTRPO_STEP_SETTINGS, QNTRMDetails, QNTRPOConfig
 from ..errors import ConfigError, flag
 from ..io import read_json
-from ..settings.presets import PRESETS
+from ..settings.presets import PRESETS, ZOO_TRPO_MUJOCO, zoo_hyperparameters
 from ..settings.retired import retired_message
-
-ZOO_MUJOCO = {
-    "n_envs": 2,
-    "n_steps": 1024,
-    "batch_size": 128,
-    "gamma": 0.99,
-    "gae_lambda": 0.95,
-    "sub_sampling_factor": 1,
-    "cg_max_steps": 25,
-    "cg_damping": 0.1,
-    "n_critic_updates": 20,
-    "learning_rate": 1e-3,
-    "target_kl": 0.01,
-}
-ZOO_OVERRIDES = {"HalfCheetah": {"target_kl": 0.04}, "Swimmer": {"gamma": 0.9999}}  # rl-zoo's tuned exceptions
-
 
 # When VecNormalize's observation statistics learn (qntrpo.integrations.sb3.RolloutMeanStd).
 OBS_NORM_UPDATES = ("step", "rollout")
 
-PEERS = ("sb3-trpo", "sb3-qntrpo")
 CHECKPOINT_FILES = ("checkpoints/latest.zip", "checkpoints/latest-vecnormalize.pkl")  # what --resume loads
 
 
@@ -75,19 +59,13 @@ def peer_settings(algo: str) -> set[str]:
     """The settings a peer takes: the rl-zoo hyperparameters, when its observation statistics learn
     (``obs_norm_update``), and for sb3-qntrpo its policy step's."""
     step = set(QNTRPO_STEP_SETTINGS) if algo == "sb3-qntrpo" else set()
-    return set(ZOO_MUJOCO) | {"obs_norm_update"} | step
+    return set(ZOO_TRPO_MUJOCO) | {"obs_norm_update"} | step
 
 
 def default_obs_norm_update(algo: str) -> str:
     """When a peer's observation statistics learn unless told: per rollout for sb3-qntrpo (the class's
     default, the engine's timing), at every step for sb3-trpo (VecNormalize's, as rl-zoo runs it)."""
     return "rollout" if algo == "sb3-qntrpo" else "step"
-
-
-def zoo_hyperparameters(env_id: str) -> dict[str, Any]:
-    params = dict(ZOO_MUJOCO)
-    params.update(ZOO_OVERRIDES.get(env_id.split("-")[0], {}))
-    return params
 
 
 def _require_sb3():
@@ -225,7 +203,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--algo",
         default="sb3-trpo",
-        choices=PEERS,
+        choices=list(PEERS),
         help="sb3-trpo (sb3-contrib's TRPO) or sb3-qntrpo (qntrpo.integrations.sb3.QNTRPO, its policy step QNTRM)",
     )
     parser.add_argument("--eval-every", type=int, default=10, help="iterations between deterministic evaluations")
@@ -235,8 +213,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--tensorboard", default=None, metavar="DIR", help="SB3's TensorBoard log, in DIR/<env>/<label>/seed-<s>"
     )
-    for key in ZOO_MUJOCO:
-        parser.add_argument("--" + key.replace("_", "-"), type=type(ZOO_MUJOCO[key]), default=None)
+    for key in ZOO_TRPO_MUJOCO:
+        parser.add_argument("--" + key.replace("_", "-"), type=type(ZOO_TRPO_MUJOCO[key]), default=None)
     parser.add_argument(
         "--obs-norm-update",
         default=None,
@@ -289,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc.for_cli()}", file=sys.stderr)
         return 2
     params = zoo_hyperparameters(args.env)
-    params.update({k: v for k, v in vars(args).items() if k in ZOO_MUJOCO and v is not None})
+    params.update({k: v for k, v in vars(args).items() if k in ZOO_TRPO_MUJOCO and v is not None})
     params.update(step)
     checkpoints = run.checkpoint_dir
     rows: list[dict[str, Any]] = []

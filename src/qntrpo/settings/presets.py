@@ -20,7 +20,8 @@ name before the version (``HalfCheetah`` for ``HalfCheetah-v5``). ``qntrpo prese
   normalisation, an Adam critic (20 epochs of minibatch 128 at 1e-3), CG 25 with damping 0.1, the Fisher
   on the whole batch, target KL 0.01 (HalfCheetah 0.04) measured as sb3-contrib measures it for Box
   actions, per action dimension (``kl_per_action_dim``). rl-zoo has no QNTRPO, so for QNTRPO it is that
-  engine with the paper's QNTRM step and BFGS model.
+  engine with the paper's QNTRM step and BFGS model. It is derived from :data:`ZOO_TRPO_MUJOCO` (rl-zoo's
+  settings in SB3's names, which the ``sb3-trpo`` peer runs as they are) and :data:`SB3_CONTRIB_TRPO`.
 
 A run saved before one of its settings existed ran without it; :func:`saved_hyperparameters` reads such a
 setting as the ``paper`` preset's value, the one it had then (every option was added off, and the
@@ -61,6 +62,69 @@ _PAPER_QNTRPO_STEP: dict[str, Any] = {
     "ratio_limit": None,
     "guard_stop": False,
 }
+
+# rl-baselines3-zoo's settings of sb3-contrib's TRPO on MuJoCo (its hyperparams/trpo.yml), in SB3's names,
+# and its tuned exceptions by task: the one statement of them. The sb3-trpo peer runs them as they are
+# (zoo_hyperparameters); the zoo preset is them in this library's names (ZOO_NAMES: n_envs × n_steps is the
+# batch, SB3's critic minibatch our value_minibatch, 1 / sub_sampling_factor the Fisher's share of the batch).
+ZOO_TRPO_MUJOCO: dict[str, Any] = {
+    "n_envs": 2,
+    "n_steps": 1024,
+    "batch_size": 128,
+    "gamma": 0.99,
+    "gae_lambda": 0.95,
+    "sub_sampling_factor": 1,
+    "cg_max_steps": 25,
+    "cg_damping": 0.1,
+    "n_critic_updates": 20,
+    "learning_rate": 1e-3,
+    "target_kl": 0.01,
+}
+ZOO_TRPO_EXCEPTIONS: dict[str, dict[str, Any]] = {"HalfCheetah": {"target_kl": 0.04}, "Swimmer": {"gamma": 0.9999}}
+ZOO_NAMES: dict[str, str] = {  # SB3's name → ours, where the value carries over as it is
+    "n_envs": "n_envs",
+    "gamma": "gamma",
+    "gae_lambda": "gae_lambda",
+    "batch_size": "value_minibatch",
+    "cg_max_steps": "cg_iterations",
+    "cg_damping": "cg_damping",
+    "n_critic_updates": "value_epochs",
+    "learning_rate": "value_lr",
+    "target_kl": "max_kl",
+}
+# What sb3-contrib's TRPO does under rl-zoo's settings that they do not name (docs/design.md, "Parity with
+# sb3-contrib's TRPO"): rl-zoo's `normalize: true` is VecNormalize with its clips of 10, the policy's last
+# layer is initialised with gain 0.01, the critic is fitted with Adam, the line search and the KL are
+# sb3-contrib's own.
+SB3_CONTRIB_TRPO: dict[str, Any] = {
+    "normalize_obs": True,
+    "obs_clip": 10.0,
+    "normalize_reward": True,
+    "reward_clip": 10.0,
+    "policy_head_gain": 0.01,
+    "value_fit": "adam",
+    "line_search_steps": 10,
+    "line_search_shrink": 0.8,
+    "line_search_accept": 0.0,
+    "kl_tolerance": 1.0,
+    "kl_per_action_dim": True,
+}
+
+
+def zoo_hyperparameters(env_id: str) -> dict[str, Any]:
+    """rl-zoo's settings of sb3-contrib's TRPO for ``env_id``, in SB3's names (its exceptions applied)."""
+    return {**ZOO_TRPO_MUJOCO, **ZOO_TRPO_EXCEPTIONS.get(env_id.split(":")[-1].split("-")[0], {})}
+
+
+def _in_our_names(zoo: dict[str, Any]) -> dict[str, Any]:
+    """rl-zoo's settings ``zoo`` (SB3's names) as this library's hyperparameters."""
+    ours = {ZOO_NAMES[key]: value for key, value in zoo.items() if key in ZOO_NAMES}
+    if "n_steps" in zoo:
+        ours["batch_size"] = zoo["n_envs"] * zoo["n_steps"]
+    if "sub_sampling_factor" in zoo:
+        ours["fisher_fraction"] = 1.0 / zoo["sub_sampling_factor"]
+    return ours
+
 
 PRESETS: dict[str, Preset] = {
     preset.name: preset
@@ -104,32 +168,8 @@ PRESETS: dict[str, Preset] = {
         Preset(
             "zoo",
             "rl-zoo's MuJoCo settings of sb3-contrib's TRPO (2 × 1024 steps, λ 0.95, normalised rewards, Adam critic)",
-            {
-                "n_envs": 2,
-                "batch_size": 2048,
-                "gamma": 0.99,
-                "gae_lambda": 0.95,
-                "normalize_obs": True,
-                "obs_clip": 10.0,
-                "normalize_reward": True,
-                "reward_clip": 10.0,
-                "policy_head_gain": 0.01,
-                "value_fit": "adam",
-                "value_lr": 1e-3,
-                "value_epochs": 20,
-                "value_minibatch": 128,
-                "cg_iterations": 25,
-                "cg_damping": 0.1,
-                "fisher_fraction": 1.0,
-                "max_kl": 0.01,
-                "line_search_steps": 10,
-                "line_search_shrink": 0.8,
-                "line_search_accept": 0.0,
-                "kl_tolerance": 1.0,
-                "kl_per_action_dim": True,
-                **_PAPER_QNTRPO_STEP,
-            },
-            per_env={"HalfCheetah": {"max_kl": 0.04}, "Swimmer": {"gamma": 0.9999}},  # the zoo's exceptions
+            {**_in_our_names(ZOO_TRPO_MUJOCO), **SB3_CONTRIB_TRPO, **_PAPER_QNTRPO_STEP},
+            per_env={task: _in_our_names(values) for task, values in ZOO_TRPO_EXCEPTIONS.items()},
         ),
     )
 }

@@ -64,8 +64,9 @@ from typing import IO, Any, BinaryIO, NoReturn, cast
 
 import torch
 
+from ..algos import PEERS
 from ..errors import CheckpointError, ConfigError
-from ..integrations.peer import CHECKPOINT_FILES, PEERS
+from ..integrations.peer import CHECKPOINT_FILES
 from ..io import (
     DIRECTORY_MODE,
     JSON_LIMIT,

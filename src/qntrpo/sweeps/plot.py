@@ -16,8 +16,6 @@ from ..errors import ConfigError
 from ..io import check_writable_directory
 from ..run import RunDirectory
 
-PEER_COLORS = {"sb3-trpo": "tab:green", "sb3-qntrpo": "tab:orange"}
-
 
 def _is_int(value: Any) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
@@ -132,9 +130,9 @@ def plot_runs(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..algos import REGISTRY
+    from ..algos import PEERS, REGISTRY
 
-    colors = {**{name: a.color for name, a in REGISTRY.items()}, **PEER_COLORS}
+    colors = {**{name: a.color for name, a in REGISTRY.items()}, **{name: p.color for name, p in PEERS.items()}}
     curves = load_curves(run_dirs)
     envs = sorted(curves)
     columns = min(columns or len(envs), len(envs))

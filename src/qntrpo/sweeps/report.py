@@ -33,8 +33,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ..algos import PEERS
 from ..errors import ConfigError
-from ..integrations.peer import PEERS
 from ..io import atomic_write_json, atomic_write_text, check_writable_directory, read_json, remove_stale_temporaries
 from ..policy.envs import env_directory
 from ..run import RunDirectory

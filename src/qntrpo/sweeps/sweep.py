@@ -84,7 +84,8 @@ def _differences(cell: Cell, saved: dict[str, Any]) -> list[str]:
         if saved.get("algo") != cell.algo:  # another algorithm's settings cannot be read as this one's
             return changed
         return changed_hyperparameters(CONFIGS[cell.algo].from_dict(cell.hyperparameters), stored)
-    from ..integrations.peer import default_obs_norm_update, zoo_hyperparameters
+    from ..integrations.peer import default_obs_norm_update
+    from ..settings.presets import zoo_hyperparameters
 
     # sb3-qntrpo's step starts from its preset; a run written before the peer recorded one took the paper's.
     if cell.algo == "sb3-qntrpo" and saved.get("preset", "paper") != cell.preset:
