@@ -9,15 +9,17 @@
 # - trpo-zoo and sb3-trpo: the parity study's (docs/results/parity/runs.tar.gz) and, on Ant-v5, the
 #   benchmark's stage 4.
 # HalfCheetah-v5 gets the zoo's target KL of 0.04 on every line, as in the benchmark.
-# Staged: stage 1 (seeds: 3) is HalfCheetah-v5 and Ant-v5, the tasks where the defaults are behind;
-# stage 2 (seeds: 3) Hopper-v5 and Walker2d-v5; stage 3 seeds 3-4 on the three older development tasks
-# (seeds: 5 for them). Each stage commits an archive of its new runs in docs/results/start-confirm-1m/.
-# Reproduce one stage: qntrpo sweep experiments/start-confirm-1m.yaml --out runs/start-confirm-1m --workers 2 --env HalfCheetah-v5 --env Ant-v5
+# 5 seeds on Hopper-v5, Walker2d-v5 and HalfCheetah-v5, 3 on Ant-v5. Staged, each stage committing an archive
+# of its new runs in docs/results/start-confirm-1m/: stage 1 (the spec at seeds: 3 everywhere) was HalfCheetah-v5
+# and Ant-v5, the tasks where the defaults are behind; stage 2 is the rest (Hopper-v5 and Walker2d-v5 seeds 0-4,
+# HalfCheetah-v5 seeds 3-4).
+# Reproduce one stage: qntrpo sweep experiments/start-confirm-1m.yaml --out runs/start-confirm-1m --workers 2 --env Hopper-v5 --env Walker2d-v5 --env HalfCheetah-v5
 # The report: qntrpo report runs/start-confirm-1m --spec experiments/start-confirm-1m.yaml --out docs/results/start-confirm-1m
 envs:
-  Hopper-v5: {}
-  Walker2d-v5: {}
+  Hopper-v5: {seeds: 5}
+  Walker2d-v5: {seeds: 5}
   HalfCheetah-v5:
+    seeds: 5
     qntrpo: &cheetah {final_kl_limit: 0.04, inner_kl_limit: 0.04}
     qntrpo-start: *cheetah
   Ant-v5: {}
