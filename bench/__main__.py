@@ -10,7 +10,8 @@ Everything is measured side by side in one run and reported as ratios, because a
    also timed on the *same* batch, which gives the exact policy-step-only ratio, with the counts of
    Fisher-vector products, surrogate evaluations and CG iterations per step;
 2. sampling: env steps per second during training against the physics-only rate of the same
-   trajectories (time inside ``mujoco.mj_step``, recorded while sampling), and with 2 workers against 1;
+   trajectories (time inside ``mujoco.mj_step``, recorded while sampling by :class:`bench.physics.PhysicsTimer`),
+   and with 2 workers against 1;
 3. end to end against sb3-contrib's TRPO (rl-zoo hyperparameters) on Hopper-v5, same env steps;
    and (``defaults``) whole processes with the settings a user gets: QNTRPO against TRPO with no flags,
    against sb3-contrib's TRPO with the rl-zoo settings (the same batch of 2 × 1024), and at the paper's
@@ -34,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from .phases import phases
+from .physics import PhysicsTimer
 
 RESULTS = Path(__file__).resolve().parent / "results"
 ENVS = ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5", "Humanoid-v5"]
@@ -76,7 +78,7 @@ def solvers(env_id: str, iterations: int) -> dict:
         """QNTRPO whose policy step also times TRPO's step on the same problem (the same Fisher sub-sample)."""
 
         def policy_step(self, problem):
-            twin = problem.twin(problem.entropy_coef)
+            twin = problem.twin()
             started = time.perf_counter()
             trpo = trpo_step(twin, trpo_options)
             time_trpo = time.perf_counter() - started
@@ -100,23 +102,24 @@ def solvers(env_id: str, iterations: int) -> dict:
             return step
 
     q = TimedQNTRPO(env_id, seed=0, **SETTINGS)
-    q.time_physics = True
     rows = {"qntrpo": [], "trpo": []}
     steps = {"qntrpo": [], "trpo": []}
-    for i in range(iterations + 1):  # the first iteration of each warms up (process start, first L-BFGS)
-        row_t = t.train_iteration().row("trpo")
-        done = q.train_iteration()
-        row_q = {**done.row("qntrpo"), "physics_seconds": done.batch.physics_seconds, "steps": done.batch.size}
-        row_q["time_total"] -= q.timed["trpo"]["time"]  # the TRPO step timed inside it is not QNTRPO's cost
-        row_q["time_policy"] = q.timed["qntrpo"]["time"]
-        if i == 0:
-            continue
-        rows["qntrpo"].append(row_q)
-        rows["trpo"].append(row_t)
-        for algo in steps:
-            steps[algo].append(q.timed[algo])
-    q.close()
-    t.close()
+    with PhysicsTimer() as timer:  # on before the samplers fork their workers (at the first iteration)
+        for i in range(iterations + 1):  # the first iteration of each warms up (process start, first L-BFGS)
+            row_t = t.train_iteration().row("trpo")
+            before = timer.seconds()  # TRPO's workers are idle while QNTRPO's sample: the time is theirs
+            done = q.train_iteration()
+            row_q = {**done.row("qntrpo"), "physics_seconds": timer.seconds() - before, "steps": done.batch.size}
+            row_q["time_total"] -= q.timed["trpo"]["time"]  # the TRPO step timed inside it is not QNTRPO's cost
+            row_q["time_policy"] = q.timed["qntrpo"]["time"]
+            if i == 0:
+                continue
+            rows["qntrpo"].append(row_q)
+            rows["trpo"].append(row_t)
+            for algo in steps:
+                steps[algo].append(q.timed[algo])
+        q.close()
+        t.close()
 
     def mean(rs, key):
         return float(np.mean([r[key] for r in rs]))
@@ -253,19 +256,22 @@ def sampling_scaling(env_id: str, steps_per_env: int) -> dict:
     normalizer = RunningMeanStd(info.obs_dim)
     out = {}
     for workers in (1, 2):
-        sampler = (
-            Sampler(env_id, 8, 0, info.action_low, info.action_high, time_physics=True)
-            if workers == 1
-            else ParallelSampler(env_id, 8, 0, workers, info.action_low, info.action_high, time_physics=True)
-        )
-        sampler.collect(policy, normalizer, 50)  # warm-up
-        started = time.perf_counter()
-        batch = sampler.collect(policy, normalizer, steps_per_env)
-        elapsed = time.perf_counter() - started
-        sampler.close()
+        with PhysicsTimer() as timer:  # on before the workers fork: they inherit it
+            sampler = (
+                Sampler(env_id, 8, 0, info.action_low, info.action_high)
+                if workers == 1
+                else ParallelSampler(env_id, 8, 0, workers, info.action_low, info.action_high)
+            )
+            sampler.collect(policy, normalizer, 50)  # warm-up
+            before = timer.seconds()
+            started = time.perf_counter()
+            batch = sampler.collect(policy, normalizer, steps_per_env)
+            elapsed = time.perf_counter() - started
+            physics = timer.seconds() - before  # summed over the workers
+            sampler.close()
         out[f"{workers}_worker"] = {
             "steps_per_s": batch.size / elapsed,
-            "physics_only_steps_per_s_per_core": batch.size / batch.physics_seconds,
+            "physics_only_steps_per_s_per_core": batch.size / physics,
         }
     one = out["1_worker"]
     out["efficiency_1_worker"] = one["steps_per_s"] / one["physics_only_steps_per_s_per_core"]

@@ -12,7 +12,8 @@ thread (the policy and the bookkeeping on both cores, no environment Python; the
 pool's). Segments alternate between them, so that the machine's drift falls on all; the first segment of
 each (start-up) is not counted.
 The physics-only rate is the local sampler's steps per second of time inside ``mujoco.mj_step``, for two
-cores (its workers' physics time halved): the rate the envs would reach with no Python around the physics.
+cores (its workers' physics time halved; :class:`bench.physics.PhysicsTimer`): the rate the envs would reach
+with no Python around the physics.
 Also the bytes each Ray actor moves per iteration: the pickled behaviour policy and observation
 statistics out, the pickled segment back, which is what decides how the Ray sampler scales across machines.
 
@@ -41,6 +42,8 @@ from qntrpo.sampling.envpool_sampler import EnvPoolSampler
 from qntrpo.sampling.gymnasium_sampler import ParallelSampler
 from qntrpo.sampling.ray_sampler import RaySampler
 
+from .physics import PhysicsTimer
+
 RESULTS = Path(__file__).parent / "results"
 WORKERS = 2
 
@@ -53,8 +56,11 @@ def measure(env_id: str, segments: int, n_envs: int, batch_size: int) -> dict[st
     steps = batch_size // n_envs
     low, high = info.action_low, info.action_high
     pool_slice = functools.partial(EnvPoolSampler, env_id, n_envs, 0, 1, low, high)
+    timer = PhysicsTimer()
+    with timer:  # only the local workers step Gymnasium's MuJoCo envs forked from this process
+        local = ParallelSampler(env_id, n_envs, 0, WORKERS, low, high)
     samplers = {  # the forked workers first, before this process holds an EnvPool's threads
-        "local": ParallelSampler(env_id, n_envs, 0, WORKERS, low, high, time_physics=True),
+        "local": local,
         "envpool_workers": ParallelSampler(env_id, n_envs, 0, WORKERS, low, high, group=pool_slice),
         "ray": RaySampler(env_id, n_envs, 0, WORKERS, low, high),
         "envpool": EnvPoolSampler(env_id, n_envs, 0, WORKERS, low, high),
@@ -64,12 +70,13 @@ def measure(env_id: str, segments: int, n_envs: int, batch_size: int) -> dict[st
     segment = None
     for k in range(segments + 1):
         for name, sampler in samplers.items():
+            before = timer.seconds()
             started = time.perf_counter()
             batch = sampler.collect(policy, normalizer, steps)
             if k > 0:  # the first segment of each starts the workers' envs
                 seconds[name] += time.perf_counter() - started
                 if name == "local":
-                    physics += batch.physics_seconds
+                    physics += timer.seconds() - before
                     segment = batch
     for sampler in samplers.values():
         sampler.close()

@@ -1,3 +1,4 @@
+# Trains only at an older qntrpo, its options retired: entropy_coef (qntrpo at commit 2d34c5c trains qntrpo-ent0.01). This qntrpo reports and evaluates its runs.
 # QNTRPO with an entropy bonus (entropy_coef, docs/design.md) against experiments/1m.yaml's QNTRPO on the
 # tasks where the latter plateaus as its policy entropy collapses: every other setting as in experiments/1m.yaml.
 # Reproduce: qntrpo sweep experiments/ablation-entropy-1m.yaml --out runs/ablation-entropy-1m --report docs/results/ablation-entropy-1m

@@ -1,3 +1,4 @@
+# Trains only at an older qntrpo, its options retired: curvature_test=cosine (qntrpo at commit 2d34c5c trains qntrpo-zoo-guardstop-ratio20-bfgs); initial_hessian (qntrpo at commit 2d34c5c trains qntrpo-zoo-guardstop-ratio20-fisher). This qntrpo reports and evaluates its runs (docs/results/bfgs-1m/runs.tar.gz).
 # The quasi-Newton model at work, at 1M steps (the fair-test issue's part 3): the ratio-guard configuration
 # of experiments/ratio-guard-1m.yaml (the guard stop with --ratio-limit 20, the zoo engine, δ̄ 0.4, K 10)
 # with a BFGS model that learns, against the same configuration with the paper's model (sᵀy ≥ κ = 1e-3,

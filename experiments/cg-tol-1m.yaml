@@ -1,3 +1,4 @@
+# Trains only at an older qntrpo, its options retired: cg_tol (qntrpo at commit 2d34c5c trains qntrpo-cgtol-3e-2). This qntrpo reports and evaluates its runs (docs/results/cg-tol-1m/runs.tar.gz).
 # The learning check of a cheaper inner solve: QNTRPO's defaults with the inner CG solves stopped at a
 # relative residual of 3e-2 (cg_tol; the default 1e-10 runs every solve to its 25-iteration budget) beside
 # the defaults themselves, on the two development tasks the check asks for, 1M steps, seeds 0-2.

@@ -1,5 +1,4 @@
-# quadratic_model was retired after this screen (docs/results/curvature-screen): qntrpo at commit fcf9f36 trains its
-# qntrpo-structured line; this qntrpo reports and evaluates its runs (docs/results/curvature-screen/runs.tar.gz).
+# Trains only at an older qntrpo, its options retired: quadratic_model (qntrpo at commit fcf9f36 trains qntrpo-structured). This qntrpo reports and evaluates its runs (docs/results/curvature-screen/runs.tar.gz).
 # Screen of a step that uses the surrogate's curvature (the step issue's design 1), on the four development
 # tasks, 300k steps, seeds 0-1: it chooses what to confirm at 1M steps; it is not a finding.
 # docs/results/curvature/reading.md measured why today's quasi-Newton step does no work: along the inner

@@ -1,4 +1,4 @@
-# Trains only at an older qntrpo, its options retired: holdout_fraction (qntrpo at commit 2b650ba trains qntrpo-zoo-holdout). This qntrpo reports and evaluates its runs (docs/results/fair-screen/runs.tar.gz).
+# Trains only at an older qntrpo, its options retired: holdout_fraction (qntrpo at commit 2b650ba trains qntrpo-zoo-holdout); curvature_test=cosine (qntrpo at commit 2d34c5c trains qntrpo-zoo-bfgs). This qntrpo reports and evaluates its runs (docs/results/fair-screen/runs.tar.gz).
 # Screen of the fair test (issue: the fair test of the paper's claim): QNTRPO on the engine of the parity
 # report (the zoo preset: batch 2048, λ 0.95, normalised rewards, Adam critic) against our TRPO with the
 # same preset, both bounded by the same KL per iteration — QNTRPO's final KL check at sb3-contrib's target 0.01 per

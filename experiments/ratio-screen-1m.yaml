@@ -1,3 +1,4 @@
+# Trains only at an older qntrpo, its options retired: initial_hessian (qntrpo at commit 2d34c5c trains qntrpo-zoo-guardstop-ratio20-fisher). This qntrpo reports and evaluates its runs (docs/results/ratio-screen-1m/runs.tar.gz).
 # A screen around the ratio-guard configuration of experiments/ratio-guard-1m.yaml (the guard stop with
 # --ratio-limit 20), whose steps end at the ratio guard in nearly every inner loop and so take less KL per
 # iteration than the zoo TRPO: 0.0043 against 0.0050 on Walker2d-v5, 0.0047 against 0.026 on

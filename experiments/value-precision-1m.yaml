@@ -1,3 +1,4 @@
+# Trains only at an older qntrpo, its options retired: value_precision (qntrpo at commit 2d34c5c trains trpo-critic-f32). This qntrpo reports and evaluates its runs (docs/results/value-precision-1m/runs.tar.gz).
 # The learning check for the float32 critic (the speed issue, part 2): our TRPO with the library's
 # defaults before the fair test (the paper preset with the Fisher on a fifth: batch 15000, 25 L-BFGS
 # iterations of the value fit on the whole batch), the value network in float64 and in float32

@@ -57,13 +57,9 @@ def variants(check: float, radius: float) -> dict[str, Variant]:
     }
     if check != 0.01:
         table["QNTRPO, final KL check 0.01"] = ("qntrpo", {"final_kl_limit": 0.01})
+    # The rows of retired options (B₀ = the Fisher, the entropy bonus, the cosine curvature test) are those of
+    # this script at qntrpo 2d34c5c, which still has them (qntrpo.settings.retired.RETIRED).
     table |= {
-        f"QNTRPO, final KL check {c}, B₀ = Fisher": ("qntrpo", {"initial_hessian": "fisher"}),
-        f"QNTRPO, final KL check {c}, entropy bonus c = 0.01": ("qntrpo", {"entropy_coef": 0.01}),
-        f"QNTRPO, final KL check {c}, cosine curvature test, scaled B₀": (
-            "qntrpo",
-            {"curvature_test": "cosine", "scale_initial_hessian": True},
-        ),
         f"QNTRPO, final KL check {c}, Powell-damped BFGS": ("qntrpo", {"curvature_test": "powell"}),
         f"QNTRPO, final KL check {c}, Powell-damped BFGS, scaled B₀": (
             "qntrpo",
@@ -81,13 +77,11 @@ def variants(check: float, radius: float) -> dict[str, Variant]:
             {"ratio_limit": 2.0, "inner_kl_limit": check},
         ),
     }
-    # The ratio-guard configuration (experiments/ratio-guard-1m.yaml) with each BFGS model of bfgs-1m.yaml.
+    # The ratio-guard configuration (experiments/ratio-guard-1m.yaml) with the BFGS models of bfgs-1m.yaml kept.
     ratio_guard: dict[str, Any] = {"inner_kl_limit": check, "guard_stop": True, "ratio_limit": 20.0}
     models: dict[str, dict[str, Any]] = {
         "": {},
-        ", cosine curvature test, scaled B₀": {"curvature_test": "cosine", "scale_initial_hessian": True},
         ", Powell-damped BFGS, scaled B₀": {"curvature_test": "powell", "scale_initial_hessian": True},
-        ", B₀ = Fisher": {"initial_hessian": "fisher"},
     }
     for suffix, model in models.items():
         name = f"QNTRPO, final KL check {c}, inner KL guard {c}, guard stop, ratio guard c = 20{suffix}"
@@ -137,9 +131,9 @@ def variant_step(
     if solver == "trpo":
         shared = {name: getattr(config, name) for name in CommonConfig.field_names()}
         trpo = TRPOConfig(**{**shared, **(trpo_settings or {}), **changes})
-        return trpo_step(problem.twin(trpo.entropy_coef), trpo.trpo_options())
+        return trpo_step(problem.twin(), trpo.trpo_options())
     variant = dataclasses.replace(config, **changes)
-    return qntrpo_step(problem.twin(variant.entropy_coef), variant.qntrm_options(), **variant.step_guards())
+    return qntrpo_step(problem.twin(), variant.qntrm_options(), **variant.step_guards())
 
 
 class ComparingQNTRPO(QNTRPO):

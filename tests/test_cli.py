@@ -117,7 +117,7 @@ def test_resume_continues_without_counting_an_iteration_twice(tmp_path, capsys):
     assert in_process(capsys, "train", "--total-steps", 512, *common)[0] == 0
     # As a run started before a setting existed: it resumes with the setting at its default.
     config = json.loads((out / "config.json").read_text())
-    del config["hyperparameters"]["entropy_coef"]
+    del config["hyperparameters"]["fisher_precision"]
     # and as one that carries a setting since retired, at the value at which it changed nothing
     config["hyperparameters"]["surrogate_clip"] = None
     (out / "config.json").write_text(json.dumps(config))

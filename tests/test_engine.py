@@ -12,11 +12,10 @@ import torch
 
 from qntrpo import QNTRPO, TRPO, QNTRPOConfig
 from qntrpo.cli import main
-from qntrpo.engine.critic import AdamFit, LBFGSFit
+from qntrpo.engine.critic import AdamFit
 from qntrpo.errors import ConfigError
 from qntrpo.io import load_checkpoint, save_checkpoint
 from qntrpo.policy.normalizers import ReturnNormalizer
-from qntrpo.policy.policies import ValueFunction
 from qntrpo.run import changed_hyperparameters
 from qntrpo.settings.presets import PRESETS, resolve
 
@@ -89,24 +88,6 @@ def test_the_fused_adam_critic_is_sb3s_update_and_a_run_resumes_with_the_kernel_
     assert fused.optimizer.param_groups[0]["fused"] and not resumed.optimizer.param_groups[0]["fused"]
     assert resumed.fit(obs, targets) == per_tensor.fit(obs, targets)
     assert torch.equal(weights(resumed), weights(per_tensor))
-
-
-def test_a_float32_value_network_fits_as_well_as_float64_and_answers_in_float64():
-    """The same L-BFGS fit from the same weights in both precisions: V's predictions stay float64 for GAE,
-    and the fitted losses agree to float32's accuracy of the problem, not to an optimiser's luck."""
-    torch.manual_seed(0)
-    obs = torch.randn(2000, 11, dtype=torch.float64)
-    targets = torch.sin(obs[:, 0]) + obs[:, 1:4].pow(2).sum(-1) - 0.5 * obs[:, 5]
-    fits = {}
-    for precision in (torch.float64, torch.float32):
-        torch.manual_seed(1)
-        value = ValueFunction(11).to(precision)
-        fit = LBFGSFit(value, iterations=25, l2=1e-3).fit(obs, targets)
-        assert value(obs).dtype == torch.float64 and value.net[0].weight.dtype == precision
-        fits[precision] = fit
-    assert fits[torch.float32].loss_before == pytest.approx(fits[torch.float64].loss_before, rel=1e-5)
-    assert fits[torch.float64].loss_after < 0.3 * fits[torch.float64].loss_before
-    assert fits[torch.float32].loss_after == pytest.approx(fits[torch.float64].loss_after, rel=1e-3)
 
 
 class _Squeeze(torch.nn.Module):

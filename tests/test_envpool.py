@@ -55,17 +55,12 @@ def test_envpools_in_sampling_workers_step_the_envs_as_one_pool_does():
     """With two sampling workers, env_backend envpool opens an EnvPool in each worker for its slice of the
     envs, seeded from the slice's first index: two workers of two envs each give one four-env pool's
     transitions, episode ends included."""
-    from functools import partial
-
     from qntrpo.sampling.base import Placement
     from qntrpo.sampling.envpool_sampler import EnvPoolSampler
     from qntrpo.sampling.gymnasium_sampler import ParallelSampler
 
     info = inspect_env("Hopper-v5")
-    group = partial(EnvPoolSampler, "Hopper-v5", 4, 0, 1, info.action_low, info.action_high)
-    with pytest.raises(ValueError, match="times none"):  # the physics timer is the Gymnasium group's
-        ParallelSampler("Hopper-v5", 4, 0, 2, time_physics=True, group=group)
-    placement = Placement("Hopper-v5", 4, 0, 2, info.action_low, info.action_high, False, None)
+    placement = Placement("Hopper-v5", 4, 0, 2, info.action_low, info.action_high, None)
     split = EnvPoolSampler.open(placement)  # forked before this process holds EnvPool threads
     assert isinstance(split, ParallelSampler)
     one, policy, info = sampler_and_policy("Hopper-v5", 4)

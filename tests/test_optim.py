@@ -164,7 +164,6 @@ def test_qntrm_converges_on_a_convex_quadratic_in_few_iterations():
         max_iter=100,
         max_radius=100.0,
         initial_radius=1.0,
-        constraint="norm",
         initial_hessian=1.0,
         damping=0.0,
         min_curvature=1e-12,
@@ -226,7 +225,6 @@ def test_qntrm_reaches_the_rosenbrock_minimum_with_euclidean_metric():
         max_iter=300,
         max_radius=1.0,
         initial_radius=0.1,
-        constraint="norm",
         initial_hessian=1.0,
         damping=0.0,
         min_curvature=1e-12,
@@ -254,18 +252,18 @@ class Recorder:
         return lambda v: self.metric_matrix @ v
 
 
-@pytest.mark.parametrize("constraint", ["kl", "quadratic", "norm"])
-def test_every_step_respects_an_ill_conditioned_metric(constraint):
+def test_every_step_respects_an_ill_conditioned_metric():
     n = 8
     metric = spd(n, cond=1e4, seed=13)
     a, b = spd(n, cond=30.0, seed=14), torch.linspace(-2, 2, n)
     rec = Recorder(quadratic(a, b), metric)
-    opts = QNTRMOptions(max_iter=15, constraint=constraint, damping=0.0, initial_radius=0.01, max_radius=0.1)
+    opts = QNTRMOptions(max_iter=15, damping=0.0, initial_radius=0.01, max_radius=0.1)
     res = minimize_qntrm(rec.fun_and_grad, torch.zeros(n), rec.metric_at, opts)
     accepted_points = [torch.zeros(n)]
     for record, trial in zip(res.history, rec.fun_points[1:]):
         step = trial - accepted_points[-1]
         quad = float(step @ metric @ step)
+        assert opts.bound(record.radius) == record.radius**2  # √(ΔᵀMΔ) ≤ δ
         assert quad <= opts.bound(record.radius) * (1 + 1e-8)
         if record.on_boundary:
             assert quad == pytest.approx(opts.bound(record.radius), rel=1e-6)
@@ -371,12 +369,13 @@ def test_metric_initial_hessian_makes_the_first_step_the_natural_gradient_step()
     f = spd(n, cond=50.0, seed=17)
     a = spd(n, cond=5.0, seed=18)
     g0 = torch.linspace(-1, 1, n)
-    opts = QNTRMOptions(max_iter=1, damping=0.1, initial_radius=0.01, cg_max_iter=100, constraint="kl")
+    max_kl = 0.01  # the radius √(2·max_kl) bounds the second-order KL ½ΔᵀFΔ by max_kl, as TRPO's step
+    opts = QNTRMOptions(max_iter=1, damping=0.1, initial_radius=math.sqrt(2 * max_kl), max_radius=1.0, cg_max_iter=100)
     rec = Recorder(quadratic(a, g0), f)
     minimize_qntrm(rec.fun_and_grad, torch.zeros(n), rec.metric_at, opts)
     damped = f + 0.1 * torch.eye(n)
     natural = torch.linalg.solve(damped, g0)
-    expected = -math.sqrt(2 * 0.01 / float(natural @ damped @ natural)) * natural  # TRPO's full step
+    expected = -math.sqrt(2 * max_kl / float(natural @ damped @ natural)) * natural  # TRPO's full step
     torch.testing.assert_close(rec.fun_points[1], expected, rtol=1e-7, atol=1e-10)
 
 
@@ -388,7 +387,7 @@ def test_metric_initial_hessian_makes_the_first_step_the_natural_gradient_step()
         ({"max_radius": 0.0}, "max_radius"),
         ({"max_iter": 0}, "max_iter"),
         ({"initial_radius": 0.5}, "initial_radius"),
-        ({"constraint": "box"}, "constraint"),
+        ({"curvature_test": "cosine"}, "curvature_test"),
         ({"shrink_factor": float("nan")}, "shrink_factor"),
     ],
 )
@@ -437,24 +436,8 @@ def test_the_design_notes_name_table_is_the_config_to_solver_mapping():
     text = (Path(__file__).parents[1] / "docs" / "design.md").read_text()
     for name, solver in QNTRM_NAMES.items():
         assert f"| `{name}` (`--{name.replace('_', '-')}`) | `{solver}` |" in text
-    options = QNTRPOConfig(inner_iterations=3, initial_hessian="fisher").qntrm_options()
-    assert (options.max_iter, options.constraint, options.initial_hessian) == (3, "norm", "metric")
-
-
-def test_scale_free_curvature_tests_take_the_pairs_of_short_steps_that_the_absolute_test_skips():
-    a = spd(6, cond=5.0, seed=30)
-    s = 1e-3 * torch.linspace(-1, 1, 6)  # a short step: sᵀy ≈ 1e-6, far below κ = 1e-3
-    y = a @ s
-    assert not CompactBFGS(ScaledIdentity(1.0)).update(s, y, 1e-3)
-    assert CompactBFGS(ScaledIdentity(1.0), curvature_test="cosine").update(s, y, 1e-3)
-    assert CompactBFGS(ScaledIdentity(1.0), curvature_test="model").update(s, y, 1e-3)
-    # The cosine test is invariant to the step's length, the model test compares with what B predicts.
-    for scale in (1e-6, 1.0, 1e6):
-        assert CompactBFGS(ScaledIdentity(1.0), curvature_test="cosine").update(scale * s, scale * y, 0.2)
-    sty, sbs = float(s @ y), float(s @ (100.0 * s))
-    assert CompactBFGS(ScaledIdentity(100.0), curvature_test="model").update(s, y, 0.99 * sty / sbs)
-    assert not CompactBFGS(ScaledIdentity(100.0), curvature_test="model").update(s, y, 1.01 * sty / sbs)
-    assert not CompactBFGS(ScaledIdentity(1.0), curvature_test="cosine").update(s, -y, 1e-3)  # sᵀy < 0
+    options = QNTRPOConfig(inner_iterations=3).qntrm_options()
+    assert (options.max_iter, options.initial_hessian) == (3, 1.0)  # B₀ = I, the authors' code
 
 
 def test_secant_scaling_of_b0_gives_the_hessian_of_an_isotropic_quadratic_after_one_pair():
@@ -473,7 +456,7 @@ def test_secant_scaling_of_b0_gives_the_hessian_of_an_isotropic_quadratic_after_
 
 def test_qntrm_with_scaled_b0_takes_quasi_newton_steps_where_the_paper_setting_cannot():
     """f = ½·c‖x − x*‖² with c = 50: B₀ = I never sees the curvature (sᵀy ≥ κ fails for these steps) and the
-    steps stay gradient steps; with the cosine test and a scaled B₀ the model learns c and steps to x*."""
+    steps stay gradient steps; with Powell's damping and a scaled B₀ the model learns c and steps to x*."""
     c, target = 50.0, torch.full((5,), 0.02)
 
     def fun_and_grad(x):
@@ -483,7 +466,7 @@ def test_qntrm_with_scaled_b0_takes_quasi_newton_steps_where_the_paper_setting_c
     base = dict(max_iter=6, initial_radius=0.05, max_radius=1.0, damping=0.0, initial_hessian=1.0, min_curvature=1.0)
     paper = minimize_qntrm(fun_and_grad, torch.zeros(5), metric, QNTRMOptions(**base))
     scaled = minimize_qntrm(
-        fun_and_grad, torch.zeros(5), metric, QNTRMOptions(**base, curvature_test="cosine", scale_initial=True)
+        fun_and_grad, torch.zeros(5), metric, QNTRMOptions(**base, curvature_test="powell", scale_initial=True)
     )
     assert paper.n_bfgs_updates == 0
     assert scaled.n_bfgs_updates >= 1 and scaled.kind_counts()["QN"] >= 1
@@ -516,8 +499,7 @@ def test_powell_damping_takes_a_pair_of_negative_curvature_and_keeps_b_positive_
     b0 = spd(n, cond=3.0, seed=33)
     s = torch.linspace(0.5, -0.5, n) + 0.1
     y = -0.7 * (b0 @ s)  # negative curvature along s
-    for test in ("absolute", "cosine", "model"):
-        assert not CompactBFGS(OperatorHessian(lambda v: b0 @ v), curvature_test=test).update(s, y, 1e-8)
+    assert not CompactBFGS(OperatorHessian(lambda v: b0 @ v), curvature_test="absolute").update(s, y, 1e-8)
     model = CompactBFGS(OperatorHessian(lambda v: b0 @ v), curvature_test="powell", cg_max_iter=100, cg_tol=1e-14)
     assert model.update(s, y, 1e-3)
     b = model.dense(n)

@@ -86,7 +86,6 @@ def test_same_seed_same_run(tmp_path, algo, workers):
     "env_id, algo, extra",
     [
         ("CartPole-v1", "qntrpo", ()),
-        ("Hopper-v5", "trpo", ("--value-precision", "float32")),  # a float32 critic resumes exactly too
         # Reward normalisation (its running return per env) and the Adam critic (moments, shuffling) resume too.
         ("Hopper-v5", "qntrpo", ("--preset", "zoo", "--batch-size", "512", "--n-envs", "4")),
     ],

@@ -2,6 +2,7 @@
 and specs that carry them still load, evaluate and report; what would train with them is refused in one
 line that names the setting and its study."""
 
+import dataclasses
 import re
 from pathlib import Path
 
@@ -17,7 +18,20 @@ EXPERIMENTS = Path(__file__).parents[1] / "experiments"
 
 
 def test_no_retired_setting_is_an_option_any_more():
-    assert not set(RETIRED) & set(QNTRPOConfig.field_names())
+    gone = {key for key, retired in RETIRED.items() if not retired.values}
+    assert not gone & set(QNTRPOConfig.field_names())
+    # A setting that stays with some of its values retired: those are no choice any more.
+    fields = {f.name: f for f in dataclasses.fields(QNTRPOConfig)}
+    for key, retired in RETIRED.items():
+        if retired.values:
+            assert key in fields and not set(retired.values) & set(fields[key].metadata["choices"])
+    with pytest.raises(ConfigError, match=r"curvature_test='cosine' \(retired: docs/results/fair-screen.* 2d34c5c"):
+        QNTRPO("CartPole-v1", curvature_test="cosine")
+    with pytest.raises(ConfigError, match=r"initial_hessian='fisher' \(retired: docs/results/bfgs-1m"):
+        QNTRPO("CartPole-v1", initial_hessian="fisher")
+    # At their off values: as if unset (and the kept values of curvature_test train as before).
+    off = {"entropy_coef": 0.0, "value_precision": "float64", "cg_tol": 1e-10, "initial_hessian": "identity"}
+    QNTRPO("CartPole-v1", **off, bfgs_cg_iterations=50, curvature_test="absolute").close()
     with pytest.raises(ConfigError, match=re.escape("holdout_fraction=0.2 (retired: docs/results/fair-screen")):
         QNTRPO("CartPole-v1", holdout_fraction=0.2)
     QNTRPO("CartPole-v1", holdout_fraction=0.0, trust_region="norm").close()  # at their off values: as if unset
@@ -33,8 +47,22 @@ def test_no_retired_setting_is_an_option_any_more():
         # the per-state guard was this run's only guard: without it, guard_stop would have none to stop at
         {"state_kl_limit": 0.2, "ratio_limit": None, "inner_kl_limit": None},
         {"quadratic_model": "structured", "ratio_limit": None},  # the curvature screen's structured line
+        {"entropy_coef": 0.01},
+        {"value_precision": "float32"},
+        {"cg_tol": 0.03},
+        {"initial_hessian": "fisher"},
+        {"curvature_test": "cosine", "scale_initial_hessian": True},  # a retired value of a setting that stays
     ],
-    ids=["entropy-bound", "per-state-guard", "structured-model"],
+    ids=[
+        "entropy-bound",
+        "per-state-guard",
+        "structured-model",
+        "entropy-bonus",
+        "float32-critic",
+        "cg-tol",
+        "fisher-b0",
+        "cosine-test",
+    ],
 )
 def test_a_run_trained_with_a_retired_setting_evaluates_and_reports_but_does_not_resume(tmp_path, capsys, retired):
     out = tmp_path / "run"
@@ -78,8 +106,29 @@ def test_a_run_trained_with_a_retired_setting_evaluates_and_reports_but_does_not
             "state_kl_limit=0.2",
             "step-screen",
         ),
+        ((EXPERIMENTS / "ablation-entropy-1m.yaml").read_text(), "entropy_coef=0.01", "ablation-entropy-1m"),
+        ((EXPERIMENTS / "value-precision-1m.yaml").read_text(), "value_precision='float32'", "value-precision-1m"),
+        ((EXPERIMENTS / "cg-tol-1m.yaml").read_text(), "cg_tol=0.03", "cg-tol-1m"),
+        ((EXPERIMENTS / "bfgs-1m.yaml").read_text(), "initial_hessian='fisher'", "bfgs-1m"),
+        ((EXPERIMENTS / "fair-screen.yaml").read_text(), "curvature_test='cosine'", "fair-screen"),
+        # a retired value of a setting that stays, in a grid beside a kept one
+        (
+            "envs: [CartPole-v1]\nalgos: {q: {algo: qntrpo, grid: {curvature_test: [powell, model]}}}\nseeds: 1\n"
+            "total_steps: 256\n",
+            "curvature_test='model'",
+            "fair-screen",
+        ),
     ],
-    ids=["entropy-bound-1m", "per-state-guard"],
+    ids=[
+        "entropy-bound-1m",
+        "per-state-guard",
+        "ablation-entropy-1m",
+        "value-precision-1m",
+        "cg-tol-1m",
+        "bfgs-1m",
+        "fair-screen",
+        "model-test-grid",
+    ],
 )
 def test_a_spec_of_a_retired_study_reports_but_does_not_sweep(tmp_path, capsys, text, setting, study):
     spec = tmp_path / "spec.yaml"

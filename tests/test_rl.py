@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from kl_hessian import kl_hessian_product
 from qntrpo import QNTRPO, TRPO
 from qntrpo.algos.qntrpo import qntrpo_step
 from qntrpo.algos.trpo import TRPOStepOptions, trpo_step
@@ -83,7 +84,7 @@ def test_analytic_fisher_equals_autodiff_and_the_kl_hessian(make):
     v = torch.randn(theta_old.shape, generator=torch.Generator().manual_seed(3), dtype=DT)
     analytic = problem.fisher_at(theta_old)(v)
     torch.testing.assert_close(analytic, problem.fisher_autodiff(theta_old)(v), rtol=1e-10, atol=1e-12)
-    torch.testing.assert_close(analytic, problem.fisher_double_backprop(theta_old)(v), rtol=1e-9, atol=1e-12)
+    torch.testing.assert_close(analytic, kl_hessian_product(problem, theta_old)(v), rtol=1e-9, atol=1e-12)
     # Away from θ_old it is the Fisher *at that point* (not the KL Hessian, which differs there).
     theta = theta_old + 0.1 * v
     torch.testing.assert_close(problem.fisher_at(theta)(v), problem.fisher_autodiff(theta)(v), rtol=1e-10, atol=1e-12)
@@ -144,35 +145,15 @@ def test_surrogate_gradient_is_fresh_at_each_point():
     assert problem.kl(problem.theta_old) == pytest.approx(0.0, abs=1e-14)
 
 
-def test_a_twin_is_the_same_problem_with_its_own_options_and_counters():
+def test_a_twin_is_the_same_problem_with_its_own_counters():
     problem = gaussian_problem(fisher_fraction=0.25, generator=torch.Generator().manual_seed(3))
     problem.loss(problem.theta_old)
-    twin = problem.twin(entropy_coef=0.1)
+    twin = problem.twin()
     assert twin.fisher_obs is problem.fisher_obs and twin.n_fun == twin.n_fvp == 0
-    assert twin.entropy_coef == 0.1 and problem.entropy_coef == 0.0
     v = torch.randn(problem.theta_old.shape, generator=torch.Generator().manual_seed(4), dtype=DT)
     torch.testing.assert_close(twin.fisher_at(twin.theta_old)(v), problem.fisher_at(problem.theta_old)(v))
     theta = problem.theta_old + 0.3
-    reference = SurrogateProblem(problem.policy, problem.obs, problem.actions, problem.advantages, entropy_coef=0.1)
-    assert twin.loss(theta) == reference.loss(theta) != problem.loss(theta)
-
-
-def test_entropy_bonus_adds_c_times_the_mean_entropy_and_its_log_std_gradient():
-    plain = gaussian_problem()
-    bonus = SurrogateProblem(plain.policy, plain.obs, plain.actions, plain.advantages, entropy_coef=0.3)
-    theta = plain.theta_old + 0.05
-    f0, g0 = plain.loss_and_grad(theta)
-    f1, g1 = bonus.loss_and_grad(theta)
-    assert f1 == pytest.approx(f0 - 0.3 * plain.entropy(theta), rel=1e-12)
-    # A diagonal Gaussian's entropy is Σ log σ_d + const: the bonus moves only the log-std gradient, by −c each.
-    names = [name for name, _ in plain.policy.named_parameters()]
-    sizes = [p.numel() for _, p in plain.policy.named_parameters()]
-    start = sum(sizes[: names.index("log_std")])
-    difference = g1 - g0
-    log_std = slice(start, start + sizes[names.index("log_std")])
-    torch.testing.assert_close(difference[log_std], torch.full_like(difference[log_std], -0.3))
-    difference[log_std] = 0
-    assert difference.abs().max() < 1e-12
+    assert twin.loss(theta) == problem.loss(theta)
 
 
 def test_step_statistics_of_a_trpo_step_agree_with_the_problem(research):
@@ -413,14 +394,18 @@ def test_trpo_candidate_needs_a_kl_bound_and_takes_the_configs_metric():
 
 
 def test_a_cg_tolerance_stops_the_warm_started_inner_solves_early_with_nearly_the_same_step():
+    """QNTRM's own cg_tol (the config leaves it at 1e-10, where the budget decides; bench/inner_solve.py
+    measures larger ones)."""
+    import dataclasses
+
     from qntrpo.algos.qntrpo import QNTRPOConfig
 
     problem = gaussian_problem(n=500)
     config = QNTRPOConfig()
-    assert config.cg_tol == 1e-10 and config.qntrm_options().cg_tol == 1e-10  # the budget decides, as before
-    full = qntrpo_step(problem.twin(), config.qntrm_options(), **config.step_guards())
-    loose = QNTRPOConfig.from_dict({"cg_tol": 1e-2})
-    early = qntrpo_step(problem.twin(), loose.qntrm_options(), **loose.step_guards())
+    options = config.qntrm_options()
+    assert options.cg_tol == 1e-10
+    full = qntrpo_step(problem.twin(), options, **config.step_guards())
+    early = qntrpo_step(problem.twin(), dataclasses.replace(options, cg_tol=1e-2), **config.step_guards())
     assert early.cg_iterations < 0.7 * full.cg_iterations
     change = torch.linalg.vector_norm(early.theta - full.theta) / torch.linalg.vector_norm(
         full.theta - problem.theta_old

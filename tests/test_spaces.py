@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import torch
 
+from kl_hessian import kl_hessian_product
 from qntrpo import QNTRPO, TRPO
 from qntrpo.cli import main
 from qntrpo.engine.objective import SurrogateProblem
@@ -53,7 +54,7 @@ def test_multicategorical_and_bernoulli_match_torch_and_their_fisher_is_the_kl_h
         assert not problem.analytic  # torch.func's products with the distribution's own Fisher weight
         v = torch.randn(problem.theta_old.numel(), dtype=torch.float64)
         by_weight = problem.fisher_at(problem.theta_old)(v)
-        by_hessian = problem.fisher_double_backprop(problem.theta_old)(v)
+        by_hessian = kl_hessian_product(problem, problem.theta_old)(v)
         torch.testing.assert_close(by_weight, by_hessian)
 
 

@@ -108,8 +108,9 @@ def test_the_loop_with_both_descends_a_function_that_curves_down_and_learns_its_
     g0 = b
     scale, _ = trpo_scale(g0, lambda v: m @ v, 0.01)
     model = StructuredModel(scale=scale)
+    # The radius bounds √(ΔᵀMΔ): δ₀ = √0.02 is the region ½ΔᵀMΔ ≤ 0.01 that λ was scaled for, δ̄ = √0.4 twenty times it.
     opts = TrustRegionOptions(
-        max_iter=12, constraint="kl", damping=0.0, initial_radius=0.01, max_radius=0.2, accept_ratio=0.1
+        max_iter=12, damping=0.0, initial_radius=math.sqrt(0.02), max_radius=math.sqrt(0.4), accept_ratio=0.1
     )
     res = minimize_trust_region(fun, torch.zeros(n), lambda x: lambda v: m @ v, model, SteihaugCG(), opts)
     assert res.n_accepted == res.nit and res.fun < -0.1

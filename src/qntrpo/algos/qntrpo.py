@@ -36,6 +36,7 @@ from ..engine.progress import Column
 from ..engine.steps import PolicyProblem, PolicyStep, _finite
 from ..errors import ConfigError
 from ..optim import DOGLEG, GD, QN, IterationRecord, OptionError, QNTRMOptions, minimize_qntrm
+from ..optim.bfgs import CURVATURE_TESTS
 from ..settings.config import CommonConfig, _meta, _solver_rules
 from .registry import Algorithm
 from .trpo import TRPOConfig, TRPOStepOptions, trpo_step
@@ -51,13 +52,9 @@ QNTRM_NAMES: dict[str, str] = {  # QNTRPOConfig field → QNTRMOptions field
     "scale_initial_hessian": "scale_initial",
     "max_radius": "max_radius",
     "initial_radius": "initial_radius",
-    "initial_hessian": "initial_hessian",
     "cg_damping": "damping",
     "cg_iterations": "cg_max_iter",
-    "bfgs_cg_iterations": "bfgs_cg_max_iter",
-    "cg_tol": "cg_tol",
 }
-INITIAL_HESSIANS: dict[str, str | float] = {"identity": 1.0, "fisher": "metric"}  # config value → QNTRMOptions value
 
 
 # The settings of QNTRPO's policy step besides the metric's damping and CG iterations (TRPO's own
@@ -106,43 +103,22 @@ class QNTRPOConfig(CommonConfig):
     )
     min_curvature: float = field(
         default=1e-3,
-        metadata=_qntrm_meta(
-            "κ of the curvature test (absolute, cosine, model; powell takes every pair)", "min_curvature"
-        ),
+        metadata=_qntrm_meta("κ of the absolute curvature test (powell takes every pair)", "min_curvature"),
     )
     curvature_test: str = field(
         default="powell",
         metadata=_qntrm_meta(
-            "when a BFGS pair enters: absolute (sᵀy ≥ κ, the paper), cosine (sᵀy ≥ κ‖s‖‖y‖), model "
-            "(sᵀy ≥ κ·sᵀBs) or powell (every pair, Powell-damped to sᵀy ≥ 0.2·sᵀBs)",
+            "when a BFGS pair enters: absolute (sᵀy ≥ κ, the paper) or powell (every pair, Powell-damped to "
+            "sᵀy ≥ 0.2·sᵀBs)",
             "curvature_test",
-            choices=("absolute", "cosine", "model", "powell"),
+            choices=CURVATURE_TESTS,
         ),
     )
     scale_initial_hessian: bool = field(
         default=True,
         metadata=_qntrm_meta(
-            "rescale B₀ with the first BFGS pair (σI with σ = yᵀy/sᵀy; the Fisher by sᵀy/sᵀFs); false = the paper",
+            "rescale B₀ = I with the first BFGS pair (to σI with σ = yᵀy/sᵀy); false = the paper",
             "scale_initial_hessian",
-        ),
-    )
-    initial_hessian: str = field(
-        default="identity",
-        metadata=_qntrm_meta(
-            "B₀: identity (the authors' code) or fisher (damped Fisher at θ_old; first step = TRPO's)",
-            "initial_hessian",
-            choices=tuple(INITIAL_HESSIANS),
-        ),
-    )
-    bfgs_cg_iterations: int = field(
-        default=50, metadata=_qntrm_meta("CG iterations for B⁻¹g when B₀ is the Fisher", "bfgs_cg_iterations")
-    )
-    cg_tol: float = field(
-        default=1e-10,
-        metadata=_qntrm_meta(
-            "CG stops once ‖F x − g‖ ≤ cg_tol·‖g‖ in the inner solves, warm-started from the last one "
-            "(1e-10: the iteration budget decides, as in TRPO; bench/inner_solve.py measures larger ones)",
-            "cg_tol",
         ),
     )
     final_kl_limit: float | None = field(
@@ -226,10 +202,11 @@ class QNTRPOConfig(CommonConfig):
         self.qntrm_options()
 
     def qntrm_options(self) -> QNTRMOptions:
-        """The :class:`~qntrpo.optim.QNTRMOptions` that this config sets (through :data:`QNTRM_NAMES`);
-        the solver's rules are checked there and reported with this config's names."""
+        """The :class:`~qntrpo.optim.QNTRMOptions` that this config sets (through :data:`QNTRM_NAMES`),
+        with B₀ = I (the authors' code; ``scale_initial_hessian`` rescales it); the solver's rules are
+        checked there and reported with this config's names."""
         values: dict[str, Any] = {solver: getattr(self, name) for name, solver in QNTRM_NAMES.items()}
-        values["initial_hessian"] = INITIAL_HESSIANS[self.initial_hessian]
+        values["initial_hessian"] = 1.0
         try:
             return QNTRMOptions(**values)
         except OptionError as exc:

@@ -231,7 +231,7 @@ class PolicyOptimizer:
                 )
             self.value = ValueFunction(info.obs_dim, cfg.hidden_sizes, encoder_for(info.observation))
         self.policy.to(DTYPE)
-        self.value.to(getattr(torch, cfg.value_precision))
+        self.value.to(DTYPE)
         self.critic: LBFGSFit | AdamFit = (
             LBFGSFit(self.value, cfg.value_iterations, cfg.value_l2)
             if cfg.value_fit == "lbfgs"
@@ -251,7 +251,6 @@ class PolicyOptimizer:
         self.env_steps = 0
         self._sampler: SamplerBackend | None = None
         self._critic_pool: ThreadPoolExecutor | None = None  # the critic_thread, started at its first fit
-        self.time_physics = False  # benchmarks set it to time mujoco.mj_step inside sampling
         self._sampler_state: list[dict[str, Any]] | None = (
             None  # env states from a checkpoint, applied when sampling starts
         )
@@ -365,7 +364,6 @@ class PolicyOptimizer:
             cfg.fisher_fraction,
             self.torch_generator,
             fisher_dtype=getattr(torch, cfg.fisher_precision),
-            entropy_coef=cfg.entropy_coef,
             kl_scale=1.0 / self.env_info.act_dim if cfg.kl_per_action_dim and not self.env_info.discrete else 1.0,
         )
         if self._overlap():  # torch's intra-op threads are set per thread: the fit takes this thread's number
@@ -450,7 +448,6 @@ class PolicyOptimizer:
                 cfg.sampling_workers(),
                 info.action_low,
                 info.action_high,
-                self.time_physics,
                 cfg.ray_address,
             )
             self._sampler = backend_for(cfg).open(placement)

@@ -89,8 +89,6 @@ class SurrogateProblem(Surrogate):
         generator: RNG for the Fisher sub-sample.
         analytic: use the hand-written Fisher product when the policy supports it (default True).
         fisher_dtype: arithmetic precision of the Fisher product (default float64).
-        entropy_coef: c ≥ 0 of an entropy bonus: f = −(L + c·H̄(π_θ)), H̄ the batch-mean entropy. 0 (default):
-            the paper's f = −L.
         kl_scale: a factor on the KL and its Fisher: 1/A (with A action dimensions) makes D̄_KL the mean KL
             per action dimension, which is what sb3-contrib's TRPO bounds for Box actions. 1 (default): the
             KL of the joint action distribution.
@@ -106,7 +104,6 @@ class SurrogateProblem(Surrogate):
         generator: torch.Generator | None = None,
         analytic: bool = True,
         fisher_dtype: torch.dtype = torch.float64,
-        entropy_coef: float = 0.0,
         kl_scale: float = 1.0,
     ):
         self.policy = policy
@@ -126,16 +123,14 @@ class SurrogateProblem(Surrogate):
         self.n_fun = self.n_fvp = 0
         self.analytic = analytic and supports_analytic_fisher(policy)
         self.fisher_dtype = fisher_dtype
-        self.entropy_coef = entropy_coef
         self.kl_scale = kl_scale
         self._last: tuple[torch.Tensor, tuple[torch.Tensor, ...]] | None = None
 
-    def twin(self, entropy_coef: float = 0.0) -> SurrogateProblem:
-        """The same batch, θ_old and Fisher sub-sample, with fresh counters and the given entropy bonus: two
-        solvers (or two objectives) compared on exactly one problem."""
+    def twin(self) -> SurrogateProblem:
+        """The same batch, θ_old and Fisher sub-sample, with fresh counters: two solvers compared on exactly
+        one problem."""
         other = copy.copy(self)  # the tensors are shared; none of them is changed in place
         other.n_fun = other.n_fvp = 0
-        other.entropy_coef = entropy_coef
         return other
 
     def _dist_params(self, theta: torch.Tensor, obs: torch.Tensor) -> tuple[torch.Tensor, ...]:
@@ -156,10 +151,7 @@ class SurrogateProblem(Surrogate):
         params = self._dist_params(theta, self.obs)
         self._last = (theta.detach().clone(), tuple(t.detach() for t in params))
         ratio = torch.exp(self.dist.log_prob(params, self.actions) - self.old_log_prob)
-        loss = -(ratio * self.advantages).mean()
-        if self.entropy_coef:
-            loss = loss - self.entropy_coef * self.dist.entropy(params).mean()
-        return loss
+        return -(ratio * self.advantages).mean()
 
     def kl(self, theta: torch.Tensor) -> float:
         """D̄_KL(θ) = mean KL(π_old ‖ π_θ) over the batch (times ``kl_scale``)."""
@@ -218,20 +210,5 @@ class SurrogateProblem(Surrogate):
             tangent = jvp(params_of, (point,), (v.to(dtype),))[1]
             (out,) = pullback(self.dist.fisher_weight(params, tangent, n))
             return out.to(theta.dtype)
-
-        return product
-
-    def fisher_double_backprop(self, theta: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
-        """v ↦ ∇²D̄_KL(θ)·v by double back-propagation; equals F(θ)·v at θ = θ_old (used by tests)."""
-        theta = theta.detach().requires_grad_(True)
-        obs = self.fisher_obs
-        with torch.no_grad():
-            anchor = tuple(t.detach() for t in self._dist_params(theta, obs))
-        kl = self.dist.kl(anchor, self._dist_params(theta, obs)).mean()
-        (grad,) = torch.autograd.grad(kl, theta, create_graph=True)
-
-        def product(v: torch.Tensor) -> torch.Tensor:
-            (hv,) = torch.autograd.grad(grad @ v, theta, retain_graph=True)
-            return hv
 
         return product

@@ -31,10 +31,8 @@ do not change it.
 Two choices decide how much the model learns (:meth:`CompactBFGS.update`):
 
 * the **curvature test** a pair must pass. The paper's ``"absolute"`` sᵀy ≥ κ depends on the length of
-  the step: for steps of a trust region's size on a surrogate of small curvature it rarely passes. The
-  scale-free tests are ``"cosine"``, sᵀy ≥ κ‖s‖‖y‖ (the cosine of the angle between s and y), and
-  ``"model"``, sᵀy ≥ κ·sᵀBs (the curvature along s at least κ times what B already predicts). All three
-  skip a pair with sᵀy ≤ 0, which no positive definite B can satisfy. ``"powell"`` never skips: Powell's
+  the step: for steps of a trust region's size on a surrogate of small curvature it rarely passes, and it
+  skips a pair with sᵀy ≤ 0, which no positive definite B can satisfy. ``"powell"`` never skips: Powell's
   damping (Nocedal & Wright Procedure 18.2) replaces y by y_θ = θy + (1 − θ)Bs with the largest θ ∈ [0, 1]
   such that sᵀy_θ ≥ 0.2·sᵀBs, so that B stays positive definite and learns every direction, shrinking
   where f curves down;
@@ -77,7 +75,7 @@ class OperatorHessian:
         return self.scale * self.product(v)
 
 
-CURVATURE_TESTS = ("absolute", "cosine", "model", "powell")
+CURVATURE_TESTS = ("absolute", "powell")
 POWELL_BOUND = 0.2  # Nocedal & Wright's choice: sᵀy_θ ≥ 0.2·sᵀBs
 
 
@@ -89,8 +87,7 @@ class CompactBFGS:
         initial: B₀, a :class:`ScaledIdentity` or an :class:`OperatorHessian`; ``None`` for the damped metric
             at x₀, given by :meth:`start`.
         max_pairs: how many (s, y) pairs to keep; ``None`` keeps all (exact BFGS).
-        curvature_test: ``"absolute"`` (sᵀy ≥ κ, the paper), ``"cosine"`` (sᵀy ≥ κ‖s‖‖y‖), ``"model"``
-            (sᵀy ≥ κ·sᵀBs) or ``"powell"`` (every pair, Powell-damped).
+        curvature_test: ``"absolute"`` (sᵀy ≥ κ, the paper) or ``"powell"`` (every pair, Powell-damped).
         min_curvature: κ of the curvature test (1e-3), unless :meth:`update` is given one.
         scale_initial: rescale B₀ with the first pair that enters (see the module docstring).
         cg_max_iter, cg_tol: conjugate-gradient settings for B⁻¹v when B₀ is an operator.
@@ -149,14 +146,8 @@ class CompactBFGS:
                 curvature = float(torch.dot(s, y))
         if not curvature > 0.0:
             return False
-        if self.curvature_test == "powell":
-            threshold = 0.0  # damped to sᵀy = 0.2·sᵀBs > 0 at least: every pair enters
-        elif self.curvature_test == "absolute":
-            threshold = min_curvature
-        elif self.curvature_test == "cosine":
-            threshold = min_curvature * float(torch.linalg.vector_norm(s) * torch.linalg.vector_norm(y))
-        else:
-            threshold = min_curvature * float(torch.dot(s, self.matvec(s)))
+        # Powell's pair is damped to sᵀy = 0.2·sᵀBs > 0 at least: every pair enters.
+        threshold = 0.0 if self.curvature_test == "powell" else min_curvature
         if not curvature >= threshold:
             return False
         if self.scale_initial and not self.s:

@@ -3,18 +3,17 @@
 QNTRM is the trust-region loop of :mod:`qntrpo.optim.trust_region` with a BFGS model B_k
 (:class:`~qntrpo.optim.bfgs.CompactBFGS`) and the dogleg subproblem (:class:`~qntrpo.optim.dogleg.DoglegSubproblem`):
 it minimises a smooth f over flat vectors x, at the iterate x_k taking the dogleg step Δ_k of the model
-q_k(Δ) = f_k + ∇f_kᵀΔ + ½ΔᵀB_kΔ within the trust region ΔᵀF_kΔ ≤ r(δ_k), F_k = F(x_k) + λI the damped
+q_k(Δ) = f_k + ∇f_kᵀΔ + ½ΔᵀB_kΔ within the trust region √(ΔᵀF_kΔ) ≤ δ_k, F_k = F(x_k) + λI the damped
 metric at the current accepted iterate. Accepted or not, the pair s_k = Δ_k, y_k = ∇f(x_k + Δ_k) − ∇f(x_k)
 updates B when s_kᵀy_k ≥ κ (as in the paper), else B is kept.
 
 Choices the paper leaves open (``docs/design.md`` gives the reasons for the defaults):
 
-* ``constraint`` — what the radius δ bounds: ``"norm"`` √(ΔᵀFΔ) ≤ δ (the authors' released code; the
-  default), ``"quadratic"`` ΔᵀFΔ ≤ δ (the appendix read literally) or ``"kl"`` ½ΔᵀFΔ ≤ δ (δ is then the
-  second-order KL of each inner step, TRPO's unit).
+* what the radius δ bounds: the norm √(ΔᵀFΔ) ≤ δ, as in the authors' released code (the appendix's
+  ΔᵀFΔ ≤ δ read literally allows ten times the KL per inner step at the paper's δ̄).
 * ``initial_hessian`` — B₀: ``"metric"`` (F at x₀, damped; then β = 1, Δ_QN = Δ_GD and the first step is
   TRPO's natural-gradient step; the default here) or a positive float σ for B₀ = σI (the authors' code,
-  σ = 1, and the default of :class:`qntrpo.QNTRPO`, where it is much cheaper).
+  σ = 1, and the one :class:`qntrpo.QNTRPO` uses, where it is much cheaper).
 * ``initial_radius`` δ₀ (default 0.01, the authors' code).
 * ``curvature_test`` and ``scale_initial`` — when a pair enters B and at what scale B₀ is
   (:mod:`qntrpo.optim.bfgs`): the paper's sᵀy ≥ κ with B₀ as given by default.
@@ -50,14 +49,15 @@ class QNTRMOptions(TrustRegionOptions):
 
     Attributes:
         min_curvature: κ of the curvature test (1e-3).
-        curvature_test: ``"absolute"`` sᵀy ≥ κ (the paper), ``"cosine"`` sᵀy ≥ κ‖s‖‖y‖, ``"model"``
-            sᵀy ≥ κ·sᵀBs, or ``"powell"``: every pair, Powell-damped (:mod:`qntrpo.optim.bfgs`).
+        curvature_test: ``"absolute"`` sᵀy ≥ κ (the paper) or ``"powell"``: every pair, Powell-damped
+            (:mod:`qntrpo.optim.bfgs`).
         scale_initial: rescale B₀ with the first pair that enters B (σ = yᵀy/sᵀy for σI; for the metric,
             σ·B₀ with σ = sᵀy/sᵀB₀s). False (the paper): B₀ as given.
         initial_hessian: ``"metric"`` for B₀ = F(x₀) + λI, or σ > 0 for B₀ = σI.
         cg_max_iter, cg_tol: CG for F⁻¹g (10, 1e-10).
         bfgs_cg_max_iter: CG iterations for B⁻¹g when B₀ is the metric (50).
-        memory: BFGS pairs kept; ``None`` keeps all K (exact BFGS).
+
+    The model keeps every pair of the K iterations: exact BFGS, as in the paper.
     """
 
     min_curvature: float = field(default=1e-3, metadata={"positive": True})
@@ -67,7 +67,6 @@ class QNTRMOptions(TrustRegionOptions):
     cg_max_iter: int = field(default=10, metadata={"min": 1})
     cg_tol: float = field(default=1e-10, metadata={"nonneg": True})
     bfgs_cg_max_iter: int = field(default=50, metadata={"min": 1})
-    memory: int | None = None
 
     def problems(self) -> list[tuple[str, str]]:
         """Every violated rule, as (field, message naming the field and the value given)."""
@@ -89,11 +88,6 @@ class QNTRMOptions(TrustRegionOptions):
                 or not (math.isfinite(sigma) and sigma > 0)
             ):
                 out.append(("initial_hessian", f"initial_hessian must be 'metric' or a positive number, got {sigma!r}"))
-        if not (
-            self.memory is None
-            or (isinstance(self.memory, int) and not isinstance(self.memory, bool) and self.memory >= 1)
-        ):
-            out.append(("memory", f"memory must be None or an integer ≥ 1, got {self.memory!r}"))
         return out
 
     def model(self) -> CompactBFGS:
@@ -101,7 +95,6 @@ class QNTRMOptions(TrustRegionOptions):
         initial = None if self.initial_hessian == "metric" else ScaledIdentity(float(self.initial_hessian))
         return CompactBFGS(
             initial,
-            max_pairs=self.memory,
             curvature_test=self.curvature_test,
             min_curvature=self.min_curvature,
             scale_initial=self.scale_initial,

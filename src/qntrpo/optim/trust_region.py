@@ -5,7 +5,7 @@ The loop minimises a smooth f over flat vectors x. At the iterate x_k a :class:`
     q_k(Δ) = f_k + ∇f_kᵀΔ + ½ΔᵀB_kΔ,
 
 a :class:`Subproblem` finds a step Δ_k that (approximately) minimises it within the trust region
-ΔᵀM_kΔ ≤ r(δ_k), where M_k = F(x_k) + λI is a damped positive definite metric evaluated at the current
+√(ΔᵀM_kΔ) ≤ δ_k, where M_k = F(x_k) + λI is a damped positive definite metric evaluated at the current
 accepted iterate, and the loop compares the actual with the predicted change,
 
     ν_k = (f(x_k + Δ_k) − f(x_k)) / (q_k(Δ_k) − q_k(0)).
@@ -19,9 +19,8 @@ accepted iterate, and the loop compares the actual with the predicted change,
 The loop runs while ‖∇f_k‖ > ε and k < K and returns the last accepted iterate. A trial point where f or
 ∇f is not finite counts as a rejection (ν = −∞) and is logged.
 
-What the radius δ bounds is ``constraint``: ``"norm"`` √(ΔᵀMΔ) ≤ δ, ``"quadratic"`` ΔᵀMΔ ≤ δ or ``"kl"``
-½ΔᵀMΔ ≤ δ (δ is then the second-order KL of each inner step, TRPO's unit); :meth:`TrustRegionOptions.bound`
-turns δ into the bound r on ΔᵀMΔ that the subproblem receives.
+The radius δ bounds the step's norm in the metric, √(ΔᵀMΔ) ≤ δ (the authors' released code);
+:meth:`TrustRegionOptions.bound` turns δ into the bound r = δ² on ΔᵀMΔ that the subproblem receives.
 
 ``guard(x_trial)``, if given, is asked about every trial point the ratio test would accept; a non-empty
 answer (the reason) rejects it as a failed ratio test does (ν = −∞, δ shrinks, the model is still offered
@@ -42,7 +41,7 @@ import math
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
-from typing import Literal, Protocol
+from typing import Protocol
 
 import torch
 
@@ -51,8 +50,6 @@ from .cg import MatVec
 
 FunAndGrad = Callable[[torch.Tensor], tuple[float, torch.Tensor]]
 MetricAt = Callable[[torch.Tensor], MatVec]
-Constraint = Literal["quadratic", "kl", "norm"]
-CONSTRAINTS: tuple[str, ...] = ("quadratic", "kl", "norm")
 
 
 class OptionError(ValueError):
@@ -130,7 +127,6 @@ class TrustRegionOptions:
         max_radius: δ̄ (0.1).
         initial_radius: δ₀ ∈ (0, δ̄] (0.01).
         gtol: ε, stop when ‖∇f‖ ≤ ε (1e-8).
-        constraint: ``"norm"`` (√ΔᵀMΔ ≤ δ), ``"quadratic"`` (ΔᵀMΔ ≤ δ) or ``"kl"`` (½ΔᵀMΔ ≤ δ).
         damping: λ ≥ 0 added to the metric, M = F + λI (0.1).
     """
 
@@ -142,7 +138,6 @@ class TrustRegionOptions:
     max_radius: float = field(default=0.1, metadata={"positive": True})
     initial_radius: float = field(default=0.01, metadata={"positive": True})
     gtol: float = field(default=1e-8, metadata={"nonneg": True})
-    constraint: Constraint = "norm"
     damping: float = field(default=0.1, metadata={"nonneg": True})
 
     def __post_init__(self) -> None:
@@ -173,13 +168,11 @@ class TrustRegionOptions:
                     "lower initial_radius or raise max_radius",
                 )
             )
-        if self.constraint not in CONSTRAINTS:
-            out.append(("constraint", f"constraint must be one of {', '.join(CONSTRAINTS)}, got {self.constraint!r}"))
         return out
 
     def bound(self, radius: float) -> float:
-        """The bound r on ΔᵀMΔ that the radius δ stands for in the chosen ``constraint``."""
-        return {"quadratic": radius, "kl": 2.0 * radius, "norm": radius * radius}[self.constraint]
+        """The bound r = δ² on ΔᵀMΔ that the radius δ stands for (√(ΔᵀMΔ) ≤ δ)."""
+        return radius * radius
 
 
 @dataclass(frozen=True)

@@ -331,12 +331,10 @@ def footprint(
     log_std: int,
     hidden: tuple[int, ...],
     steps: int,
-    value_bytes: int = 8,
 ) -> Footprint:
     """The :class:`Footprint` of networks of ``hidden`` widths on ``obs_space`` with ``logits`` outputs (and
     ``log_std`` standard deviations), a batch of ``steps`` steps of ``action_entries`` action entries each,
-    the policy in float64 and the value network with ``value_bytes`` per number. Plain integers: a space
-    of 2**40 entries gives its size, not an overflow."""
+    both networks in float64. Plain integers: a space of 2**40 entries gives its size, not an overflow."""
     parts = list(obs_space.spaces.values()) if isinstance(obs_space, gym.spaces.Dict) else [obs_space]
     obs_dim = int(gym.spaces.flatdim(obs_space))
     encoder = features = activations = 0
@@ -351,7 +349,7 @@ def footprint(
     policy = encoder + _mlp_parameters([features, *hidden, logits]) + log_std
     value = encoder + _mlp_parameters([features, *hidden, 1])
     return Footprint(
-        parameters=8 * policy + value_bytes * value,
+        parameters=8 * (policy + value),
         batch=steps * 8 * (4 * obs_dim + 2 * action_entries),
         activations=steps * 8 * (activations + sum(hidden) + logits),
     )
@@ -383,12 +381,11 @@ def check_fits(
     env_id: str, obs_space: gym.Space, logits: int, action_entries: int, log_std: int, config: CommonConfig
 ) -> None:
     """Refuse (ConfigError) spaces whose networks and batch (:func:`footprint`, at ``config``'s
-    ``hidden_sizes``, ``batch_size`` and ``value_precision``) would need more than :func:`memory_limit`,
-    with the estimate and what to lower."""
+    ``hidden_sizes`` and ``batch_size``) would need more than :func:`memory_limit`, with the estimate and
+    what to lower."""
     limit = memory_limit()
     steps = -(-config.batch_size // config.n_envs) * config.n_envs  # batch_size/n_envs steps of every env
-    value_bytes = 4 if config.value_precision == "float32" else 8
-    need = footprint(obs_space, logits, action_entries, log_std, config.hidden_sizes, steps, value_bytes)
+    need = footprint(obs_space, logits, action_entries, log_std, config.hidden_sizes, steps)
     if limit is None or need.total <= limit:
         return
     data = need.batch + need.activations

@@ -31,7 +31,6 @@ class Placement:
     workers: int
     action_low: np.ndarray | None
     action_high: np.ndarray | None
-    time_physics: bool
     ray_address: str | None
 
 

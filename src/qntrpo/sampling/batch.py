@@ -23,7 +23,6 @@ class Batch:
     episode_lengths: list[int] = field(default_factory=list)
     episode_ends: list[tuple[int, int]] = field(default_factory=list)  # (step, env) where each episode ended
     env_seconds: float = 0.0  # wall time stepping and resetting envs (sampling minus the policy), summed over workers
-    physics_seconds: float = 0.0  # wall time inside mujoco.mj_step (only when the sampler times physics)
     valid: np.ndarray | None = None  # [T, E]: False for the steps of dropped episodes (all True if none)
     dropped_episodes: int = 0
     dropped_reasons: list[str] = field(default_factory=list)
@@ -66,7 +65,6 @@ class Batch:
             episode_lengths=[n for *_, n in ends],
             episode_ends=[(t, e) for t, e, _, _ in ends],
             env_seconds=sum(p.env_seconds for p in parts),
-            physics_seconds=sum(p.physics_seconds for p in parts),
             valid=cat("valid"),
             dropped_episodes=sum(p.dropped_episodes for p in parts),
             dropped_reasons=sorted({r for p in parts for r in p.dropped_reasons}),

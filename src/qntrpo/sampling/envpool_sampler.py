@@ -100,7 +100,6 @@ class EnvPoolSampler(EnvGroup):
         if self.indices != list(range(self.indices[0], self.indices[0] + len(self.indices))):
             raise ValueError(f"an EnvPool holds consecutive envs, not {self.indices}")
         self.action_low, self.action_high = action_low, action_high
-        self.physics_seconds = 0.0
         self.pool = _envpool().make_gymnasium(
             env_id, num_envs=len(self.indices), num_threads=n_threads, seed=seed + self.indices[0]
         )

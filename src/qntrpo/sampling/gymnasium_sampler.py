@@ -122,7 +122,6 @@ class EnvGroup:
         seed: int,
         action_low: np.ndarray | None,
         action_high: np.ndarray | None,
-        time_physics: bool = False,
     ):
         self.env_id, self.indices = env_id, indices
         self.action_low, self.action_high = action_low, action_high
@@ -135,26 +134,7 @@ class EnvGroup:
             except BaseException as exc:
                 raise self._failure(i, "gymnasium.make", exc) from None
         self.layout = ObservationLayout(self.envs[0].observation_space)  # any space as one flat vector
-        self.physics_seconds = 0.0
-        if time_physics:
-            for env in self.envs:
-                self._time_physics(env.unwrapped)
         self.reset(seed, n_envs)
-
-    def _time_physics(self, env: Any) -> None:
-        """Accumulate the time a MuJoCo env spends in mj_step (its ``_step_mujoco_simulation``)."""
-        inner = getattr(env, "_step_mujoco_simulation", None)
-        if inner is None:
-            return
-
-        def timed(*args: Any, **kwargs: Any) -> Any:
-            started = time.perf_counter()
-            try:
-                return inner(*args, **kwargs)
-            finally:
-                self.physics_seconds += time.perf_counter() - started
-
-        env._step_mujoco_simulation = timed
 
     def reset(self, seed: int, n_envs: int) -> None:
         """Start fresh episodes, env i seeded and its action noise drawn from stream i of ``seed``."""
@@ -177,7 +157,6 @@ class EnvGroup:
         actions: np.ndarray | None = None
         ends, returns, lengths = [], [], []
         dropped, reasons = 0, set()
-        physics_before = self.physics_seconds
         started = time.perf_counter()
         policy_seconds = 0.0
         current = self._obs
@@ -235,7 +214,6 @@ class EnvGroup:
             episode_lengths=lengths,
             episode_ends=ends,
             env_seconds=env_seconds,
-            physics_seconds=self.physics_seconds - physics_before,
             valid=valid,
             dropped_episodes=dropped,
             dropped_reasons=sorted(reasons),
@@ -381,10 +359,9 @@ class Sampler:
         seed: int,
         action_low: np.ndarray | None = None,
         action_high: np.ndarray | None = None,
-        time_physics: bool = False,
     ):
         self.n_envs = n_envs
-        self.group = EnvGroup(env_id, list(range(n_envs)), n_envs, seed, action_low, action_high, time_physics)
+        self.group = EnvGroup(env_id, list(range(n_envs)), n_envs, seed, action_low, action_high)
 
     @classmethod
     def check_task(cls, env_id: str) -> None:
@@ -393,7 +370,7 @@ class Sampler:
     @classmethod
     def open(cls, placement: Placement) -> Sampler:
         p = placement
-        return cls(p.env_id, p.n_envs, p.seed, p.action_low, p.action_high, p.time_physics)
+        return cls(p.env_id, p.n_envs, p.seed, p.action_low, p.action_high)
 
     def collect(self, policy: BehaviourPolicy, normalizer: RunningMeanStd, steps_per_env: int) -> Batch:
         """Run ``steps_per_env`` steps of every env; the normaliser is applied, not updated."""
@@ -451,10 +428,9 @@ def _gymnasium_group(
     seed: int,
     low: np.ndarray | None,
     high: np.ndarray | None,
-    time_physics: bool,
     indices: list[int],
 ) -> EnvGroup:
-    return EnvGroup(env_id, indices, n_envs, seed, low, high, time_physics)
+    return EnvGroup(env_id, indices, n_envs, seed, low, high)
 
 
 class ParallelSampler:
@@ -465,7 +441,7 @@ class ParallelSampler:
     transitions are those of :class:`Sampler` (per-env seeds and noise streams). Workers die with the parent.
     ``group`` builds a worker's envs from their global indices, passed as ``indices`` (default: an
     :class:`EnvGroup` of Gymnasium envs); another group that keeps the per-env seeds, such as an EnvPool of
-    those envs, keeps that rule. Such a group carries its own seed and action bounds, and times no physics; one
+    those envs, keeps that rule. Such a group carries its own seed and action bounds; one
     that cannot save its envs' states (an EnvPool) makes a sampler that cannot resume them (:meth:`set_state`).
     """
 
@@ -479,7 +455,7 @@ class ParallelSampler:
     @classmethod
     def open(cls, placement: Placement) -> ParallelSampler:
         p = placement
-        return cls(p.env_id, p.n_envs, p.seed, p.workers, p.action_low, p.action_high, p.time_physics)
+        return cls(p.env_id, p.n_envs, p.seed, p.workers, p.action_low, p.action_high)
 
     def __init__(
         self,
@@ -489,7 +465,6 @@ class ParallelSampler:
         n_workers: int,
         action_low: np.ndarray | None = None,
         action_high: np.ndarray | None = None,
-        time_physics: bool = False,
         group: Callable[..., EnvGroup] | None = None,
     ):
         import functools
@@ -497,9 +472,7 @@ class ParallelSampler:
 
         self.n_envs = n_envs
         if group is None:
-            group = functools.partial(_gymnasium_group, env_id, n_envs, seed, action_low, action_high, time_physics)
-        elif time_physics:
-            raise ValueError("time_physics times the Gymnasium group's physics; a given group times none")
+            group = functools.partial(_gymnasium_group, env_id, n_envs, seed, action_low, action_high)
         # fork: no re-import of the user's __main__ (no guard needed) and a fast start. The workers use
         # only NumPy and the environments, never torch, so torch's threads in the parent do not matter.
         context = mp.get_context("fork")

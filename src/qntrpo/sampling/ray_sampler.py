@@ -107,7 +107,7 @@ class RaySampler:
     """:class:`~qntrpo.sampling.gymnasium_sampler.ParallelSampler` with Ray actors for processes (module docstring).
 
     Args:
-        env_id, n_envs, seed, n_workers, action_low, action_high, time_physics: as for ``ParallelSampler``;
+        env_id, n_envs, seed, n_workers, action_low, action_high: as for ``ParallelSampler``;
             ``n_workers`` actors of one CPU each.
         address: the cluster, 'auto' or host:port (:func:`connect`).
         max_replacements: lost actors replaced within one collection before giving up.
@@ -124,9 +124,7 @@ class RaySampler:
     def open(cls, placement: Placement) -> RaySampler:
         p = placement
         assert p.ray_address is not None, "the ray backend is chosen for a ray_address"
-        return cls(
-            p.env_id, p.n_envs, p.seed, p.workers, p.action_low, p.action_high, p.time_physics, address=p.ray_address
-        )
+        return cls(p.env_id, p.n_envs, p.seed, p.workers, p.action_low, p.action_high, address=p.ray_address)
 
     def __init__(
         self,
@@ -136,7 +134,6 @@ class RaySampler:
         n_workers: int,
         action_low: np.ndarray | None = None,
         action_high: np.ndarray | None = None,
-        time_physics: bool = False,
         address: str = "auto",
         max_replacements: int = 3,
     ):
@@ -145,7 +142,7 @@ class RaySampler:
         self.n_envs, self.max_replacements, self.replacements = n_envs, max_replacements, 0
         self.chunks = env_chunks(n_envs, n_workers)
         self._actor_class = ray.remote(num_cpus=1, max_restarts=0)(_Group)
-        self._args = [(env_id, chunk, n_envs, seed, action_low, action_high, time_physics) for chunk in self.chunks]
+        self._args = [(env_id, chunk, n_envs, seed, action_low, action_high) for chunk in self.chunks]
         self.actors = [self._actor_class.remote(*args) for args in self._args]
         # The state of each actor's envs before its next segment; None: as constructed from the seed.
         self.states: list[list[dict] | None] = [None] * len(self.chunks)

@@ -176,14 +176,6 @@ class CommonConfig:
     value_lr: float = field(default=1e-3, metadata=_meta("Adam learning rate of the value fit", positive=True))
     value_epochs: int = field(default=20, metadata=_meta("Adam epochs over the batch per iteration", min=1))
     value_minibatch: int = field(default=128, metadata=_meta("Adam minibatch size of the value fit", min=1))
-    value_precision: str = field(
-        default="float64",
-        metadata=_meta(
-            "arithmetic of the value network (its fit and its predictions): float64 or float32 (cheaper); "
-            "the targets and advantages stay in float64",
-            choices=("float64", "float32"),
-        ),
-    )
     cg_iterations: int = field(default=25, metadata=_meta("conjugate-gradient iterations for F⁻¹g", min=1))
     cg_damping: float = field(default=0.1, metadata=_meta("damping λ in F + λI", nonneg=True))
     fisher_fraction: float = field(
@@ -195,14 +187,6 @@ class CommonConfig:
         metadata=_meta(
             "arithmetic of Fisher-vector products: float32 (about twice as fast) or float64",
             choices=("float64", "float32"),
-        ),
-    )
-    entropy_coef: float = field(
-        default=0.0,
-        metadata=_meta(
-            "c ≥ 0 of an entropy bonus: the policy step maximises L + c·H̄(π_θ), H̄ the batch-mean policy entropy; "
-            "0 = off (the paper)",
-            nonneg=True,
         ),
     )
     checkpoint_every: int = field(
@@ -278,14 +262,15 @@ class CommonConfig:
         (``retired="refuse"``: it would change what runs) or dropped too (``retired="ignore"``: to read a
         finished run's settings, which evaluating or reporting it does not need). Dropped at another value,
         it may have been what the other settings' relations relied on (the guard that ``guard_stop``
-        stops at), so those are not checked then: such a config reads a run, it never trains one."""
+        stops at), so those are not checked then: such a config reads a run, it never trains one. A
+        retired value of a setting that stays is read so too, the setting at its default."""
         in_use = retired_settings(values)
         if in_use and retired == "refuse":
             raise ConfigError(retired_message(in_use))
         known = {f.name: f for f in fields(cls)}
         kwargs = {}
         for key, raw in values.items():
-            if key in RETIRED and key not in known:
+            if key in RETIRED and (key not in known or key in in_use):
                 continue
             if key not in known:
                 raise ConfigError(_unknown_key_message(key, cls))

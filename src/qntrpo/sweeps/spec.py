@@ -68,14 +68,13 @@ from typing import Any
 
 import yaml
 
-from ..algos import CONFIGS
+from ..algos import CONFIGS, PEERS
 from ..errors import ConfigError
 from ..policy.envs import env_directory
 from ..settings.config import MAX_SEED
 from ..settings.presets import PRESETS, resolve
 from ..settings.retired import RETIRED, retired_message, retired_settings
 
-PEER_ALGOS = ("sb3-trpo", "sb3-qntrpo")
 REPORT_KEYS = {"budgets", "thresholds", "eval_episodes"}
 CELL_KEYS = {"total_steps", "preset"}
 SWEEP_KEYS = {"tensorboard"}
@@ -312,8 +311,9 @@ def _expand_grids(algos: dict[str, dict[str, Any]], hyper: set[str]) -> dict[str
 
 
 def _strip_retired(raw: dict[str, Any], path: Path, to_run: bool) -> dict[str, Any]:
-    """Remove the retired settings (:data:`~qntrpo.settings.retired.RETIRED`) from every level of ``raw``, refusing
-    them first if the spec is to run and one is not at its off value; those that were not, to read it."""
+    """Remove the retired settings (:data:`~qntrpo.settings.retired.RETIRED`) from every level of ``raw`` (of a
+    setting that stays, its retired values), refusing them first if the spec is to run and one is not at its
+    off value; those that were not, to read it."""
     mappings = [raw]
     for key in ("envs", "algos"):
         if isinstance(raw.get(key), dict):
@@ -324,13 +324,20 @@ def _strip_retired(raw: dict[str, Any], path: Path, to_run: bool) -> dict[str, A
     in_use: dict[str, Any] = {}
     for mapping in mappings:
         in_use |= retired_settings(mapping)
-        if isinstance(mapping.get("grid"), dict) and set(mapping["grid"]) & set(RETIRED):
-            in_use |= {key: mapping["grid"][key] for key in set(mapping["grid"]) & set(RETIRED)}
+        grid = mapping.get("grid")
+        grid = grid if isinstance(grid, dict) else {}
+        for key in set(grid) & set(RETIRED):
+            if not RETIRED[key].values:
+                in_use[key] = grid[key]
+            else:  # a setting that stays: only a retired value of it in the grid
+                points = grid[key] if isinstance(grid[key], list) else [grid[key]]
+                in_use |= next((retired_settings({key: v}) for v in points if retired_settings({key: v})), {})
     if in_use and to_run:
         raise ConfigError(f"spec {path}: {retired_message(in_use)}")
     for mapping in mappings:
         for key in RETIRED:
-            mapping.pop(key, None)
+            if key in mapping and (not RETIRED[key].values or retired_settings({key: mapping[key]})):
+                del mapping[key]
     return in_use
 
 
@@ -464,14 +471,14 @@ def load_spec(path: str | Path, to_run: bool = True) -> Spec:
             if base in skip:
                 continue
             algo = algo_over.get("algo", base)
-            if algo not in CONFIGS and algo not in PEER_ALGOS:
+            if algo not in CONFIGS and algo not in PEERS:
                 raise ConfigError(
                     f"algos.{base}: unknown algorithm {algo!r}; choose from "
-                    f"{', '.join([*CONFIGS, *PEER_ALGOS])} (or set its algo key)"
+                    f"{', '.join([*CONFIGS, *PEERS])} (or set its algo key)"
                 )
             from ..integrations.peer import peer_settings
 
-            peer_keys = peer_settings(algo) if algo in PEER_ALGOS else set()
+            peer_keys = peer_settings(algo) if algo in PEERS else set()
             _check_keys(algo_over, f"algos.{base}", hyper | CELL_KEYS | {"algo"} | peer_keys)
             merged = {
                 **top,
