@@ -13,8 +13,12 @@ import pytest
 import torch
 
 from qntrpo.optim import (
+    CompactBFGS,
     DoglegSubproblem,
     QNTRMOptions,
+    ScaledIdentity,
+    SteihaugCG,
+    StructuredModel,
     TrustRegionOptions,
     minimize_qntrm,
     minimize_trust_region,
@@ -188,3 +192,40 @@ def test_a_subproblem_of_ones_own_plugs_in_and_is_told_when_the_iterate_moves():
     assert res.kind_counts() == {"CAUCHY": res.nit}
     assert all(r.step_metric_norm_sq <= opts.bound(r.radius) * (1 + 1e-9) for r in res.history)
     assert res.fun < fun(torch.zeros(n))[0]
+
+
+MODELS = {
+    "bfgs": lambda: CompactBFGS(ScaledIdentity(1.0), curvature_test="powell"),
+    "structured": lambda: StructuredModel(scale=1.0),
+}
+SUBPROBLEMS = {"dogleg": DoglegSubproblem, "steihaug": SteihaugCG}
+
+
+@pytest.mark.parametrize("subproblem", SUBPROBLEMS)
+@pytest.mark.parametrize("model", MODELS)
+def test_every_model_with_every_subproblem_minimises_a_convex_quadratic_and_rosenbrock(model, subproblem):
+    """Each model of the library with each subproblem, in the one loop: on a convex quadratic the iterates
+    reach the minimiser; from Rosenbrock's usual start, where the SR1 model turns indefinite and the dogleg
+    takes the boundary point along −M⁻¹g, every accepted step descends and the loop ends far below where it
+    began."""
+    n = 6
+    h, m = spd(n, 8), spd(n, 9)
+    b = torch.linspace(-1.0, 1.0, n)
+    x_star = torch.linalg.solve(h, b)
+
+    def quadratic(x):
+        return float(0.5 * x @ h @ x - b @ x), h @ x - b
+
+    opts = TrustRegionOptions(max_iter=60, damping=0.0, initial_radius=0.1, max_radius=10.0, gtol=1e-10)
+    res = minimize_trust_region(
+        quadratic, torch.zeros(n), lambda x: lambda v: m @ v, MODELS[model](), SUBPROBLEMS[subproblem](), opts
+    )
+    assert float(torch.linalg.vector_norm(res.x - x_star)) < 1e-4 * float(torch.linalg.vector_norm(x_star))
+    steps = [r for r in res.history if r.accepted]
+    assert all(r.actual_change < 0 for r in steps)
+
+    x0 = torch.tensor([-1.2, 1.0, -1.2, 1.0])
+    opts = TrustRegionOptions(max_iter=200, damping=0.0, initial_radius=0.5, max_radius=2.0)
+    res = minimize_trust_region(rosenbrock, x0, lambda x: lambda v: v, MODELS[model](), SUBPROBLEMS[subproblem](), opts)
+    assert all(r.actual_change < 0 for r in res.history if r.accepted)
+    assert res.fun < 1e-2 * rosenbrock(x0)[0]

@@ -15,14 +15,27 @@ from ..settings.config import CONFIGS
 from . import npg, qntrpo, trpo
 from .registry import Algorithm, Peer
 
-REGISTRY: dict[str, Algorithm] = {a.name: a for a in (trpo.ALGORITHM, qntrpo.ALGORITHM, npg.ALGORITHM)}
 # The Stable-Baselines3 peers: sb3-contrib's TRPO, and the same with QNTRPO's step (qntrpo.integrations.sb3).
 PEERS: dict[str, Peer] = {
     p.name: p
     for p in (Peer("sb3-trpo", "sb3-contrib TRPO", "tab:green"), Peer("sb3-qntrpo", "QNTRPO in SB3", "tab:orange"))
 }
-CONFIGS.update({name: a.config for name, a in REGISTRY.items()})
-ALGORITHMS.update({name: a.optimizer for name, a in REGISTRY.items()})
+
+REGISTRY: dict[str, Algorithm] = {}
+
+
+def register(algorithm: Algorithm) -> None:
+    """Add ``algorithm`` to :data:`REGISTRY` and to the engine's and the settings' tables, as each built-in
+    one is: the command line, specs, checkpoints and progress files then take it by its name."""
+    if algorithm.name in REGISTRY or algorithm.name in PEERS:
+        raise ValueError(f"an algorithm named {algorithm.name!r} is registered already")
+    REGISTRY[algorithm.name] = algorithm
+    CONFIGS[algorithm.name] = algorithm.config
+    ALGORITHMS[algorithm.name] = algorithm.optimizer
+
+
+for _algorithm in (trpo.ALGORITHM, qntrpo.ALGORITHM, npg.ALGORITHM):
+    register(_algorithm)
 
 
 def markdown_table() -> str:
@@ -34,4 +47,14 @@ def markdown_table() -> str:
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["ALGORITHMS", "CONFIGS", "PEERS", "REGISTRY", "Algorithm", "Peer", "PolicyOptimizer", "markdown_table"]
+__all__ = [
+    "ALGORITHMS",
+    "CONFIGS",
+    "PEERS",
+    "REGISTRY",
+    "Algorithm",
+    "Peer",
+    "PolicyOptimizer",
+    "markdown_table",
+    "register",
+]

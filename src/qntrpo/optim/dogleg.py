@@ -16,7 +16,9 @@ Writing M = LLᵀ turns this into a standard Euclidean trust region in Δ̂ = L�
   Because c < 0 < a the roots have opposite signs, and because Δ(1) = Δ_QN lies outside, τ < 1.
 
 M⁻¹g is computed by conjugate gradients. If the quasi-Newton direction is unusable (not finite or not a
-descent direction, e.g. an unconverged B-solve) the scaled gradient step is taken, cut to the boundary.
+descent direction, e.g. an unconverged B-solve) the scaled gradient step is taken, cut to the boundary. The
+dogleg is made for a positive definite B; given an indefinite one (an SR1 model) that curves down along
+−M⁻¹g, the gradient step is the boundary point along it, the minimiser of that model there.
 
 As a subproblem of the trust-region loop (:class:`qntrpo.optim.trust_region.Subproblem`),
 :meth:`DoglegSubproblem.step` keeps M⁻¹g while the iterate stays (a rejected step changes neither g nor M)
@@ -124,11 +126,16 @@ class DoglegSubproblem:
         g_u = float(torch.dot(grad, u))
         u_b_u = float(torch.dot(u, model.matvec(u)))
         u_m_u = float(torch.dot(u, m_u))
-        if not (g_u > 0 and u_b_u > 0 and u_m_u > 0 and math.isfinite(g_u + u_b_u + u_m_u)):
-            # The metric (or B) is not positive definite along M⁻¹g in floating point: no usable gradient
-            # step. A zero step predicts no decrease, so QNTRM rejects it and shrinks the radius.
+        if not (g_u > 0 and u_m_u > 0 and math.isfinite(g_u + u_b_u + u_m_u)):
+            # The metric is not positive definite along M⁻¹g in floating point: no usable gradient step. A
+            # zero step predicts no decrease, so QNTRM rejects it and shrinks the radius.
             zero = torch.zeros_like(grad)
             return DoglegStep(zero, GD, 0.0, False, 0.0, None, None, cg_iterations), None
+        if not u_b_u > 0:
+            # An indefinite model that curves down (or is flat) along −M⁻¹g decreases without bound along it:
+            # its minimiser there is the boundary point, the Cauchy point of such a model.
+            step = -math.sqrt(bound / u_m_u) * u
+            return self._finish(step, GD, bound, grad, model, bound, None, None, cg_iterations), (u, m_u)
         beta = g_u / u_b_u
         p_gd = -beta * u
         c_gd = beta * beta * u_m_u
