@@ -1,4 +1,4 @@
-"""Action distributions as plain functions of their parameter tensors.
+"""Action distributions as plain functions of their parameter tensors, and their sampling in NumPy.
 
 A policy maps observations to *distribution parameters*: ``(mean [N, A], log_std [A])`` for the diagonal
 Gaussian, ``(logits [N, A],)`` for the categorical. Keeping the distributions as functions of those tensors
@@ -6,12 +6,18 @@ lets the same code evaluate log-probabilities, KL divergences and entropies at a
 and gives the Fisher information in closed form with respect to the distribution parameters — the
 ``fisher_weight`` below — which the analytic Fisher-vector product of :mod:`qntrpo.engine.objective` uses
 (F = E_s[Jᵀ M J], J the Jacobian of the distribution parameters with respect to θ).
+
+Each also acts in NumPy (``act``), as the behaviour policy that the samplers run does
+(:class:`~qntrpo.policy.behaviour.BehaviourPolicy`): from the policy's output (the Gaussian's mean or the
+logits, [N, ·]) and one generator per environment, so that env i's actions do not depend on how the
+environments are split between processes.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 from torch.nn import functional as F
 
@@ -54,6 +60,17 @@ class DiagGaussian:
         mean, log_std = params
         return mean + torch.exp(log_std) * noise
 
+    @staticmethod
+    def act(
+        out: np.ndarray, log_std: np.ndarray | None, rngs: list[np.random.Generator], deterministic: bool
+    ) -> np.ndarray:
+        """The mean, or a sample: one standard normal draw per env and dimension."""
+        if deterministic:
+            return out
+        assert log_std is not None
+        noise = np.stack([rng.standard_normal(out.shape[-1]) for rng in rngs])
+        return out + np.exp(log_std) * noise
+
 
 class Categorical:
     """Softmax over ``logits``."""
@@ -82,6 +99,15 @@ class Categorical:
         (d_logits,) = tangent
         pd = p * d_logits
         return ((pd - p * pd.sum(-1, keepdim=True)) / n,)
+
+    @staticmethod
+    def act(
+        out: np.ndarray, log_std: np.ndarray | None, rngs: list[np.random.Generator], deterministic: bool
+    ) -> np.ndarray:
+        """The most likely action, or a sample: one uniform draw per env (inverse-CDF sampling)."""
+        if deterministic:
+            return out.argmax(-1)
+        return _inverse_cdf(out, np.array([rng.random() for rng in rngs]))
 
 
 class MultiCategorical:
@@ -115,6 +141,16 @@ class MultiCategorical:
         pairs = zip(self._groups(params[0]), self._groups(tangent[0]))
         return (torch.cat([Categorical.fisher_weight((p,), (d,), n)[0] for p, d in pairs], -1),)
 
+    def act(
+        self, out: np.ndarray, log_std: np.ndarray | None, rngs: list[np.random.Generator], deterministic: bool
+    ) -> np.ndarray:
+        """Each component's most likely value, or a sample: one uniform draw per env and component."""
+        groups = np.split(out, np.cumsum(self.nvec)[:-1], axis=-1)
+        if deterministic:
+            return np.stack([g.argmax(-1) for g in groups], -1)
+        u = np.array([rng.random(len(self.nvec)) for rng in rngs])
+        return np.stack([_inverse_cdf(g, u[:, k]) for k, g in enumerate(groups)], -1)
+
 
 class Bernoulli:
     """Independent Bernoulli bits, P(1) = sigmoid(logit), one logit per MultiBinary component."""
@@ -147,7 +183,24 @@ class Bernoulli:
         p = torch.sigmoid(params[0])
         return (p * (1.0 - p) * tangent[0] / n,)
 
+    @staticmethod
+    def act(
+        out: np.ndarray, log_std: np.ndarray | None, rngs: list[np.random.Generator], deterministic: bool
+    ) -> np.ndarray:
+        """The more likely bits, or a sample: one uniform draw per env and bit."""
+        if deterministic:
+            return (out > 0).astype(np.int8)
+        u = np.array([rng.random(out.shape[-1]) for rng in rngs])
+        return (u < 1.0 / (1.0 + np.exp(-out))).astype(np.int8)
+
 
 # What a policy's ``distribution`` attribute holds: a class of static methods, or an instance
 # (MultiCategorical, which knows its components' sizes).
 Distribution = type[DiagGaussian] | type[Categorical] | type[Bernoulli] | MultiCategorical
+
+
+def _inverse_cdf(logits: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Softmax samples by inverse-CDF sampling, one uniform ``u`` per row."""
+    z = logits - logits.max(-1, keepdims=True)
+    cdf = np.cumsum(np.exp(z), -1)
+    return np.minimum((cdf < (u * cdf[:, -1])[:, None]).sum(-1), logits.shape[-1] - 1)
