@@ -28,7 +28,7 @@ nav:
       - "The curvature screen: a reading": results/curvature-screen/reading.md
       - "The step-candidate screen: TRPO's step beside QNTRM's": results/step-candidate-screen/report.md
       - "The step-candidate screen: a reading": results/step-candidate-screen/reading.md
-      - "The start line at 1M (interim)": results/start-confirm-1m/report.md
+      - "The start line at 1M": results/start-confirm-1m/report.md
       - "The start line at 1M: a reading": results/start-confirm-1m/reading.md
       - TRPO at the same KL: results/matched-kl-1m/report.md
       - Parity with sb3-contrib's TRPO: results/parity/report.md

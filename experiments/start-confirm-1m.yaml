@@ -14,7 +14,8 @@
 # and Ant-v5, the tasks where the defaults are behind; stage 2 is the rest (Hopper-v5 and Walker2d-v5 seeds 0-4,
 # HalfCheetah-v5 seeds 3-4). Stage 1 ran on 2026-12-25 on a 2-core AMD EPYC (6 runs, about 45 minutes):
 # docs/results/start-confirm-1m/stage1-runs.tar.gz. Stage 2's Hopper-v5 and Walker2d-v5 runs the same day (10 runs,
-# about 60 minutes): docs/results/start-confirm-1m/stage2-runs.tar.gz; its HalfCheetah-v5 seeds 3-4 are still to run.
+# about 60 minutes): docs/results/start-confirm-1m/stage2-runs.tar.gz; its HalfCheetah-v5 seeds 3-4 (2 runs, about 5 minutes):
+# docs/results/start-confirm-1m/stage3-runs.tar.gz.
 # Reproduce one stage: qntrpo sweep experiments/start-confirm-1m.yaml --out runs/start-confirm-1m --workers 2 --env Hopper-v5 --env Walker2d-v5 --env HalfCheetah-v5
 # The report: qntrpo report runs/start-confirm-1m --spec experiments/start-confirm-1m.yaml --out docs/results/start-confirm-1m
 envs:
