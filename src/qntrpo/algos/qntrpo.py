@@ -277,7 +277,7 @@ def qntrpo_step(
     """
     theta0 = problem.theta_old
     landing = ""
-    trpo: PolicyStep | None = None
+    mode, trpo = "none", None
     start = theta0
     if trpo_candidate is not None:
         mode, trpo_opts = trpo_candidate
@@ -288,8 +288,8 @@ def qntrpo_step(
     stop = _stop_at_guard if guard_stop else None
     result = minimize_qntrm(problem.loss_and_grad, start, problem.fisher_at, opts, stop, guard)
     theta, f = result.x, result.fun
-    if start is not theta0:
-        f0 = -trpo.surrogate_before  # type: ignore[union-attr]
+    if trpo is not None and start is not theta0:
+        f0 = -trpo.surrogate_before
     else:
         f0 = result.history[0].f if result.history else result.fun
     if guard is not None and guard.refused is not None and result.status == "callback":
@@ -326,7 +326,7 @@ def qntrpo_step(
     cg_iterations = result.n_cg_iterations
     if trpo is not None:
         cg_iterations += trpo.cg_iterations
-        if trpo_candidate[0] == "compare" and trpo.accepted and trpo.surrogate_after > -f:  # type: ignore[index]
+        if mode == "compare" and trpo.accepted and trpo.surrogate_after > -f:
             theta, f, kl = trpo.theta, -trpo.surrogate_after, trpo.kl
             details = dataclasses.replace(details, trpo_step_taken=1)
             reasons.append("TRPO's step gained more")
